@@ -1,1 +1,65 @@
-//! placeholder
+//! The memory database of RAG-Driver: human-explained driving clips, stored so that new
+//! experience is added without retraining, plus the CPU side of retrieval and the TF-IDF
+//! triplet mining used to train the retriever.
+//!
+//! # Storage
+//! A memory is a directory (format in `FORMAT.md`, version [`FORMAT_VERSION`]):
+//! immutable segment files holding entries (text, signals, retriever input, frames),
+//! per-segment embedding files, and a `MANIFEST` that names them. Every change writes new
+//! files and then replaces the manifest atomically, so a crash or a full disk leaves the
+//! previous state. [`Memory::open`] checks magic, version, lengths and checksums and says
+//! which file is wrong and how.
+//!
+//! - [`Memory::create`] / [`Memory::open`]
+//! - [`Memory::append`] or [`Memory::begin_append`] + [`Appender::push`] +
+//!   [`Appender::commit`] (streaming), with [`DuplicatePolicy`]
+//! - [`Memory::embeddings`] (`[N, D]` contiguous, for one GPU upload),
+//!   [`Memory::retrieval_inputs`] (`[N, video_dim + 28]`), [`Memory::entry`],
+//!   [`Memory::find_id`], [`Memory::records`]
+//! - [`Memory::replace_embeddings`] after retriever retraining
+//! - [`VideoCache`]: encoded example videos under `MEM/cache/`, keyed by entry id and
+//!   model fingerprint
+//! - [`search::top_k`]: CPU cosine top-k, the reference for the GPU search
+//! - [`tfidf`]: scikit-learn-compatible TF-IDF and deterministic positive/negative mining
+//!
+//! # CLI ([`cli`])
+//! - `ragdrive memory info --memory MEM [--json] [--verify]`: implemented by
+//!   [`cli::run_info`]: entry count, format version and generation, dims, frame
+//!   geometry, retriever and model fingerprints, bytes on disk (segments, embeddings,
+//!   manifest, video cache), histogram of coarse action kinds; `--verify` checksums all
+//!   frames first.
+//! - `ragdrive memory build --model DIR --retriever DIR --data MANIFEST.jsonl --out MEM`
+//!   ([`cli::BuildArgs`]), `ragdrive memory add --memory MEM --data MORE.jsonl
+//!   [--replace]` ([`cli::AddArgs`]), `ragdrive memory search --memory MEM (--clip
+//!   CLIP.json | --id ID) [-k 2] [--json]` ([`cli::SearchArgs`]): argument types only;
+//!   the `ragdrive` binary runs them with the engine, using [`Memory`],
+//!   [`cli::progress_bar`] and [`cli::print_search_hits`].
+//!   [`cli::MemoryCommand`] groups the four as a clap subcommand.
+
+mod action_kind;
+mod atomic;
+mod cache;
+pub mod cli;
+mod codec;
+mod embfile;
+mod entry;
+mod error;
+mod lock;
+mod manifest;
+pub mod search;
+mod segment;
+mod store;
+pub mod tfidf;
+
+pub use action_kind::classify as action_kind;
+pub use cache::{CachedVideo, VideoCache};
+pub use entry::{
+    EntryRecord, FrameGeometry, Frames, MemoryEntry, Signals, NORM_TOLERANCE, SIGNAL_STEPS,
+    SIGNAL_VALUES,
+};
+pub use error::{MemoryError, Result};
+pub use manifest::MemoryHeader;
+pub use store::{AppendSummary, Appender, DiskUsage, DuplicatePolicy, Memory};
+
+/// Version of every file kind of the on-disk format (FORMAT.md).
+pub const FORMAT_VERSION: u32 = 1;

@@ -1,0 +1,229 @@
+//! Command-line types of `ragdrive memory ...`. `info` runs here; `build`, `add` and
+//! `search` need the engine (video tower, retriever, GPU top-k) and are run by the
+//! `ragdrive` binary with these argument types.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use crate::action_kind::classify;
+use crate::cache::VideoCache;
+use crate::manifest::MemoryHeader;
+use crate::search::Hit;
+use crate::store::{DiskUsage, Memory};
+
+#[derive(Debug, Subcommand)]
+pub enum MemoryCommand {
+    /// Build a new memory from a data manifest.
+    Build(BuildArgs),
+    /// Add entries to an existing memory.
+    Add(AddArgs),
+    /// Describe a memory.
+    Info(InfoArgs),
+    /// Retrieve the entries most similar to a clip or to an entry.
+    Search(SearchArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BuildArgs {
+    /// Model directory (video tower + projector).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Retriever directory.
+    #[arg(long)]
+    pub retriever: PathBuf,
+    /// Data manifest (JSON lines).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Memory directory to create (must be missing or empty).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct AddArgs {
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Data manifest (JSON lines) of the entries to add.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Replace entries whose id is already in the memory (default: refuse).
+    #[arg(long)]
+    pub replace: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("query").required(true).args(["clip", "id"])))]
+pub struct SearchArgs {
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Query clip (JSON).
+    #[arg(long)]
+    pub clip: Option<PathBuf>,
+    /// Query by the id of an entry (that entry is excluded from the results).
+    #[arg(long)]
+    pub id: Option<String>,
+    #[arg(short, long, default_value_t = 2)]
+    pub k: usize,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct InfoArgs {
+    #[arg(long)]
+    pub memory: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Also checksum every entry's frames (reads the whole memory).
+    #[arg(long)]
+    pub verify: bool,
+}
+
+#[derive(Serialize)]
+struct InfoReport<'a> {
+    path: String,
+    format_version: u32,
+    generation: u64,
+    entries: usize,
+    segments: usize,
+    header: &'a MemoryHeader,
+    disk: DiskUsage,
+    cache_bytes: u64,
+    /// Entries per coarse action kind (see `action_kind`).
+    action_kinds: BTreeMap<&'static str, usize>,
+    verified: bool,
+}
+
+/// `ragdrive memory info`.
+pub fn run_info(args: &InfoArgs) -> anyhow::Result<()> {
+    let memory = Memory::open(&args.memory)?;
+    if args.verify {
+        let bar = progress_bar(memory.len() as u64, "verifying frames");
+        memory.verify(Some(&bar))?;
+        bar.finish_and_clear();
+    }
+    let mut action_kinds = BTreeMap::new();
+    for record in memory.records() {
+        *action_kinds.entry(classify(&record.action)).or_insert(0) += 1;
+    }
+    let report = InfoReport {
+        path: memory.dir().display().to_string(),
+        format_version: crate::FORMAT_VERSION,
+        generation: memory.generation(),
+        entries: memory.len(),
+        segments: memory.segment_count(),
+        header: memory.header(),
+        disk: memory.disk_usage()?,
+        cache_bytes: VideoCache::new(memory.dir()).disk_bytes(),
+        action_kinds,
+        verified: args.verify,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_info(&report);
+    }
+    Ok(())
+}
+
+fn print_info(r: &InfoReport) {
+    let h = r.header;
+    println!("memory            {}", r.path);
+    println!("format version    {} (generation {})", r.format_version, r.generation);
+    println!("entries           {} in {} segment(s)", r.entries, r.segments);
+    println!("embedding dim     {}", h.embedding_dim);
+    println!("retrieval input   {}", h.retrieval_input_dim);
+    println!("frames            {} x {} x {} RGB", h.frames.t, h.frames.h, h.frames.w);
+    println!("retriever         {}", h.retriever_fingerprint);
+    println!("model             {}", h.model_fingerprint);
+    println!(
+        "disk              segments {}, embeddings {}, manifest {}, video cache {}",
+        human_bytes(r.disk.segment_bytes),
+        human_bytes(r.disk.embedding_bytes),
+        human_bytes(r.disk.manifest_bytes),
+        human_bytes(r.cache_bytes)
+    );
+    if r.verified {
+        println!("frames verified   all checksums match");
+    }
+    if !r.action_kinds.is_empty() {
+        println!("action kinds");
+        for (kind, count) in &r.action_kinds {
+            println!("  {kind:<14}  {count}");
+        }
+    }
+}
+
+#[derive(Serialize)]
+struct HitReport<'a> {
+    rank: usize,
+    index: usize,
+    id: &'a str,
+    score: f32,
+    action: &'a str,
+    justification: &'a str,
+    source: &'a str,
+}
+
+/// Prints search results (text or `--json`) the same way for every caller.
+pub fn print_search_hits(memory: &Memory, hits: &[Hit], json: bool) -> anyhow::Result<()> {
+    let reports: Vec<HitReport> = hits
+        .iter()
+        .enumerate()
+        .map(|(rank, hit)| {
+            let r = memory.record(hit.index);
+            HitReport {
+                rank: rank + 1,
+                index: hit.index,
+                id: &r.id,
+                score: hit.score,
+                action: &r.action,
+                justification: &r.justification,
+                source: &r.source,
+            }
+        })
+        .collect();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&reports).context("serialising hits")?);
+    } else {
+        for h in &reports {
+            println!("{}. {} (score {:.4})", h.rank, h.id, h.score);
+            println!("   action:        {}", h.action);
+            println!("   justification: {}", h.justification);
+        }
+    }
+    Ok(())
+}
+
+/// The progress bar style used by memory operations.
+pub fn progress_bar(len: u64, message: &'static str) -> ProgressBar {
+    let bar = ProgressBar::new(len);
+    let style = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
+        .expect("static template")
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(message);
+    bar
+}
+
+fn human_bytes(n: u64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut value = n as f64;
+    let mut unit = 0;
+    while value >= 1024.0 && unit + 1 < UNITS.len() {
+        value /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{n} B")
+    } else {
+        format!("{value:.1} {}", UNITS[unit])
+    }
+}

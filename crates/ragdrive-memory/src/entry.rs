@@ -1,0 +1,196 @@
+//! One memory entry: a human-explained driving clip with everything needed to retrieve
+//! it and to use it as an in-context example without its source files.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{MemoryError, Result};
+use crate::manifest::MemoryHeader;
+
+/// Values per control-signal series: 7 history values (prompt and retrieval key) and the
+/// 8th, the next-frame target (REFERENCE.md §3).
+pub const SIGNAL_STEPS: usize = 8;
+
+/// Number of f32 values of [`Signals`] on disk: four series of [`SIGNAL_STEPS`].
+pub const SIGNAL_VALUES: usize = 4 * SIGNAL_STEPS;
+
+/// How far an embedding's L2 norm may be from 1 before `append` refuses it.
+pub const NORM_TOLERANCE: f32 = 1e-3;
+
+/// The four control-signal series of a clip, each sub-sampled to 8 values.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Signals {
+    /// m/s
+    pub speed: [f32; SIGNAL_STEPS],
+    pub curvature: [f32; SIGNAL_STEPS],
+    /// m/s^2
+    pub acceleration: [f32; SIGNAL_STEPS],
+    /// frame-to-frame heading change in degrees (first value 0)
+    pub course: [f32; SIGNAL_STEPS],
+}
+
+impl Signals {
+    /// speed x8, curvature x8, acceleration x8, course x8 (the on-disk order).
+    pub fn to_flat(&self) -> [f32; SIGNAL_VALUES] {
+        let mut out = [0.0; SIGNAL_VALUES];
+        for (k, series) in self.series().iter().enumerate() {
+            out[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS].copy_from_slice(&series[..]);
+        }
+        out
+    }
+
+    /// Inverse of [`Signals::to_flat`].
+    pub fn from_flat(flat: &[f32; SIGNAL_VALUES]) -> Signals {
+        let series = |k: usize| -> [f32; SIGNAL_STEPS] {
+            flat[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS]
+                .try_into()
+                .expect("SIGNAL_STEPS values")
+        };
+        Signals {
+            speed: series(0),
+            curvature: series(1),
+            acceleration: series(2),
+            course: series(3),
+        }
+    }
+
+    fn series(&self) -> [&[f32; SIGNAL_STEPS]; 4] {
+        [&self.speed, &self.curvature, &self.acceleration, &self.course]
+    }
+}
+
+/// Frame geometry of every entry of one memory: `t` frames of `h` x `w` RGB pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FrameGeometry {
+    pub t: u32,
+    pub h: u32,
+    pub w: u32,
+}
+
+impl FrameGeometry {
+    /// Bytes of one clip: T*H*W*3.
+    pub fn byte_len(&self) -> u64 {
+        self.t as u64 * self.h as u64 * self.w as u64 * 3
+    }
+}
+
+/// A clip's preprocessed frames: `data` is `[T, H, W, 3]` RGB u8, row-major, after the
+/// resize and centre crop and before mean/std normalisation (REFERENCE.md §5).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frames {
+    pub t: u32,
+    pub h: u32,
+    pub w: u32,
+    pub data: Vec<u8>,
+}
+
+impl Frames {
+    pub fn geometry(&self) -> FrameGeometry {
+        FrameGeometry {
+            t: self.t,
+            h: self.h,
+            w: self.w,
+        }
+    }
+}
+
+/// The text and signal part of an entry, kept in memory after `Memory::open` (frames
+/// stay on disk until asked for).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EntryRecord {
+    pub id: String,
+    pub action: String,
+    pub justification: String,
+    pub source: String,
+    pub signals: Signals,
+}
+
+/// One entry of the memory database.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MemoryEntry {
+    /// Unique key (typically the clip's video path or a dataset sample id).
+    pub id: String,
+    /// Hybrid embedding from the retriever MLP, L2-normalised, `embedding_dim` values.
+    pub embedding: Vec<f32>,
+    /// The retriever's raw input (video embedding then the 28 signal values), kept so a
+    /// retrained retriever can re-embed without re-encoding the video.
+    pub retrieval_input: Vec<f32>,
+    pub signals: Signals,
+    /// Human action description ("The car slows down").
+    pub action: String,
+    /// Human justification ("because the light is red").
+    pub justification: String,
+    /// Where the clip came from (video path or manifest line), informational.
+    pub source: String,
+    pub frames: Frames,
+}
+
+impl MemoryEntry {
+    /// Checks that the entry fits `header` and holds only finite numbers.
+    pub fn validate(&self, header: &MemoryHeader) -> Result<()> {
+        let invalid = |field: &'static str, detail: String| MemoryError::InvalidEntry {
+            id: self.id.clone(),
+            field,
+            detail,
+        };
+        if self.id.is_empty() {
+            return Err(invalid("id", "is empty".into()));
+        }
+        if self.id.chars().any(char::is_control) {
+            return Err(invalid("id", "contains control characters".into()));
+        }
+        check_len("embedding", self.embedding.len(), header.embedding_dim).map_err(|d| invalid("embedding", d))?;
+        check_finite(&self.embedding).map_err(|d| invalid("embedding", d))?;
+        let norm = self.embedding.iter().map(|v| v * v).sum::<f32>().sqrt();
+        if (norm - 1.0).abs() > NORM_TOLERANCE {
+            return Err(invalid(
+                "embedding",
+                format!("must be L2-normalised, its norm is {norm}"),
+            ));
+        }
+        check_len(
+            "retrieval_input",
+            self.retrieval_input.len(),
+            header.retrieval_input_dim,
+        )
+        .map_err(|d| invalid("retrieval_input", d))?;
+        check_finite(&self.retrieval_input).map_err(|d| invalid("retrieval_input", d))?;
+        check_finite(&self.signals.to_flat()).map_err(|d| invalid("signals", d))?;
+        if self.frames.geometry() != header.frames {
+            return Err(invalid(
+                "frames",
+                format!(
+                    "geometry {:?} differs from the memory's {:?}",
+                    self.frames.geometry(),
+                    header.frames
+                ),
+            ));
+        }
+        if self.frames.data.len() as u64 != header.frames.byte_len() {
+            return Err(invalid(
+                "frames",
+                format!(
+                    "holds {} bytes, T*H*W*3 = {}",
+                    self.frames.data.len(),
+                    header.frames.byte_len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+fn check_len(name: &str, found: usize, expected: u32) -> std::result::Result<(), String> {
+    if found == expected as usize {
+        Ok(())
+    } else {
+        Err(format!("has {found} values, the memory's {name} width is {expected}"))
+    }
+}
+
+fn check_finite(values: &[f32]) -> std::result::Result<(), String> {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(format!("value {i} is {}", values[i])),
+    }
+}
