@@ -1,7 +1,9 @@
 //! ragdrive-data (wip)
 pub mod atomic;
+pub mod frames;
 pub mod manifest;
 pub mod paths;
 pub mod prompt;
 pub mod pyfmt;
 pub mod signals;
+pub mod video;
