@@ -1,1 +1,13 @@
-fn main(){}
+//! Every kernel against a plain-Rust CPU reference, on the default adapter (lavapipe in CI),
+//! plus naga validation and translation of every shader module.
+
+mod common;
+
+mod attention;
+mod elementwise;
+mod embedding;
+mod matmul;
+mod misc;
+mod naga_validation;
+mod norm;
+mod topk;

@@ -1,0 +1,166 @@
+//! GPU buffers: a tensor type, a pool that reuses kernel-output allocations, uploads and
+//! read-backs.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use anyhow::{anyhow, bail, Result};
+use wgpu::util::DeviceExt;
+
+use super::context::GpuContext;
+
+const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::COPY_SRC)
+    .union(wgpu::BufferUsages::COPY_DST);
+
+/// Free buffers by byte size (sizes are rounded up to a power of two, at least 256 B).
+#[derive(Default)]
+pub struct BufferPool {
+    free: Mutex<HashMap<u64, Vec<wgpu::Buffer>>>,
+}
+
+impl BufferPool {
+    fn size_class(bytes: u64) -> u64 {
+        bytes.max(256).next_power_of_two()
+    }
+
+    fn take(&self, device: &wgpu::Device, bytes: u64) -> wgpu::Buffer {
+        let class = Self::size_class(bytes);
+        if let Some(buf) = self.free.lock().expect("pool lock").get_mut(&class).and_then(Vec::pop) {
+            return buf;
+        }
+        device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("pooled"),
+            size: class,
+            usage: STORAGE,
+            mapped_at_creation: false,
+        })
+    }
+
+    fn give_back(&self, buf: wgpu::Buffer) {
+        self.free.lock().expect("pool lock").entry(buf.size()).or_default().push(buf);
+    }
+}
+
+/// A storage buffer holding `len` f32 (or u32) values. Buffers taken from the pool go back
+/// to it on drop; reuse within one recording is safe because wgpu orders dispatches that
+/// touch the same buffer.
+pub struct GpuBuffer {
+    buffer: Option<wgpu::Buffer>,
+    pool: Option<Arc<BufferPool>>,
+    /// Number of 4-byte elements.
+    pub len: usize,
+}
+
+impl GpuBuffer {
+    pub fn raw(&self) -> &wgpu::Buffer {
+        self.buffer.as_ref().expect("buffer present until drop")
+    }
+
+    pub fn bytes(&self) -> u64 {
+        self.len as u64 * 4
+    }
+}
+
+impl Drop for GpuBuffer {
+    fn drop(&mut self) {
+        if let (Some(pool), Some(buf)) = (self.pool.take(), self.buffer.take()) {
+            pool.give_back(buf);
+        }
+    }
+}
+
+impl GpuContext {
+    fn check_size(&self, bytes: u64, what: &str) -> Result<()> {
+        if bytes > self.max_binding_bytes() {
+            bail!(
+                "{what} needs {bytes} bytes in one binding, more than this adapter's limit of {} bytes",
+                self.max_binding_bytes()
+            );
+        }
+        Ok(())
+    }
+
+    /// A scratch buffer of `len` 4-byte values from the pool (contents undefined).
+    pub fn scratch(&self, len: usize) -> Result<GpuBuffer> {
+        let bytes = (len.max(1) as u64) * 4;
+        self.check_size(bytes, "a scratch buffer")?;
+        Ok(GpuBuffer { buffer: Some(self.pool.take(&self.device, bytes)), pool: Some(self.pool.clone()), len })
+    }
+
+    /// A zero-filled buffer of `len` 4-byte values that is not pooled (e.g. a KV cache).
+    pub fn zeros(&self, len: usize) -> Result<GpuBuffer> {
+        let bytes = (len.max(1) as u64) * 4;
+        self.check_size(bytes, "a buffer")?;
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("zeros"),
+            size: bytes.next_multiple_of(4),
+            usage: STORAGE,
+            mapped_at_creation: false,
+        });
+        Ok(GpuBuffer { buffer: Some(buffer), pool: None, len })
+    }
+
+    /// Uploads 4-byte values (f32 or u32) into a new, non-pooled buffer.
+    pub fn upload<T: bytemuck::Pod>(&self, data: &[T]) -> Result<GpuBuffer> {
+        if std::mem::size_of::<T>() != 4 {
+            bail!("upload expects 4-byte elements");
+        }
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        self.check_size(bytes.len() as u64, "an upload")?;
+        let contents: &[u8] = if bytes.is_empty() { &[0u8; 4] } else { bytes };
+        let buffer = self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("upload"),
+            contents,
+            usage: STORAGE,
+        });
+        Ok(GpuBuffer { buffer: Some(buffer), pool: None, len: data.len() })
+    }
+
+    /// Overwrites the start of `dst` with `data` (ordered before the next submit).
+    pub fn write<T: bytemuck::Pod>(&self, dst: &GpuBuffer, offset_elems: usize, data: &[T]) -> Result<()> {
+        let bytes: &[u8] = bytemuck::cast_slice(data);
+        if (offset_elems * 4 + bytes.len()) as u64 > dst.bytes() {
+            bail!("write of {} bytes at element {offset_elems} overflows a buffer of {} bytes", bytes.len(), dst.bytes());
+        }
+        self.queue.write_buffer(dst.raw(), offset_elems as u64 * 4, bytes);
+        Ok(())
+    }
+
+    /// Reads `len` 4-byte values starting at element `offset` back to the host.
+    pub fn read<T: bytemuck::Pod>(&self, src: &GpuBuffer, offset: usize, len: usize) -> Result<Vec<T>> {
+        if std::mem::size_of::<T>() != 4 {
+            bail!("read expects 4-byte elements");
+        }
+        if offset + len > src.len {
+            bail!("read of {len} values at {offset} past the end of a buffer of {}", src.len);
+        }
+        if len == 0 {
+            return Ok(Vec::new());
+        }
+        let bytes = len as u64 * 4;
+        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: bytes,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(src.raw(), offset as u64 * 4, &staging, 0, bytes);
+        self.queue.submit([encoder.finish()]);
+        let slice = staging.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.wait()?;
+        rx.recv()
+            .map_err(|_| anyhow!("the GPU dropped a read-back"))?
+            .map_err(|e| anyhow!("mapping a read-back buffer: {e}"))?;
+        let view = slice.get_mapped_range().map_err(|e| anyhow!("mapping a read-back buffer: {e:?}"))?;
+        let out = bytemuck::cast_slice::<u8, T>(&view).to_vec();
+        drop(view);
+        staging.unmap();
+        Ok(out)
+    }
+}

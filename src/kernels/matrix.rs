@@ -1,0 +1,91 @@
+//! Weight matrices on the GPU: [rows, cols] in f32 or packed f16, split by rows into chunks
+//! that each fit one storage binding (e.g. a 32000 x 4096 f16 embedding is 250 MiB, over
+//! lavapipe's 128 MiB binding limit). Kernels run once per chunk.
+
+use anyhow::{bail, Result};
+use half::f16;
+
+use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
+
+pub struct MatrixChunk {
+    /// First row of the matrix held by this chunk.
+    pub row0: usize,
+    pub rows: usize,
+    pub buf: GpuBuffer,
+}
+
+pub struct Matrix {
+    pub rows: usize,
+    pub cols: usize,
+    pub format: WeightFormat,
+    /// Row stride in storage words: cols for f32, ceil(cols / 2) for packed f16.
+    pub stride: usize,
+    pub chunks: Vec<MatrixChunk>,
+}
+
+/// Packs f32 values as f16 pairs in u32 words (low half first), each row padded to even
+/// length. Fails if a value does not fit f16 (|x| > 65504), rather than storing inf.
+pub fn pack_f16_rows(data: &[f32], rows: usize, cols: usize) -> Result<Vec<u32>> {
+    let stride = cols.div_ceil(2);
+    let mut out = vec![0u32; rows * stride];
+    for r in 0..rows {
+        for c in 0..cols {
+            let v = data[r * cols + c];
+            let h = f16::from_f32(v);
+            if h.is_infinite() && v.is_finite() {
+                bail!("value {v} at row {r}, column {c} overflows f16; use --weights f32");
+            }
+            let word = &mut out[r * stride + c / 2];
+            *word |= (h.to_bits() as u32) << (16 * (c % 2));
+        }
+    }
+    Ok(out)
+}
+
+impl Matrix {
+    /// Uploads a row-major [rows, cols] f32 matrix, converting to `format`, in chunks that fit
+    /// the adapter's binding limit.
+    pub fn upload(ctx: &GpuContext, data: &[f32], rows: usize, cols: usize, format: WeightFormat) -> Result<Self> {
+        Self::upload_split(ctx, data, rows, cols, format, ctx.max_binding_bytes())
+    }
+
+    /// [`Matrix::upload`] with chunks of at most `max_chunk_bytes` (tests use small values to
+    /// exercise the split path on small matrices).
+    pub fn upload_split(ctx: &GpuContext, data: &[f32], rows: usize, cols: usize, format: WeightFormat, max_chunk_bytes: u64) -> Result<Self> {
+        if data.len() != rows * cols {
+            bail!("matrix data has {} values, expected {rows} x {cols}", data.len());
+        }
+        if rows == 0 || cols == 0 {
+            bail!("empty matrix {rows} x {cols}");
+        }
+        if format == WeightFormat::F16 && !ctx.adapter.f16_weights {
+            bail!("adapter `{}` cannot unpack f16 weights; use --weights f32", ctx.adapter.name);
+        }
+        let stride = match format {
+            WeightFormat::F32 => cols,
+            WeightFormat::F16 => cols.div_ceil(2),
+        };
+        let max_rows = (max_chunk_bytes.min(ctx.max_binding_bytes()) / (stride as u64 * 4)) as usize;
+        if max_rows == 0 {
+            bail!("one row of {cols} values exceeds the adapter's binding limit");
+        }
+        let mut chunks = Vec::new();
+        let mut row0 = 0;
+        while row0 < rows {
+            let n = max_rows.min(rows - row0);
+            let part = &data[row0 * cols..(row0 + n) * cols];
+            let buf = match format {
+                WeightFormat::F32 => ctx.upload(part)?,
+                WeightFormat::F16 => ctx.upload(&pack_f16_rows(part, n, cols)?)?,
+            };
+            chunks.push(MatrixChunk { row0, rows: n, buf });
+            row0 += n;
+        }
+        Ok(Self { rows, cols, format, stride, chunks })
+    }
+
+    /// Bytes of GPU memory the matrix occupies.
+    pub fn bytes(&self) -> u64 {
+        self.chunks.iter().map(|c| c.buf.bytes()).sum()
+    }
+}
