@@ -289,10 +289,12 @@ def generate_renamed(layout: str, expected: dict) -> None:
     model_prefix, head_name = LAYOUTS[layout]
     out_dir = fresh_dir(os.path.join(LLAMA_DIR, layout))
     text_config = LlamaConfig.from_pretrained(os.path.join(LLAMA_DIR, "f32-gqa"))
+    # Media token ids just past the vocabulary: never in a prompt, so no text id of the
+    # LLM-only fixture can be taken for a placeholder.
     vocab = text_config.vocab_size
     config = VideoLlavaConfig(
-        text_config=text_config, vision_config=_tiny_vision_config(), image_token_index=vocab - 2,
-        video_token_index=vocab - 1, image_seq_length=4, video_seq_length=40,
+        text_config=text_config, vision_config=_tiny_vision_config(), image_token_index=vocab,
+        video_token_index=vocab + 1, image_seq_length=4, video_seq_length=40,
     )
     config.save_pretrained(out_dir)
     write_safetensors(
@@ -319,7 +321,8 @@ def generate_renamed(layout: str, expected: dict) -> None:
         "notes": [
             f"The f32-gqa weights renamed: model.* -> {model_prefix}*, lm_head.weight -> {head_name}.",
             "LLM-only: config.json is a real VideoLlavaConfig (text_config = f32-gqa's config, in the "
-            "transformers-5 spelling), but no tower/projector tensors are stored; a loader reads text_config.",
+            "transformers-5 spelling), but no tower/projector tensors are stored; a loader reads text_config. "
+            "image/video_token_index are vocab_size and vocab_size + 1 (outside the vocabulary, never in ids).",
             "Reference recomputed through VideoLlavaForConditionalGeneration.from_pretrained on text ids only; "
             "asserted equal to llama/f32-gqa outputs (atol 1e-5).",
         ],
