@@ -1,5 +1,5 @@
-"""Regenerate the LLM reference fixtures: `python tools/fixtures_llm/generate.py [llama]`
-(no argument: all parts). Deterministic; CPU only."""
+"""Regenerate the LLM reference fixtures: `python tools/fixtures_llm/generate.py [llama|video_llava]...`
+(no argument: both). Deterministic; CPU only."""
 
 import argparse
 import os
@@ -9,7 +9,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
 import torch  # noqa: E402
 
-PARTS = ["llama"]
+PARTS = ["llama", "video_llava"]
 
 
 def main() -> None:
@@ -21,9 +21,14 @@ def main() -> None:
         parser.error(f"unknown part(s) {unknown}; choose from {PARTS}")
     torch.set_num_threads(1)  # bitwise-stable CPU reductions across machines with different core counts
     for part in args.parts or PARTS:
-        import llama_fixtures
+        if part == "llama":
+            import llama_fixtures
 
-        llama_fixtures.generate_all()
+            llama_fixtures.generate_all()
+        else:
+            import video_llava_fixtures
+
+            video_llava_fixtures.generate_all()
         print(f"{part}: done")
 
 
