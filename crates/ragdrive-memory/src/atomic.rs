@@ -60,7 +60,8 @@ impl TempFile {
         let file = writer
             .into_inner()
             .map_err(|e| MemoryError::io(&self.path, e.into_error()))?;
-        file.sync_all().map_err(|e| MemoryError::io(&self.path, e))?;
+        file.sync_all()
+            .map_err(|e| MemoryError::io(&self.path, e))?;
         drop(file);
         fs::rename(&self.path, &self.dest).map_err(|e| MemoryError::io(&self.dest, e))?;
         sync_dir(parent_dir(&self.dest))

@@ -12,7 +12,9 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use crate::atomic::write_file_atomic;
-use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
+use crate::codec::{
+    check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter,
+};
 use crate::error::{MemoryError, Result};
 
 const MAGIC: &[u8; 8] = b"RDMEMVID";
@@ -52,7 +54,14 @@ impl VideoCache {
     }
 
     /// Stores an encoding atomically; drops the encodings of other fingerprints.
-    pub fn put(&self, id: &str, fingerprint: &str, rows: u32, width: u32, data: &[f32]) -> Result<()> {
+    pub fn put(
+        &self,
+        id: &str,
+        fingerprint: &str,
+        rows: u32,
+        width: u32,
+        data: &[f32],
+    ) -> Result<()> {
         if data.len() != rows as usize * width as usize {
             return Err(MemoryError::InvalidArgument(format!(
                 "video cache entry {id:?}: {} values given for {rows} x {width}",
@@ -136,7 +145,10 @@ fn decode(path: &Path, bytes: &[u8], id: &str, fingerprint: &str) -> Result<Opti
     }
     let payload = r.take(rows as usize * width as usize * 4)?;
     if !r.is_at_end() || crc32(payload) != payload_crc {
-        return Err(MemoryError::corrupt(path, "payload checksum or length mismatch"));
+        return Err(MemoryError::corrupt(
+            path,
+            "payload checksum or length mismatch",
+        ));
     }
     if stored_id != id || stored_fp != fingerprint {
         return Ok(None);

@@ -72,11 +72,15 @@ impl<'a> ByteReader<'a> {
     }
 
     pub(crate) fn u32(&mut self) -> Result<u32> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("4 bytes"),
+        ))
     }
 
     pub(crate) fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
 
     pub(crate) fn f32s_into(&mut self, out: &mut [f32]) -> Result<()> {
@@ -138,7 +142,10 @@ pub(crate) fn check_magic(
     if head.len() < 8 && magic.starts_with(head) {
         return Err(MemoryError::truncated(
             path,
-            format!("only {} bytes, shorter than the {kind} file magic", head.len()),
+            format!(
+                "only {} bytes, shorter than the {kind} file magic",
+                head.len()
+            ),
         ));
     }
     let shown: Vec<String> = head.iter().take(8).map(|b| format!("{b:02x}")).collect();

@@ -14,7 +14,7 @@ pub const SIGNAL_STEPS: usize = 8;
 pub const SIGNAL_VALUES: usize = 4 * SIGNAL_STEPS;
 
 /// How far an embedding's L2 norm may be from 1 before `append` refuses it.
-pub const NORM_TOLERANCE: f32 = 1e-3;
+pub const NORM_TOLERANCE: f64 = 1e-3;
 
 /// The four control-signal series of a clip, each sub-sampled to 8 values.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -54,7 +54,12 @@ impl Signals {
     }
 
     fn series(&self) -> [&[f32; SIGNAL_STEPS]; 4] {
-        [&self.speed, &self.curvature, &self.acceleration, &self.course]
+        [
+            &self.speed,
+            &self.curvature,
+            &self.acceleration,
+            &self.course,
+        ]
     }
 }
 
@@ -139,15 +144,10 @@ impl MemoryEntry {
         if self.id.chars().any(char::is_control) {
             return Err(invalid("id", "contains control characters".into()));
         }
-        check_len("embedding", self.embedding.len(), header.embedding_dim).map_err(|d| invalid("embedding", d))?;
+        check_len("embedding", self.embedding.len(), header.embedding_dim)
+            .map_err(|d| invalid("embedding", d))?;
         check_finite(&self.embedding).map_err(|d| invalid("embedding", d))?;
-        let norm = self.embedding.iter().map(|v| v * v).sum::<f32>().sqrt();
-        if (norm - 1.0).abs() > NORM_TOLERANCE {
-            return Err(invalid(
-                "embedding",
-                format!("must be L2-normalised, its norm is {norm}"),
-            ));
-        }
+        check_unit_norm(&self.embedding).map_err(|d| invalid("embedding", d))?;
         check_len(
             "retrieval_input",
             self.retrieval_input.len(),
@@ -184,7 +184,9 @@ fn check_len(name: &str, found: usize, expected: u32) -> std::result::Result<(),
     if found == expected as usize {
         Ok(())
     } else {
-        Err(format!("has {found} values, the memory's {name} width is {expected}"))
+        Err(format!(
+            "has {found} values, the memory's {name} width is {expected}"
+        ))
     }
 }
 
@@ -192,5 +194,20 @@ fn check_finite(values: &[f32]) -> std::result::Result<(), String> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
         Some(i) => Err(format!("value {i} is {}", values[i])),
+    }
+}
+
+/// Checks that `values` has L2 norm 1 within [`NORM_TOLERANCE`] (summed in f64, so wide
+/// embeddings are not misjudged by f32 rounding).
+pub(crate) fn check_unit_norm(values: &[f32]) -> std::result::Result<(), String> {
+    let norm = values
+        .iter()
+        .map(|&v| v as f64 * v as f64)
+        .sum::<f64>()
+        .sqrt();
+    if norm.is_finite() && (norm - 1.0).abs() <= NORM_TOLERANCE {
+        Ok(())
+    } else {
+        Err(format!("must be L2-normalised, its norm is {norm}"))
     }
 }

@@ -93,7 +93,10 @@ impl Manifest {
         if bytes.len() < PREAMBLE_LEN {
             return Err(MemoryError::truncated(
                 &path,
-                format!("{} bytes, the preamble alone is {PREAMBLE_LEN}", bytes.len()),
+                format!(
+                    "{} bytes, the preamble alone is {PREAMBLE_LEN}",
+                    bytes.len()
+                ),
             ));
         }
         let mut r = ByteReader::new(&bytes[8..PREAMBLE_LEN], &path, "manifest preamble");
@@ -101,7 +104,10 @@ impl Manifest {
         let body_len = r.u64()?;
         let body_crc = r.u32()?;
         if body_len > MAX_BODY_LEN {
-            return Err(MemoryError::corrupt(&path, format!("body length {body_len} is implausible")));
+            return Err(MemoryError::corrupt(
+                &path,
+                format!("body length {body_len} is implausible"),
+            ));
         }
         let body = &bytes[PREAMBLE_LEN..];
         if (body.len() as u64) < body_len {
@@ -113,7 +119,10 @@ impl Manifest {
         if body.len() as u64 > body_len {
             return Err(MemoryError::corrupt(
                 &path,
-                format!("{} bytes follow the {body_len}-byte body", body.len() as u64 - body_len),
+                format!(
+                    "{} bytes follow the {body_len}-byte body",
+                    body.len() as u64 - body_len
+                ),
             ));
         }
         if crc32(body) != body_crc {
@@ -132,7 +141,9 @@ impl Manifest {
         for seg in &self.segments {
             for name in [&seg.data_file, &seg.embeddings_file] {
                 if !is_plain_file_name(name) {
-                    return Err(format!("segment file name {name:?} is not a plain file name"));
+                    return Err(format!(
+                        "segment file name {name:?} is not a plain file name"
+                    ));
                 }
             }
             let ascending = seg.dead_rows.windows(2).all(|w| w[0] < w[1]);

@@ -165,7 +165,10 @@ impl SegmentFile {
         let meta = segment.read_at(meta_offset, meta_len)?;
         let meta_crc = u32::from_le_bytes(footer[24..28].try_into().expect("4 bytes"));
         if crc32(&meta) != meta_crc {
-            return Err(MemoryError::corrupt(&segment.path, "metadata checksum mismatch"));
+            return Err(MemoryError::corrupt(
+                &segment.path,
+                "metadata checksum mismatch",
+            ));
         }
         let decoded = segment.parse_meta(&meta, rows, meta_offset, header)?;
         Ok((segment, decoded))
@@ -189,7 +192,9 @@ impl SegmentFile {
         if meta_offset < PREAMBLE_LEN || meta_end != Some(file_len - FOOTER_LEN) {
             return Err(MemoryError::corrupt(
                 &self.path,
-                format!("footer places metadata at {meta_offset}+{meta_len}, file is {file_len} bytes"),
+                format!(
+                    "footer places metadata at {meta_offset}+{meta_len}, file is {file_len} bytes"
+                ),
             ));
         }
         Ok((rows, meta_offset, meta_len))
@@ -213,19 +218,25 @@ impl SegmentFile {
             r.f32s_into(&mut flat)?;
             let input_dim = r.u32()?;
             if input_dim != header.retrieval_input_dim {
-                return Err(self.bad_row(row, &id, format!(
-                    "retrieval input has {input_dim} values, the memory's width is {}",
-                    header.retrieval_input_dim
-                )));
+                return Err(self.bad_row(
+                    row,
+                    &id,
+                    format!(
+                        "retrieval input has {input_dim} values, the memory's width is {}",
+                        header.retrieval_input_dim
+                    ),
+                ));
             }
             let mut retrieval_input = vec![0f32; input_dim as usize];
             r.f32s_into(&mut retrieval_input)?;
             let geometry = [r.u32()?, r.u32()?, r.u32()?];
             let g = header.frames;
             if geometry != [g.t, g.h, g.w] {
-                return Err(self.bad_row(row, &id, format!(
-                    "frame geometry {geometry:?} differs from the memory's {g:?}"
-                )));
+                return Err(self.bad_row(
+                    row,
+                    &id,
+                    format!("frame geometry {geometry:?} differs from the memory's {g:?}"),
+                ));
             }
             let frames = FramesLocation {
                 offset: r.u64()?,
@@ -237,10 +248,14 @@ impl SegmentFile {
                 || frames.offset < PREAMBLE_LEN
                 || end.is_none_or(|e| e > frames_end)
             {
-                return Err(self.bad_row(row, &id, format!(
-                    "frames at {}+{} do not fit the frame region or geometry",
-                    frames.offset, frames.len
-                )));
+                return Err(self.bad_row(
+                    row,
+                    &id,
+                    format!(
+                        "frames at {}+{} do not fit the frame region or geometry",
+                        frames.offset, frames.len
+                    ),
+                ));
             }
             out.push(SegmentRow {
                 record: EntryRecord {
@@ -255,7 +270,10 @@ impl SegmentFile {
             });
         }
         if !r.is_at_end() {
-            return Err(MemoryError::corrupt(&self.path, "metadata has trailing bytes"));
+            return Err(MemoryError::corrupt(
+                &self.path,
+                "metadata has trailing bytes",
+            ));
         }
         Ok(out)
     }
@@ -265,7 +283,12 @@ impl SegmentFile {
     }
 
     /// Reads and checksums one entry's frames.
-    pub(crate) fn read_frames(&self, id: &str, loc: FramesLocation, header: &MemoryHeader) -> Result<Frames> {
+    pub(crate) fn read_frames(
+        &self,
+        id: &str,
+        loc: FramesLocation,
+        header: &MemoryHeader,
+    ) -> Result<Frames> {
         let data = self.read_at(loc.offset, loc.len)?;
         if crc32(&data) != loc.crc {
             return Err(MemoryError::corrupt(

@@ -12,7 +12,7 @@ use indicatif::ProgressBar;
 
 use crate::atomic::TMP_PREFIX;
 use crate::embfile;
-use crate::entry::{EntryRecord, Frames, MemoryEntry, NORM_TOLERANCE};
+use crate::entry::{check_unit_norm, EntryRecord, Frames, MemoryEntry};
 use crate::error::{MemoryError, Result};
 use crate::lock::WriteLock;
 use crate::manifest::{Manifest, MemoryHeader, SegmentRef, MANIFEST_NAME};
@@ -71,6 +71,9 @@ impl Memory {
     /// Creates an empty memory in directory `dir`, which must be missing or empty.
     pub fn create(dir: impl AsRef<Path>, header: MemoryHeader) -> Result<Memory> {
         let dir = dir.as_ref();
+        let already_exists = || MemoryError::AlreadyExists {
+            path: dir.to_path_buf(),
+        };
         header.validate().map_err(MemoryError::InvalidArgument)?;
         if dir.is_file() {
             return Err(MemoryError::NotAMemory {
@@ -79,23 +82,20 @@ impl Memory {
             });
         }
         if dir.join(MANIFEST_NAME).exists() {
-            return Err(MemoryError::AlreadyExists {
-                path: dir.to_path_buf(),
-            });
+            return Err(already_exists());
         }
         if fs::read_dir(dir).is_ok_and(|mut listing| listing.next().is_some()) {
             return Err(MemoryError::NotAMemory {
                 path: dir.to_path_buf(),
-                reason: "the directory is not empty; a new memory needs a new or empty directory".into(),
+                reason: "the directory is not empty; a new memory needs a new or empty directory"
+                    .into(),
             });
         }
         fs::create_dir_all(dir).map_err(|e| MemoryError::io(dir, e))?;
         let _lock = WriteLock::acquire(dir)?;
         if dir.join(MANIFEST_NAME).exists() {
             // Another process created it between the check above and the lock.
-            return Err(MemoryError::AlreadyExists {
-                path: dir.to_path_buf(),
-            });
+            return Err(already_exists());
         }
         let manifest = Manifest {
             generation: 0,
@@ -146,10 +146,19 @@ impl Memory {
     fn load_segment(&mut self, index: usize, seg: &SegmentRef) -> Result<()> {
         let header = &self.manifest.header;
         let dim = header.embedding_dim as usize;
-        let (file, rows) =
-            SegmentFile::open(self.dir.join(&seg.data_file), seg.data_len, seg.rows, header)?;
+        let (file, rows) = SegmentFile::open(
+            self.dir.join(&seg.data_file),
+            seg.data_len,
+            seg.rows,
+            header,
+        )?;
         let emb_path = self.dir.join(&seg.embeddings_file);
-        let embeddings = embfile::read(&emb_path, seg.embeddings_len, seg.rows, header.embedding_dim)?;
+        let embeddings = embfile::read(
+            &emb_path,
+            seg.embeddings_len,
+            seg.rows,
+            header.embedding_dim,
+        )?;
         let mut dead = seg.dead_rows.iter().peekable();
         for (row, decoded) in rows.into_iter().enumerate() {
             let row = row as u64;
@@ -168,8 +177,10 @@ impl Memory {
                 ));
             }
             let r = row as usize;
-            self.embeddings.extend_from_slice(&embeddings[r * dim..(r + 1) * dim]);
-            self.retrieval_inputs.extend_from_slice(&decoded.retrieval_input);
+            self.embeddings
+                .extend_from_slice(&embeddings[r * dim..(r + 1) * dim]);
+            self.retrieval_inputs
+                .extend_from_slice(&decoded.retrieval_input);
             self.records.push(decoded.record);
             self.slots.push(Slot {
                 segment: index,
@@ -346,7 +357,8 @@ impl Memory {
 
     /// Replaces every embedding (e.g. after retraining the retriever): `rows` is
     /// `[len, dim]` row-major in entry order, each row L2-normalised. Atomic: on failure
-    /// the old embeddings and header stay.
+    /// the old embeddings and header stay. `progress` advances by one per segment
+    /// written (`segment_count()` in all).
     pub fn replace_embeddings(
         &mut self,
         dim: u32,
@@ -364,14 +376,11 @@ impl Memory {
             )));
         }
         for (i, row) in rows.chunks_exact(d).enumerate() {
-            let norm = row.iter().map(|v| v * v).sum::<f32>().sqrt();
-            if !norm.is_finite() || (norm - 1.0).abs() > NORM_TOLERANCE {
-                return Err(MemoryError::InvalidEntry {
-                    id: self.records[i].id.clone(),
-                    field: "embedding",
-                    detail: format!("replacement must be L2-normalised, its norm is {norm}"),
-                });
-            }
+            check_unit_norm(row).map_err(|detail| MemoryError::InvalidEntry {
+                id: self.records[i].id.clone(),
+                field: "embedding",
+                detail: format!("replacement {detail}"),
+            })?;
         }
         let _lock = self.lock_for_write()?;
         let mut manifest = self.manifest.clone();
@@ -385,7 +394,8 @@ impl Memory {
             .collect();
         for (i, slot) in self.slots.iter().enumerate() {
             let r = slot.row as usize;
-            per_segment[slot.segment][r * d..(r + 1) * d].copy_from_slice(&rows[i * d..(i + 1) * d]);
+            per_segment[slot.segment][r * d..(r + 1) * d]
+                .copy_from_slice(&rows[i * d..(i + 1) * d]);
         }
         for (seg, values) in manifest.segments.iter_mut().zip(&per_segment) {
             seg.embeddings_file = embeddings_file_name(&seg.data_file, manifest.generation);
@@ -530,7 +540,9 @@ impl Appender<'_> {
             dead.push(slot.row);
             dead.sort_unstable();
         }
-        manifest.segments.retain(|s| (s.dead_rows.len() as u64) < s.rows);
+        manifest
+            .segments
+            .retain(|s| (s.dead_rows.len() as u64) < s.rows);
         manifest.segments.push(SegmentRef {
             data_file: self.data_file,
             data_len,

@@ -30,7 +30,9 @@ fn child_writer() {
         let mut appender = mem.begin_append(DuplicatePolicy::Refuse).unwrap();
         for i in 0..BATCH {
             let seed = (batch * BATCH + i) as u64;
-            appender.push(&entry_with(&batch_id(batch, i), seed, BIG)).unwrap();
+            appender
+                .push(&entry_with(&batch_id(batch, i), seed, BIG))
+                .unwrap();
             // Spend most of the time between the first write and the commit.
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -72,13 +74,23 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         child.kill().unwrap();
         child.wait().unwrap();
 
-        if file_names(&scratch.mem()).iter().any(|n| n.starts_with(".tmp-")) {
+        if file_names(&scratch.mem())
+            .iter()
+            .any(|n| n.starts_with(".tmp-"))
+        {
             killed_mid_write += 1;
         }
         let reopened = Memory::open(scratch.mem()).unwrap();
         let len = reopened.len();
-        assert!(len >= last_len, "round {round}: {len} entries, {last_len} were committed");
-        assert_eq!((len - INITIAL) % BATCH, 0, "round {round}: a partial batch is visible");
+        assert!(
+            len >= last_len,
+            "round {round}: {len} entries, {last_len} were committed"
+        );
+        assert_eq!(
+            (len - INITIAL) % BATCH,
+            0,
+            "round {round}: a partial batch is visible"
+        );
         reopened.verify(None).unwrap();
         for (i, e) in initial.iter().enumerate() {
             assert_eq!(&reopened.entry(i).unwrap(), e);
@@ -86,16 +98,29 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         for k in INITIAL..len {
             let (batch, i) = ((k - INITIAL) / BATCH, (k - INITIAL) % BATCH);
             let expected = entry_with(&batch_id(batch, i), (batch * BATCH + i) as u64, BIG);
-            assert_eq!(reopened.entry(k).unwrap(), expected, "round {round}, entry {k}");
+            assert_eq!(
+                reopened.entry(k).unwrap(),
+                expected,
+                "round {round}, entry {k}"
+            );
         }
 
         // The lock died with the writer; the next append cleans up its leftovers.
         let mut mem = reopened;
-        mem.append(&[entry_with("after", 9, BIG)], DuplicatePolicy::Refuse, None)
-            .unwrap();
-        assert!(!file_names(&scratch.mem()).iter().any(|n| n.starts_with(".tmp-")));
+        mem.append(
+            &[entry_with("after", 9, BIG)],
+            DuplicatePolicy::Refuse,
+            None,
+        )
+        .unwrap();
+        assert!(!file_names(&scratch.mem())
+            .iter()
+            .any(|n| n.starts_with(".tmp-")));
         assert_eq!(Memory::open(scratch.mem()).unwrap().len(), len + 1);
     }
     println!("kills that landed inside a write: {killed_mid_write} of 6");
-    assert!(killed_mid_write > 0, "no kill landed inside a write; the test proved nothing");
+    assert!(
+        killed_mid_write > 0,
+        "no kill landed inside a write; the test proved nothing"
+    );
 }

@@ -80,7 +80,11 @@ pub struct MinedExamples {
 
 /// Mines positives and negatives for every sample of `matrix`. `progress` advances by
 /// one per anchor.
-pub fn mine(matrix: &TfidfMatrix, config: &MiningConfig, progress: Option<&ProgressBar>) -> Vec<MinedExamples> {
+pub fn mine(
+    matrix: &TfidfMatrix,
+    config: &MiningConfig,
+    progress: Option<&ProgressBar>,
+) -> Vec<MinedExamples> {
     let n = matrix.len();
     let m = n.saturating_sub(1);
     let positive_band = config.positive_band(m);
@@ -159,9 +163,16 @@ mod tests {
             "car",
             "road clear",
         ];
-        let mined = mine(&TfidfMatrix::fit_transform(&docs), &MiningConfig::default(), None);
+        let mined = mine(
+            &TfidfMatrix::fit_transform(&docs),
+            &MiningConfig::default(),
+            None,
+        );
         // Anchor 0: doc 1 is the top rank (identical), skipped; then 2, 3, 4.
         assert_eq!(mined[0].positives, vec![2, 3, 4]);
-        assert!(mined.iter().enumerate().all(|(i, e)| !e.positives.contains(&i)));
+        assert!(mined
+            .iter()
+            .enumerate()
+            .all(|(i, e)| !e.positives.contains(&i)));
     }
 }

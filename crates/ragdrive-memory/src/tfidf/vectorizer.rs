@@ -11,8 +11,10 @@
 //!   as zeros), as `TfidfVectorizer.transform` does;
 //! - `cosine_similarity(X)` normalises the rows once more and takes `X @ X.T`, with each
 //!   dot product accumulated in ascending term order, as scipy's sparse product does.
-//!   Both steps are reproduced, so similarities agree to the last bit unless numpy's
-//!   `log` rounds an idf differently from Rust's `ln` (then by about 1e-16).
+//!   Both steps are reproduced in the same order; measured against scikit-learn 1.9
+//!   the similarities differ by at most 4.4e-16 (numpy's SIMD `log` and Rust's `ln`
+//!   may round an idf differently). Exact ties (e.g. duplicate texts) are exact in both,
+//!   so the mined lists agree (tests/tfidf_sklearn.rs).
 
 use std::collections::{BTreeMap, HashMap};
 
@@ -162,7 +164,10 @@ impl TfidfMatrix {
     /// Row `doc` of the TF-IDF matrix as (column, value) pairs, ascending columns.
     pub fn row(&self, doc: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
         let r = &self.rows[doc];
-        r.terms.iter().map(|&t| t as usize).zip(r.values.iter().copied())
+        r.terms
+            .iter()
+            .map(|&t| t as usize)
+            .zip(r.values.iter().copied())
     }
 
     /// Row `doc` of `cosine_similarity(X)` into `out` (length `len()`); the diagonal
