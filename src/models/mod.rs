@@ -1,0 +1,1 @@
+//! Model implementations on the engine's kernels.

@@ -1,0 +1,152 @@
+//! Reading checkpoints: safetensors files (single or sharded with
+//! `model.safetensors.index.json`), memory-mapped so that peak host memory stays near one
+//! tensor, with every header validated and every tensor shape checked by name.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+use anyhow::{anyhow, bail, Context, Result};
+use half::{bf16, f16};
+use memmap2::Mmap;
+use safetensors::{tensor::Metadata, Dtype, SafeTensors};
+
+struct Shard {
+    path: PathBuf,
+    map: Mmap,
+    /// Byte offset of the data section (8 + header length).
+    data_start: usize,
+    metadata: Metadata,
+}
+
+/// All tensors of one checkpoint, by name.
+pub struct WeightStore {
+    shards: Vec<Shard>,
+    /// Tensor name -> shard index.
+    index: HashMap<String, usize>,
+}
+
+fn open_shard(path: &Path) -> Result<Shard> {
+    let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
+    // SAFETY: the map is read-only; a checkpoint modified while loaded is the user's error
+    // and at worst yields wrong values, which the shape and header checks cannot prevent.
+    let map = unsafe { Mmap::map(&file) }.with_context(|| format!("mapping {}", path.display()))?;
+    let (n, metadata) = SafeTensors::read_metadata(&map)
+        .map_err(|e| anyhow!("{}: not a valid safetensors file ({e:?})", path.display()))?;
+    Ok(Shard { path: path.to_path_buf(), map, data_start: 8 + n, metadata })
+}
+
+impl WeightStore {
+    /// Opens the safetensors files of a model directory: `model.safetensors.index.json`
+    /// (shards), else `model.safetensors`, else every `*.safetensors` file in the directory.
+    pub fn open_dir(dir: &Path) -> Result<Self> {
+        let index_path = dir.join("model.safetensors.index.json");
+        let files: Vec<PathBuf> = if index_path.exists() {
+            let text = std::fs::read_to_string(&index_path).with_context(|| format!("reading {}", index_path.display()))?;
+            let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", index_path.display()))?;
+            let map = json
+                .get("weight_map")
+                .and_then(|m| m.as_object())
+                .ok_or_else(|| anyhow!("{}: no `weight_map` object", index_path.display()))?;
+            let mut files: Vec<String> = map.values().filter_map(|v| v.as_str().map(str::to_owned)).collect();
+            files.sort();
+            files.dedup();
+            files.into_iter().map(|f| dir.join(f)).collect()
+        } else if dir.join("model.safetensors").exists() {
+            vec![dir.join("model.safetensors")]
+        } else {
+            let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+                .with_context(|| format!("reading directory {}", dir.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
+                .collect();
+            files.sort();
+            files
+        };
+        if files.is_empty() {
+            bail!("{}: no safetensors weights found (expected model.safetensors or an index)", dir.display());
+        }
+        Self::open_files(&files)
+    }
+
+    pub fn open_files(files: &[PathBuf]) -> Result<Self> {
+        let mut shards = Vec::new();
+        let mut index = HashMap::new();
+        for path in files {
+            let shard = open_shard(path)?;
+            for name in shard.metadata.tensors().keys() {
+                if index.insert(name.clone(), shards.len()).is_some() {
+                    bail!("tensor `{name}` appears in more than one shard ({})", path.display());
+                }
+            }
+            shards.push(shard);
+        }
+        Ok(Self { shards, index })
+    }
+
+    pub fn contains(&self, name: &str) -> bool {
+        self.index.contains_key(name)
+    }
+
+    pub fn names(&self) -> impl Iterator<Item = &str> {
+        self.index.keys().map(String::as_str)
+    }
+
+    pub fn shape(&self, name: &str) -> Option<Vec<usize>> {
+        let shard = &self.shards[*self.index.get(name)?];
+        shard.metadata.info(name).map(|i| i.shape.clone())
+    }
+
+    /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.
+    pub fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let shard_index = *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
+        let shard = &self.shards[shard_index];
+        let info = shard.metadata.info(name).expect("indexed tensor has info");
+        if info.shape != shape {
+            bail!("tensor `{name}` has shape {:?}, expected {shape:?} ({})", info.shape, shard.path.display());
+        }
+        let (start, end) = info.data_offsets;
+        let bytes = &shard.map[shard.data_start + start..shard.data_start + end];
+        Ok(match info.dtype {
+            Dtype::F32 => bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
+            Dtype::F16 => bytes.chunks_exact(2).map(|b| f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+            Dtype::BF16 => bytes.chunks_exact(2).map(|b| bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+            other => bail!("tensor `{name}` has dtype {other:?}; supported: F32, F16, BF16"),
+        })
+    }
+
+    /// Reads an integer tensor (I64 or I32) of any shape as i64 values, with its shape.
+    pub fn ints(&self, name: &str) -> Result<(Vec<i64>, Vec<usize>)> {
+        let shard_index = *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing"))?;
+        let shard = &self.shards[shard_index];
+        let info = shard.metadata.info(name).expect("indexed tensor has info");
+        let (start, end) = info.data_offsets;
+        let bytes = &shard.map[shard.data_start + start..shard.data_start + end];
+        let values = match info.dtype {
+            Dtype::I64 => bytes.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
+            Dtype::I32 => bytes.chunks_exact(4).map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")) as i64).collect(),
+            other => bail!("tensor `{name}` has dtype {other:?}; expected I64 or I32"),
+        };
+        Ok((values, info.shape.clone()))
+    }
+
+    /// The stored dtype of the first tensor (for reporting what a checkpoint holds).
+    pub fn dtype(&self, name: &str) -> Option<Dtype> {
+        let shard = &self.shards[*self.index.get(name)?];
+        shard.metadata.info(name).map(|i| i.dtype)
+    }
+}
+
+/// Writes f32 tensors to a safetensors file atomically (temp file, fsync, rename).
+pub fn write_f32_tensors(path: &Path, tensors: &[(&str, Vec<usize>, &[f32])]) -> Result<()> {
+    let views: Vec<(String, safetensors::tensor::TensorView)> = tensors
+        .iter()
+        .map(|(name, shape, data)| {
+            let view = safetensors::tensor::TensorView::new(Dtype::F32, shape.clone(), bytemuck::cast_slice(data))
+                .map_err(|e| anyhow!("tensor `{name}`: {e:?}"))?;
+            Ok((name.to_string(), view))
+        })
+        .collect::<Result<_>>()?;
+    let bytes = safetensors::serialize(views, None).map_err(|e| anyhow!("serialising {}: {e:?}", path.display()))?;
+    crate::io::write_atomic(path, &bytes)
+}
