@@ -21,6 +21,8 @@ pub(crate) struct TempFile {
     path: PathBuf,
     dest: PathBuf,
     writer: Option<BufWriter<File>>,
+    /// Set once the rename succeeded; until then `Drop` deletes the temporary file.
+    renamed: bool,
 }
 
 impl TempFile {
@@ -44,6 +46,7 @@ impl TempFile {
             path,
             dest: dest.to_path_buf(),
             writer: Some(BufWriter::with_capacity(1 << 20, file)),
+            renamed: false,
         })
     }
 
@@ -64,14 +67,16 @@ impl TempFile {
             .map_err(|e| MemoryError::io(&self.path, e))?;
         drop(file);
         fs::rename(&self.path, &self.dest).map_err(|e| MemoryError::io(&self.dest, e))?;
+        self.renamed = true;
         sync_dir(parent_dir(&self.dest))
     }
 }
 
 impl Drop for TempFile {
     fn drop(&mut self) {
-        if self.writer.is_some() {
-            // Not persisted: the write failed or was abandoned; nothing may see it.
+        if !self.renamed {
+            // The write failed or was abandoned: nothing may see it. Close first.
+            drop(self.writer.take());
             let _ = fs::remove_file(&self.path);
         }
     }

@@ -1,17 +1,22 @@
-//! A writer process killed (SIGKILL) in the middle of an append leaves the memory at its
-//! last commit. The test binary re-runs itself as the writer: `child_writer` does nothing
-//! unless `CHILD_ENV` names a memory, in which case it appends batches forever.
+//! A writer process killed (SIGKILL) in the middle of an append, or one whose writes
+//! start failing (a file-size limit, standing in for a full disk), leaves the memory at
+//! its last commit. The test binary re-runs itself as the writer: `child_writer` and
+//! `child_out_of_space` do nothing unless `CHILD_ENV` names a memory.
 
 mod common;
 
 use std::io::{BufRead, BufReader};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use common::*;
-use ragdrive_memory::{DuplicatePolicy, FrameGeometry, Memory};
+use ragdrive_memory::{DuplicatePolicy, FrameGeometry, Memory, MemoryEntry};
 
 const CHILD_ENV: &str = "RAGDRIVE_MEMORY_CRASH_CHILD_DIR";
+/// Size limit for the out-of-space child, in the 512-byte blocks of dash's `ulimit -f`:
+/// more than one BIG entry, much less than a batch.
+const FILE_SIZE_LIMIT_BLOCKS: u32 = 64;
 const BATCH: usize = 12;
 const BIG: FrameGeometry = FrameGeometry { t: 8, h: 32, w: 32 };
 const INITIAL: usize = 3;
@@ -39,6 +44,75 @@ fn child_writer() {
         appender.commit().unwrap();
         println!("COMMITTED {}", mem.len());
     }
+}
+
+fn big_batch(batch: usize) -> Vec<MemoryEntry> {
+    (0..BATCH)
+        .map(|i| entry_with(&batch_id(batch, i), (batch * BATCH + i) as u64, BIG))
+        .collect()
+}
+
+/// Runs under a file-size limit with SIGXFSZ ignored, so writes past the limit fail
+/// with EFBIG the way they fail with ENOSPC on a full disk.
+#[test]
+fn child_out_of_space() {
+    let Ok(dir) = std::env::var(CHILD_ENV) else {
+        return;
+    };
+    let mut mem = Memory::open(&dir).unwrap();
+    let before = mem.len();
+    let err = mem
+        .append(&big_batch(0), DuplicatePolicy::Refuse, None)
+        .unwrap_err();
+    println!("APPEND FAILED: {err}");
+    assert_eq!(Memory::open(&dir).unwrap().len(), before);
+    assert!(!file_names(Path::new(&dir))
+        .iter()
+        .any(|n| n.starts_with(".tmp-")));
+    // A write that fits still works afterwards.
+    mem.append(
+        &[entry_with("small", 5, BIG)],
+        DuplicatePolicy::Refuse,
+        None,
+    )
+    .unwrap();
+    println!("STATE OK {}", Memory::open(&dir).unwrap().len());
+}
+
+#[test]
+fn a_failing_write_mid_append_leaves_the_last_commit_intact() {
+    let scratch = Scratch::new("nospace");
+    let mut mem = Memory::create(scratch.mem(), header_with(BIG)).unwrap();
+    let initial: Vec<_> = (0..INITIAL)
+        .map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG))
+        .collect();
+    mem.append(&initial, DuplicatePolicy::Refuse, None).unwrap();
+    let script = format!(
+        "trap '' XFSZ; ulimit -f {FILE_SIZE_LIMIT_BLOCKS}; exec \"$0\" --exact child_out_of_space --nocapture --test-threads=1"
+    );
+    let output = Command::new("/bin/sh")
+        .args(["-c", &script])
+        .arg(std::env::current_exe().unwrap())
+        .env(CHILD_ENV, scratch.mem())
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "child failed: {stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(
+        stdout.contains("APPEND FAILED") && stdout.contains("File too large"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains(&format!("STATE OK {}", INITIAL + 1)),
+        "{stdout}"
+    );
+    let reopened = Memory::open(scratch.mem()).unwrap();
+    reopened.verify(None).unwrap();
+    assert_eq!(reopened.entry(0).unwrap(), initial[0]);
 }
 
 #[test]
