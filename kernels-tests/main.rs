@@ -11,3 +11,4 @@ mod misc;
 mod naga_validation;
 mod norm;
 mod topk;
+mod train;

@@ -36,11 +36,18 @@ pub const ROPE: ShaderSource = ShaderSource { name: "rope", files: &[wgsl!("rope
 pub const IM2COL: ShaderSource = ShaderSource { name: "im2col", files: &[wgsl!("im2col.wgsl")] };
 pub const ATTENTION: ShaderSource = ShaderSource { name: "attention", files: &[wgsl!("attention.wgsl")] };
 pub const ARGMAX: ShaderSource = ShaderSource { name: "argmax", files: &[wgsl!("argmax.wgsl")] };
+pub const L2NORM: ShaderSource = ShaderSource { name: "l2norm", files: &[wgsl!("l2norm.wgsl")] };
+pub const GEMM: ShaderSource = ShaderSource { name: "gemm", files: &[wgsl!("gemm.wgsl")] };
+pub const ELEMENTWISE_GRAD: ShaderSource = ShaderSource { name: "elementwise_grad", files: &[wgsl!("elementwise.wgsl"), wgsl!("elementwise_grad.wgsl")] };
+pub const COLUMN_SUMS: ShaderSource = ShaderSource { name: "column_sums", files: &[wgsl!("column_sums.wgsl")] };
+pub const TRIPLET: ShaderSource = ShaderSource { name: "triplet", files: &[wgsl!("triplet.wgsl")] };
+pub const ADAM: ShaderSource = ShaderSource { name: "adam", files: &[wgsl!("adam.wgsl")] };
 
 /// Every module the engine compiles (the naga tests validate and translate each one).
 pub const ALL: &[&ShaderSource] = &[
     &MATMUL_F32, &MATMUL_F16, &EMBEDDING_F32, &EMBEDDING_F16, &TOPK_F32, &TOPK_F16,
     &ELEMENTWISE, &NORM, &ROPE, &IM2COL, &ATTENTION, &ARGMAX,
+    &L2NORM, &GEMM, &ELEMENTWISE_GRAD, &COLUMN_SUMS, &TRIPLET, &ADAM,
 ];
 
 impl ShaderSource {

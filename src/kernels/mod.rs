@@ -6,11 +6,13 @@ pub mod attention;
 pub mod elementwise;
 pub mod embedding;
 pub mod im2col;
+pub mod l2norm;
 pub mod matmul;
 pub mod matrix;
 pub mod norm;
 pub mod rope;
 pub mod topk;
+pub mod train;
 pub mod views;
 
 pub use elementwise::{Activation, Span};

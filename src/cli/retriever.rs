@@ -1,0 +1,157 @@
+//! `ragdrive retriever embed` and `ragdrive retriever train`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::{ArgGroup, Args, Subcommand};
+
+use ragdrive::gpu::GpuContext;
+use ragdrive::kernels::train::adam::Adam;
+use ragdrive::models::retriever::train::data::TrainingSet;
+use ragdrive::models::retriever::train::network::{LossOn, Objective};
+use ragdrive::models::retriever::train::{train, TrainOptions};
+use ragdrive::models::retriever::Retriever;
+use ragdrive::weights::{write_f32_tensors, WeightStore};
+
+#[derive(Subcommand, Debug)]
+pub enum RetrieverCommand {
+    /// Embed retriever input rows into unit hybrid embeddings.
+    Embed(EmbedArgs),
+    /// Train a retriever with triplet loss on the GPU.
+    Train(TrainArgs),
+}
+
+/// `ragdrive retriever embed`: f32 `input` [N, video_dim + signal_dim] -> f32 `embedding` [N, D].
+#[derive(Args, Debug)]
+pub struct EmbedArgs {
+    /// Retriever directory (retriever.json + retriever.safetensors).
+    #[arg(long)]
+    pub retriever: PathBuf,
+    /// safetensors file with tensor `input` [N, video_dim + signal_dim] (f32, f16 or bf16).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Output safetensors file with tensor `embedding` [N, D] (written atomically).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `ragdrive retriever train`.
+#[derive(Args, Debug)]
+#[command(group(ArgGroup::new("source").required(true).args(["memory", "inputs", "data"])))]
+pub struct TrainArgs {
+    /// Memory database: its entries' retriever inputs and action/justification texts.
+    #[arg(long)]
+    pub memory: Option<PathBuf>,
+    /// safetensors file with tensor `input` [N, video_dim + 28]; needs --texts.
+    #[arg(long, requires = "texts")]
+    pub inputs: Option<PathBuf>,
+    /// JSON array of N {"action", "justification"} objects, in --inputs row order.
+    #[arg(long, requires = "inputs")]
+    pub texts: Option<PathBuf>,
+    /// Clip manifest (JSONL): needs the video tower to compute inputs (not available in
+    /// this build; use --memory or --inputs/--texts).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Output retriever directory.
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, default_value_t = 10)]
+    pub epochs: usize,
+    /// Triplets per step.
+    #[arg(long, default_value_t = 128)]
+    pub batch: usize,
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f64,
+    /// Triplet margin (RAG-Driver's code: 1.0; the paper says 0.5).
+    #[arg(long, default_value_t = 1.0)]
+    pub margin: f32,
+    /// Output widths of the Linear layers.
+    #[arg(long, value_delimiter = ',', default_value = "2048,4096,2048,4096,8192")]
+    pub dims: Vec<usize>,
+    /// Leave out the input LayerNorm.
+    #[arg(long)]
+    pub no_layer_norm: bool,
+    /// Which output the loss sees: the normalised embedding, or the raw MLP output as in
+    /// RAG-Driver's train.py.
+    #[arg(long, value_enum, default_value_t = LossOn::Normalised)]
+    pub loss_on: LossOn,
+    /// Fraction of samples held out for the held-out loss (0 for none).
+    #[arg(long, default_value_t = 0.1)]
+    pub holdout: f64,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(command: &RetrieverCommand, adapter: Option<&str>) -> Result<()> {
+    match command {
+        RetrieverCommand::Embed(args) => run_embed(args, adapter),
+        RetrieverCommand::Train(args) => run_train(args, adapter),
+    }
+}
+
+/// Reads a 2-D tensor `name` of `path` as f32 with its [rows, cols].
+pub fn read_matrix(path: &Path, name: &str) -> Result<(Vec<f32>, usize, usize)> {
+    let store = WeightStore::open_files(&[path.to_path_buf()])?;
+    let shape = store.shape(name).with_context(|| format!("{}: no tensor `{name}`", path.display()))?;
+    let [rows, cols] = shape[..] else {
+        bail!("{}: tensor `{name}` has shape {shape:?}, expected 2 dimensions", path.display());
+    };
+    Ok((store.f32(name, &shape)?, rows, cols))
+}
+
+pub fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
+    let ctx = GpuContext::new(adapter)?;
+    let retriever = Retriever::load(&ctx, &args.retriever)?;
+    let (input, n, width) = read_matrix(&args.input, "input")?;
+    if width != retriever.config.input_dim() {
+        bail!(
+            "{}: tensor `input` has {width} columns, the retriever takes video_dim + signal_dim = {}",
+            args.input.display(),
+            retriever.config.input_dim()
+        );
+    }
+    let embedding = retriever.embed(&ctx, &input, n).with_context(|| format!("embedding {}", args.input.display()))?;
+    write_f32_tensors(&args.out, &[("embedding", vec![n, retriever.config.output_dim()], &embedding)])?;
+    eprintln!("embedded {n} rows -> {} [{n}, {}]", args.out.display(), retriever.config.output_dim());
+    Ok(())
+}
+
+pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
+    let set = match (&args.memory, &args.inputs, &args.texts, &args.data) {
+        (Some(memory), ..) => TrainingSet::from_memory(memory)?,
+        (None, Some(inputs), Some(texts), _) => TrainingSet::from_files(inputs, texts)?,
+        (.., Some(data)) => bail!(
+            "--data {}: computing retriever inputs from clips needs the video tower, which this build of the retriever trainer does not have; build a memory first (`ragdrive memory build`) and pass --memory, or pass --inputs and --texts",
+            data.display()
+        ),
+        _ => bail!("give --memory, or --inputs with --texts"),
+    };
+    let options = TrainOptions {
+        epochs: args.epochs,
+        batch: args.batch,
+        adam: Adam { lr: args.lr, ..Adam::default() },
+        objective: Objective { margin: args.margin, loss_on: args.loss_on },
+        dims: args.dims.clone(),
+        layer_norm: !args.no_layer_norm,
+        holdout: args.holdout,
+        seed: args.seed,
+        ..TrainOptions::default()
+    };
+    let ctx = GpuContext::new(adapter)?;
+    eprintln!("training on {} samples of {} values on {}", set.len(), set.input_dim, ctx.describe());
+    let outcome = train(&ctx, &set, &options, !args.quiet)?;
+    outcome.params.save(&args.out)?;
+    let last = outcome.epochs.last().expect("at least one epoch");
+    eprintln!(
+        "{} train anchors, {} held-out anchors; final train loss {:.5}{}; saved {}",
+        outcome.train_anchors,
+        outcome.held_out_anchors,
+        last.train_loss,
+        last.held_out_loss.map(|h| format!(", held-out loss {h:.5}")).unwrap_or_default(),
+        args.out.display()
+    );
+    Ok(())
+}

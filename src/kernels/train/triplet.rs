@@ -1,0 +1,50 @@
+//! Triplet margin loss with p = 2 (PyTorch `nn.TripletMarginLoss`), forward and gradient
+//! in one kernel.
+
+use anyhow::{bail, Result};
+
+use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::kernels::views::u32_of;
+
+/// `torch.pairwise_distance` computes `||x - y + eps||_2` with this eps.
+pub const DISTANCE_EPS: f32 = 1e-6;
+
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    triplets: u32,
+    width: u32,
+    margin: f32,
+    distance_eps: f32,
+    grad_scale: f32,
+    _pad: [u32; 3],
+}
+
+/// For `embeddings` [3 * triplets, width] (anchors, then positives, then negatives):
+/// `loss[i] = max(d(a_i, p_i) - d(a_i, n_i) + margin, 0)` with
+/// `d(x, y) = ||x - y + 1e-6||_2`, and `grad` [3 * triplets, width] =
+/// `grad_scale * d loss[i] / d embeddings` (`grad_scale = 1 / triplets` gives the
+/// gradient of the mean, torch's default reduction). A hinge at or below zero passes no
+/// gradient.
+pub fn triplet_margin(rec: &mut Recorder, embeddings: &GpuBuffer, triplets: usize, width: usize, margin: f32, grad_scale: f32, loss: &GpuBuffer, grad: &GpuBuffer) -> Result<()> {
+    if triplets == 0 || width == 0 {
+        bail!("triplet loss: empty batch {triplets} x {width}");
+    }
+    let values = 3 * triplets * width;
+    if embeddings.len < values || grad.len < values {
+        bail!("triplet loss: embeddings/gradient buffers hold {} / {} values, {values} needed", embeddings.len, grad.len);
+    }
+    if loss.len < triplets {
+        bail!("triplet loss: loss buffer holds {} values, {triplets} needed", loss.len);
+    }
+    let params = Params {
+        triplets: u32_of(triplets, "triplets")?,
+        width: u32_of(width, "width")?,
+        margin,
+        distance_eps: DISTANCE_EPS,
+        grad_scale,
+        _pad: [0; 3],
+    };
+    rec.dispatch(&shaders::TRIPLET, "triplet_margin", &params, &[(1, embeddings), (2, loss), (3, grad)], grid(params.triplets));
+    Ok(())
+}

@@ -1,0 +1,210 @@
+//! The CLI modules `src/cli/retriever.rs` and `src/cli/probe_topk.rs` (compiled here as
+//! the `ragdrive` binary compiles them): embed round trip, top-k against a CPU reference,
+//! and small training runs (determinism, loss going down, the --data error).
+
+#[path = "../src/cli/probe_topk.rs"]
+mod probe_topk;
+#[path = "../src/cli/retriever.rs"]
+mod retriever_cli;
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use clap::Parser;
+use ragdrive::gpu::GpuContext;
+use ragdrive::models::retriever::train::data::TrainingSet;
+use ragdrive::models::retriever::train::rng::SplitMix64;
+use ragdrive::models::retriever::RetrieverParams;
+use ragdrive::weights::{write_f32_tensors, WeightStore};
+
+use probe_topk::{probe, ProbeTopkArgs, Storage};
+use retriever_cli::RetrieverCommand;
+
+fn ctx() -> &'static GpuContext {
+    static CTX: OnceLock<GpuContext> = OnceLock::new();
+    CTX.get_or_init(|| GpuContext::new(None).unwrap_or_else(|e| panic!("no GPU adapter for the CLI tests: {e:#}")))
+}
+
+fn temp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ragdrive-retriever-cli-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/retriever")).join(name)
+}
+
+/// The subcommand as the binary would parse it.
+#[derive(Parser)]
+struct Cli {
+    #[command(subcommand)]
+    command: RetrieverCommand,
+}
+
+fn run_cli(args: &[&str]) -> anyhow::Result<()> {
+    let cli = Cli::try_parse_from(std::iter::once("retriever").chain(args.iter().copied()))?;
+    retriever_cli::run(&cli.command, None)
+}
+
+#[test]
+fn embed_command_writes_the_reference_embedding() {
+    let dir = temp("embed");
+    let out = dir.join("emb.safetensors");
+    let input = fixture("tiny").join("reference.safetensors");
+    run_cli(&["embed", "--retriever", fixture("tiny").to_str().unwrap(), "--input", input.to_str().unwrap(), "--out", out.to_str().unwrap()]).unwrap();
+    let got = WeightStore::open_files(&[out]).unwrap().f32("embedding", &[37, 12]).unwrap();
+    let want = WeightStore::open_files(&[input]).unwrap().f32("embedding", &[37, 12]).unwrap();
+    let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    assert!(worst < 1e-4, "max |diff| {worst}");
+}
+
+#[test]
+fn embed_command_rejects_wrong_width() {
+    let dir = temp("embed-width");
+    let input = dir.join("in.safetensors");
+    write_f32_tensors(&input, &[("input", vec![2, 40], &[0.5; 80])]).unwrap();
+    let err = run_cli(&["embed", "--retriever", fixture("tiny").to_str().unwrap(), "--input", input.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()])
+        .unwrap_err();
+    assert!(format!("{err:#}").contains("40 columns"), "{err:#}");
+}
+
+fn random_rows(rng: &mut SplitMix64, rows: usize, cols: usize) -> Vec<f32> {
+    (0..rows * cols).map(|_| (rng.uniform() * 2.0 - 1.0) as f32).collect()
+}
+
+/// Exact top-k in f64 over unit rows, ties to the lower index.
+fn cpu_topk(db: &[f32], queries: &[f32], dim: usize, k: usize) -> Vec<Vec<usize>> {
+    let unit = |v: &[f32]| {
+        let n = v.iter().map(|&x| x as f64 * x as f64).sum::<f64>().sqrt();
+        v.iter().map(|&x| x as f64 / n).collect::<Vec<f64>>()
+    };
+    let rows: Vec<Vec<f64>> = db.chunks(dim).map(unit).collect();
+    queries
+        .chunks(dim)
+        .map(|q| {
+            let q = unit(q);
+            let mut scored: Vec<(f64, usize)> = rows.iter().enumerate().map(|(i, r)| (r.iter().zip(&q).map(|(a, b)| a * b).sum(), i)).collect();
+            scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+            scored[..k].iter().map(|s| s.1).collect()
+        })
+        .collect()
+}
+
+#[test]
+fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
+    let dir = temp("topk");
+    let mut rng = SplitMix64::new(7);
+    let (n, q, dim, k) = (3001, 5, 67, 4);
+    let db = random_rows(&mut rng, n, dim);
+    let queries = random_rows(&mut rng, q, dim);
+    let (db_path, q_path) = (dir.join("db.safetensors"), dir.join("q.safetensors"));
+    write_f32_tensors(&db_path, &[("db", vec![n, dim], &db)]).unwrap();
+    write_f32_tensors(&q_path, &[("queries", vec![q, dim], &queries)]).unwrap();
+    let want = cpu_topk(&db, &queries, dim, k);
+    for storage in [Storage::F32, Storage::F16] {
+        if storage == Storage::F16 && !ctx().adapter.f16_weights {
+            continue;
+        }
+        let args = ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage, out: None };
+        let got = probe(ctx(), &args).unwrap();
+        assert_eq!(got.score.len(), q);
+        if storage == Storage::F32 {
+            assert_eq!(got.index, want, "f32 top-k");
+        } else {
+            // f16 storage may swap near-ties; the best hit must agree.
+            assert!(got.index.iter().zip(&want).all(|(g, w)| g[0] == w[0]), "f16 top-1");
+        }
+    }
+    let out = dir.join("hits.json");
+    probe_topk::run(&ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage: Storage::F32, out: Some(out.clone()) }, None).unwrap();
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(json["index"].as_array().unwrap().len(), q);
+    assert_eq!(json["score"][0].as_array().unwrap().len(), k);
+    let err = probe(ctx(), &ProbeTopkArgs { db: db_path, queries: q_path, k: 33, storage: Storage::F32, out: None }).unwrap_err();
+    assert!(err.to_string().contains("-k must be in 1..=32"), "{err}");
+}
+
+#[test]
+fn probe_topk_names_a_zero_row() {
+    let dir = temp("topk-zero");
+    let db_path = dir.join("db.safetensors");
+    let mut db = vec![1.0f32; 12];
+    db[4..8].fill(0.0);
+    write_f32_tensors(&db_path, &[("db", vec![3, 4], &db)]).unwrap();
+    let err = probe(ctx(), &ProbeTopkArgs { db: db_path.clone(), queries: db_path, k: 1, storage: Storage::F32, out: None }).unwrap_err();
+    assert!(err.to_string().contains("row 1 of `db`"), "{err}");
+}
+
+/// A small training set: 6 actions x 5 reasons, 4 samples each; the video part of every
+/// input row carries its text's class plus noise, so that training can learn something.
+fn write_training_set(dir: &Path) -> (PathBuf, PathBuf) {
+    let actions = ["the car stops", "the car turns left", "the car accelerates", "the car slows down", "the car merges right", "the car drives forward"];
+    let reasons = ["because the light is red", "because traffic is moving", "because a pedestrian crosses", "because the lane ends", "because the road is clear"];
+    let (video_dim, signal_dim) = (12, 28);
+    let mut rng = SplitMix64::new(3);
+    let (mut inputs, mut texts) = (Vec::new(), Vec::new());
+    for copy in 0..4 {
+        for (a, action) in actions.iter().enumerate() {
+            for (r, reason) in reasons.iter().enumerate() {
+                for c in 0..video_dim {
+                    let signal = if c == a || c == 6 + r { 2.0 } else { 0.0 };
+                    inputs.push(signal + 0.3 * (rng.uniform() * 2.0 - 1.0) as f32);
+                }
+                inputs.extend((0..signal_dim).map(|_| (rng.uniform() * 4.0) as f32));
+                texts.push(serde_json::json!({"action": action, "justification": format!("{reason} {copy}")}));
+            }
+        }
+    }
+    let n = texts.len();
+    let (inputs_path, texts_path) = (dir.join("inputs.safetensors"), dir.join("texts.json"));
+    write_f32_tensors(&inputs_path, &[("input", vec![n, video_dim + signal_dim], &inputs)]).unwrap();
+    std::fs::write(&texts_path, serde_json::to_string(&texts).unwrap()).unwrap();
+    (inputs_path, texts_path)
+}
+
+#[test]
+fn train_command_is_deterministic_and_saves_a_loadable_retriever() {
+    let dir = temp("train");
+    let (inputs, texts) = write_training_set(&dir);
+    let mut saved = Vec::new();
+    for run in ["a", "b"] {
+        let out = dir.join(run);
+        run_cli(&[
+            "train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", out.to_str().unwrap(),
+            "--epochs", "2", "--batch", "16", "--dims", "16,8", "--seed", "11", "--quiet",
+        ])
+        .unwrap();
+        saved.push(std::fs::read(out.join("retriever.safetensors")).unwrap());
+        let params = RetrieverParams::load(&out).unwrap();
+        assert_eq!(params.config.dims, vec![16, 8]);
+        assert_eq!(params.config.video_dim, 12);
+    }
+    assert!(saved[0] == saved[1], "two runs with the same seed differ");
+}
+
+#[test]
+fn training_lowers_the_held_out_loss() {
+    use ragdrive::models::retriever::train::{train, TrainOptions};
+    let dir = temp("train-loss");
+    let (inputs, texts) = write_training_set(&dir);
+    let set = TrainingSet::from_files(&inputs, &texts).unwrap();
+    let options = TrainOptions { epochs: 15, batch: 16, dims: vec![32, 16], holdout: 0.3, seed: 5, ..TrainOptions::default() };
+    let outcome = train(ctx(), &set, &options, false).unwrap();
+    let first = outcome.epochs.first().unwrap().held_out_loss.unwrap();
+    let last = outcome.epochs.last().unwrap().held_out_loss.unwrap();
+    eprintln!("held-out loss {first:.4} -> {last:.4}; train loss {:.4} -> {:.4}", outcome.epochs[0].train_loss, outcome.epochs.last().unwrap().train_loss);
+    assert!(last < first, "held-out loss did not fall: {first} -> {last}");
+}
+
+#[test]
+fn train_command_explains_the_missing_video_tower_and_bad_texts() {
+    let dir = temp("train-errors");
+    let err = run_cli(&["train", "--data", "clips.jsonl", "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
+    assert!(format!("{err:#}").contains("video tower"), "{err:#}");
+    let (inputs, texts) = write_training_set(&dir);
+    std::fs::write(&texts, r#"[{"action": "stop", "justificaton": "red"}]"#).unwrap();
+    let err = run_cli(&["train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
+    assert!(format!("{err:#}").contains("texts.json"), "{err:#}");
+}
