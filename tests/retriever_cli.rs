@@ -139,29 +139,85 @@ fn probe_topk_names_a_zero_row() {
 
 /// A small training set: 6 actions x 5 reasons, 4 samples each; the video part of every
 /// input row carries its text's class plus noise, so that training can learn something.
-fn write_training_set(dir: &Path) -> (PathBuf, PathBuf) {
+/// Returns [n, 40] input rows and (action, justification) per row.
+fn training_samples() -> (Vec<f32>, Vec<(String, String)>) {
     let actions = ["the car stops", "the car turns left", "the car accelerates", "the car slows down", "the car merges right", "the car drives forward"];
     let reasons = ["because the light is red", "because traffic is moving", "because a pedestrian crosses", "because the lane ends", "because the road is clear"];
-    let (video_dim, signal_dim) = (12, 28);
     let mut rng = SplitMix64::new(3);
     let (mut inputs, mut texts) = (Vec::new(), Vec::new());
     for copy in 0..4 {
         for (a, action) in actions.iter().enumerate() {
             for (r, reason) in reasons.iter().enumerate() {
-                for c in 0..video_dim {
+                for c in 0..VIDEO_DIM {
                     let signal = if c == a || c == 6 + r { 2.0 } else { 0.0 };
                     inputs.push(signal + 0.3 * (rng.uniform() * 2.0 - 1.0) as f32);
                 }
-                inputs.extend((0..signal_dim).map(|_| (rng.uniform() * 4.0) as f32));
-                texts.push(serde_json::json!({"action": action, "justification": format!("{reason} {copy}")}));
+                inputs.extend((0..28).map(|_| (rng.uniform() * 4.0) as f32));
+                texts.push((action.to_string(), format!("{reason} {copy}")));
             }
         }
     }
-    let n = texts.len();
+    (inputs, texts)
+}
+
+const VIDEO_DIM: usize = 12;
+
+/// [`training_samples`] as an inputs file and a texts file.
+fn write_training_set(dir: &Path) -> (PathBuf, PathBuf) {
+    let (inputs, texts) = training_samples();
+    let json: Vec<serde_json::Value> = texts.iter().map(|(a, j)| serde_json::json!({"action": a, "justification": j})).collect();
     let (inputs_path, texts_path) = (dir.join("inputs.safetensors"), dir.join("texts.json"));
-    write_f32_tensors(&inputs_path, &[("input", vec![n, video_dim + signal_dim], &inputs)]).unwrap();
-    std::fs::write(&texts_path, serde_json::to_string(&texts).unwrap()).unwrap();
+    write_f32_tensors(&inputs_path, &[("input", vec![texts.len(), VIDEO_DIM + 28], &inputs)]).unwrap();
+    std::fs::write(&texts_path, serde_json::to_string(&json).unwrap()).unwrap();
     (inputs_path, texts_path)
+}
+
+/// [`training_samples`] as a memory database (placeholder embeddings and 1x2x2 frames).
+fn write_training_memory(dir: &Path) -> PathBuf {
+    use ragdrive_memory::{DuplicatePolicy, FrameGeometry, Frames, Memory, MemoryEntry, MemoryHeader, Signals};
+    let (inputs, texts) = training_samples();
+    let frames = FrameGeometry { t: 1, h: 2, w: 2 };
+    let header = MemoryHeader {
+        embedding_dim: 2,
+        retrieval_input_dim: (VIDEO_DIM + 28) as u32,
+        retriever_fingerprint: "test".into(),
+        model_fingerprint: "test".into(),
+        frames,
+    };
+    let path = dir.join("mem");
+    let mut memory = Memory::create(&path, header).unwrap();
+    let entries: Vec<MemoryEntry> = texts
+        .iter()
+        .enumerate()
+        .map(|(i, (action, justification))| MemoryEntry {
+            id: format!("clip{i}"),
+            embedding: vec![1.0, 0.0],
+            retrieval_input: inputs[i * (VIDEO_DIM + 28)..(i + 1) * (VIDEO_DIM + 28)].to_vec(),
+            signals: Signals::default(),
+            action: action.clone(),
+            justification: justification.clone(),
+            source: String::new(),
+            frames: Frames { t: 1, h: 2, w: 2, data: vec![0; frames.byte_len() as usize] },
+        })
+        .collect();
+    memory.append(&entries, DuplicatePolicy::Refuse, None).unwrap();
+    path
+}
+
+#[test]
+fn train_from_memory_equals_train_from_files() {
+    let dir = temp("train-memory");
+    let (inputs, texts) = write_training_set(&dir);
+    let memory = write_training_memory(&dir);
+    let common = ["--epochs", "1", "--batch", "32", "--dims", "8", "--seed", "2", "--quiet"];
+    let (from_files, from_memory) = (dir.join("files"), dir.join("memory"));
+    let mut args = vec!["train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", from_files.to_str().unwrap()];
+    args.extend(common);
+    run_cli(&args).unwrap();
+    let mut args = vec!["train", "--memory", memory.to_str().unwrap(), "--out", from_memory.to_str().unwrap()];
+    args.extend(common);
+    run_cli(&args).unwrap();
+    assert_eq!(RetrieverParams::load(&from_files).unwrap(), RetrieverParams::load(&from_memory).unwrap());
 }
 
 #[test]
