@@ -3,7 +3,7 @@
 
 use ragdrive::gpu::Recorder;
 use ragdrive::kernels::l2norm::{l2_normalize, l2_normalize_backward, NORMALIZE_EPS};
-use ragdrive::kernels::train::adam::{adam_step, Adam};
+use ragdrive::kernels::train::adam::{adam_step, Adam, AdamBuffers};
 use ragdrive::kernels::train::column_sums::column_sums;
 use ragdrive::kernels::train::gelu_grad::gelu_backward;
 use ragdrive::kernels::train::gemm::{gemm, MatView};
@@ -156,7 +156,7 @@ fn triplet_margin_matches_reference() {
         let (loss, grad) = (ctx.zeros(triplets).unwrap(), ctx.zeros(3 * triplets * width).unwrap());
         let scale = 1.0 / triplets as f32;
         let mut rec = Recorder::new(ctx);
-        triplet_margin(&mut rec, &eb, triplets, width, margin, scale, &loss, &grad).unwrap();
+        triplet_margin(&mut rec, &eb, triplets, width, margin, &loss, &grad).unwrap();
         rec.submit().unwrap();
         let (mut want_loss, mut want_grad) = (vec![0.0f32; triplets], vec![0.0f32; e.len()]);
         let at = |block: usize, i: usize, c: usize| (block * triplets + i) * width + c;
@@ -199,7 +199,7 @@ fn adam_matches_pytorch_formula_over_three_steps() {
             let grad = rng.vec(n, 0.1);
             ctx.write(&g, 0, &grad).unwrap();
             let mut rec = Recorder::new(ctx);
-            adam_step(&mut rec, &adam, t, n, &g, &p, &m, &v).unwrap();
+            adam_step(&mut rec, &adam, t, n, AdamBuffers { param: &p, grad: &g, m: &m, v: &v }).unwrap();
             rec.submit().unwrap();
             let (bc1, bc2) = (1.0 - adam.beta1.powi(t as i32), 1.0 - adam.beta2.powi(t as i32));
             for i in 0..n {

@@ -2,8 +2,8 @@
 // e: dense [3 * triplets, width]: anchors, then positives, then negatives.
 // d(x, y) = ||x - y + distance_eps||_2 (torch.pairwise_distance adds eps to the difference);
 // loss[i] = max(d(a_i, p_i) - d(a_i, n_i) + margin, 0);
-// grad (same layout as e) = grad_scale * d loss[i] / d e (grad_scale = 1 / triplets for
-// the mean reduction). Where the hinge is <= 0 the gradient is 0 (as torch's clamp_min,
+// grad (same layout as e) = d mean_i(loss[i]) / d e (grad_scale = 1 / triplets).
+// Where the hinge is <= 0 the gradient is 0 (as torch's clamp_min,
 // which passes no gradient below its bound); a zero distance has a zero gradient.
 // One workgroup of 64 invocations per triplet.
 struct Params {

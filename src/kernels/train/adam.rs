@@ -33,13 +33,25 @@ struct Params {
     _pad: u32,
 }
 
+/// The buffers of one parameter tensor that an Adam step reads and updates.
+#[derive(Clone, Copy)]
+pub struct AdamBuffers<'b> {
+    pub param: &'b GpuBuffer,
+    pub grad: &'b GpuBuffer,
+    /// First moment (exp_avg), zero before step 1.
+    pub m: &'b GpuBuffer,
+    /// Second moment (exp_avg_sq), zero before step 1.
+    pub v: &'b GpuBuffer,
+}
+
 /// Step `t` (from 1) of Adam on `n` parameters: updates `param`, `m` and `v` in place
 /// from `grad`. The bias corrections `lr / (1 - beta1^t)` and `sqrt(1 - beta2^t)` are
 /// computed here in f64, as PyTorch computes them on the host.
-pub fn adam_step(rec: &mut Recorder, adam: &Adam, t: u64, n: usize, grad: &GpuBuffer, param: &GpuBuffer, m: &GpuBuffer, v: &GpuBuffer) -> Result<()> {
+pub fn adam_step(rec: &mut Recorder, adam: &Adam, t: u64, n: usize, bufs: AdamBuffers) -> Result<()> {
     if t == 0 {
         bail!("adam: steps count from 1");
     }
+    let AdamBuffers { param, grad, m, v } = bufs;
     for (name, buf) in [("gradient", grad), ("parameter", param), ("first moment", m), ("second moment", v)] {
         if buf.len < n {
             bail!("adam: {name} holds {} values, {n} needed", buf.len);

@@ -22,11 +22,10 @@ struct Params {
 
 /// For `embeddings` [3 * triplets, width] (anchors, then positives, then negatives):
 /// `loss[i] = max(d(a_i, p_i) - d(a_i, n_i) + margin, 0)` with
-/// `d(x, y) = ||x - y + 1e-6||_2`, and `grad` [3 * triplets, width] =
-/// `grad_scale * d loss[i] / d embeddings` (`grad_scale = 1 / triplets` gives the
-/// gradient of the mean, torch's default reduction). A hinge at or below zero passes no
-/// gradient.
-pub fn triplet_margin(rec: &mut Recorder, embeddings: &GpuBuffer, triplets: usize, width: usize, margin: f32, grad_scale: f32, loss: &GpuBuffer, grad: &GpuBuffer) -> Result<()> {
+/// `d(x, y) = ||x - y + 1e-6||_2`, and `grad` [3 * triplets, width] = the gradient of
+/// `mean_i loss[i]` (torch's default reduction) with respect to `embeddings`. A hinge at
+/// or below zero passes no gradient.
+pub fn triplet_margin(rec: &mut Recorder, embeddings: &GpuBuffer, triplets: usize, width: usize, margin: f32, loss: &GpuBuffer, grad: &GpuBuffer) -> Result<()> {
     if triplets == 0 || width == 0 {
         bail!("triplet loss: empty batch {triplets} x {width}");
     }
@@ -42,7 +41,7 @@ pub fn triplet_margin(rec: &mut Recorder, embeddings: &GpuBuffer, triplets: usiz
         width: u32_of(width, "width")?,
         margin,
         distance_eps: DISTANCE_EPS,
-        grad_scale,
+        grad_scale: 1.0 / triplets as f32,
         _pad: [0; 3],
     };
     rec.dispatch(&shaders::TRIPLET, "triplet_margin", &params, &[(1, embeddings), (2, loss), (3, grad)], grid(params.triplets));

@@ -94,7 +94,7 @@ impl RetrieverParams {
     pub fn load(dir: &Path) -> Result<Self> {
         let config = RetrieverConfig::load(dir)?;
         let path = dir.join(WEIGHTS_FILE);
-        let store = WeightStore::open_files(&[path.clone()])?;
+        let store = WeightStore::open_files(std::slice::from_ref(&path))?;
         Self::from_store(&store, &config).with_context(|| format!("loading {}", path.display()))
     }
 

@@ -104,8 +104,11 @@ fn options_config(set: &TrainingSet, options: &TrainOptions) -> Result<Retriever
     if !(0.0..1.0).contains(&options.holdout) {
         bail!("--holdout must be in [0, 1), got {}", options.holdout);
     }
-    if !(options.adam.lr.is_finite() && options.adam.lr > 0.0) || !(options.objective.margin.is_finite() && options.objective.margin >= 0.0) {
-        bail!("--lr must be positive and --margin non-negative");
+    if !(options.adam.lr.is_finite() && options.adam.lr > 0.0) {
+        bail!("--lr must be a positive number, got {}", options.adam.lr);
+    }
+    if !(options.objective.margin.is_finite() && options.objective.margin >= 0.0) {
+        bail!("--margin must be a non-negative number, got {}", options.objective.margin);
     }
     let config = RetrieverConfig::with_dims(set.input_dim - options.signal_dim, options.signal_dim, options.dims.clone(), options.layer_norm);
     config.validate()?;

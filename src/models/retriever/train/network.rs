@@ -16,7 +16,7 @@ use crate::kernels::elementwise::unary;
 use crate::kernels::l2norm::{l2_normalize, l2_normalize_backward};
 use crate::kernels::matmul::linear;
 use crate::kernels::norm::layer_norm;
-use crate::kernels::train::adam::{adam_step, Adam};
+use crate::kernels::train::adam::{adam_step, Adam, AdamBuffers};
 use crate::kernels::train::column_sums::column_sums;
 use crate::kernels::train::gelu_grad::gelu_backward;
 use crate::kernels::train::gemm::{gemm, MatView};
@@ -58,7 +58,7 @@ pub struct TripletBatch {
 impl TripletBatch {
     /// Concatenates anchor, positive and negative rows ([triplets, width] each).
     pub fn from_parts(anchor: &[f32], positive: &[f32], negative: &[f32], width: usize) -> Result<Self> {
-        if width == 0 || anchor.len() % width != 0 || anchor.is_empty() {
+        if width == 0 || !anchor.len().is_multiple_of(width) || anchor.is_empty() {
             bail!("triplet batch: {} anchor values are not whole rows of {width}", anchor.len());
         }
         if positive.len() != anchor.len() || negative.len() != anchor.len() {
@@ -234,7 +234,7 @@ impl<'c> TrainableRetriever<'c> {
         let d = self.config.output_dim();
         let losses = self.ctx.scratch(triplets)?;
         let grad = self.ctx.scratch(3 * triplets * d)?;
-        triplet_margin(rec, fwd.loss_input(), triplets, d, self.objective.margin, 1.0 / triplets as f32, &losses, &grad)?;
+        triplet_margin(rec, fwd.loss_input(), triplets, d, self.objective.margin, &losses, &grad)?;
         Ok((losses, grad))
     }
 
@@ -289,7 +289,7 @@ impl<'c> TrainableRetriever<'c> {
         let (losses, grad) = self.record_loss(&mut rec, &fwd, batch.triplets)?;
         self.record_backward(&mut rec, &fwd, grad, 3 * batch.triplets)?;
         for p in &self.params {
-            adam_step(&mut rec, &self.adam, self.steps, p.len, &p.grad, p.buf(), &p.m, &p.v)?;
+            adam_step(&mut rec, &self.adam, self.steps, p.len, AdamBuffers { param: p.buf(), grad: &p.grad, m: &p.m, v: &p.v })?;
         }
         rec.submit()?;
         self.mean_loss(&losses, batch.triplets)
