@@ -116,12 +116,12 @@ pub(crate) fn longest<'r, A>(
                 _ => end,
             };
             // Prefer the longest total; among equal totals the longest token.
-            if candidate.map_or(true, |(t, _)| total >= t) {
+            if candidate.is_none_or(|(t, _)| total >= t) {
                 candidate = Some((total, end));
             }
         }
         if let Some((total, end)) = candidate {
-            if best.map_or(true, |(t, _, _)| total > t) {
+            if best.is_none_or(|(t, _, _)| total > t) {
                 best = Some((total, end, index));
             }
         }
