@@ -70,7 +70,11 @@ fn lex(text: &str) -> Vec<Vec<String>> {
         let (token, consumed) = normalize::apply(*lexeme.action, matched);
         at += consumed;
         match token {
-            normalize::Output::Token(t) => lines.last_mut().map_or((), |l| l.push(t)),
+            normalize::Output::Token(t) => {
+                if let Some(line) = lines.last_mut() {
+                    line.push(t);
+                }
+            }
             normalize::Output::Nothing => {}
             normalize::Output::LineBreak => lines.push(Vec::new()),
         }
@@ -96,11 +100,6 @@ pub fn ptb_tokenize_lines<S: AsRef<str>>(captions: &[S]) -> Vec<Vec<String>> {
 /// Tokenizes a single caption (lower-cased, punctuation dropped).
 pub fn ptb_tokenize(caption: &str) -> Vec<String> {
     ptb_tokenize_lines(&[caption]).pop().unwrap_or_default()
-}
-
-/// The toolkit's tokenized caption string: tokens joined by single spaces.
-pub fn joined(tokens: &[String]) -> String {
-    tokens.join(" ")
 }
 
 #[cfg(test)]
