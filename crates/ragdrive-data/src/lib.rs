@@ -1,5 +1,29 @@
-//! ragdrive-data (wip)
+//! ragdrive-data: everything about clips that is not the model.
+//!
+//! - [`manifest`]: JSON Lines clip manifests (`Clip`, `ClipSource`, `read_manifest`,
+//!   `write_manifest_atomic`, `read_clip_file` for `--clip CLIP.json`), and [`signals`]
+//!   (`Signals::key28`, `target_speed`, `target_course`).
+//! - [`prompt`]: the RA-ICL conversation text, exactly as RAG-Driver builds it
+//!   (`Conversation::new(query, examples)`, `turn_prefix(turn)`, `full_text(answers)`,
+//!   `control_answer`), with Python float formatting from [`pyfmt`].
+//! - [`frames`]: picking T frames (`linspace`), decoding PNG/JPEG, short-side bilinear
+//!   scale + centre crop + normalisation like LanguageBind (`load_clip`,
+//!   `PreprocessConfig`, `PreprocessedClip::{normalised, frames_u8, from_u8}`).
+//! - [`video`]: MP4/MOV probing; decoding H.264 is not available (clear error saying how
+//!   to extract frames), other codecs are named in the error.
+//! - [`bddx`]: BDD-X CSV + info JSON import (`import_bddx`).
+//! - [`cli`]: `ragdrive data` subcommands for the lead to wire in:
+//!   - `data import-bddx --csv ANNOTATIONS.csv --info INFO_DIR --videos VIDEO_DIR --out MANIFEST.jsonl [--verbose]`
+//!     ([`cli::DataCommand::ImportBddx`]): writes the manifest atomically, prints clip
+//!     count and skip counts per reason; fails if no clip could be imported.
+//!   - `data check --manifest MANIFEST.jsonl` ([`cli::DataCommand::Check`]): validates a
+//!     manifest (errors name line and field) and prints its size.
+//!
+//!   Entry point: [`cli::run`]`(&DataCommand)`.
+
 pub mod atomic;
+pub mod bddx;
+pub mod cli;
 pub mod frames;
 pub mod manifest;
 pub mod paths;

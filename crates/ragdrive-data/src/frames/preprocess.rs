@@ -22,7 +22,8 @@ use std::path::PathBuf;
 
 /// CLIP (OpenAI) normalisation mean, REFERENCE.md §5.
 pub const CLIP_MEAN: [f32; 3] = [0.48145466, 0.4578275, 0.40821073];
-/// CLIP (OpenAI) normalisation std, REFERENCE.md §5.
+/// CLIP (OpenAI) normalisation std, REFERENCE.md §5 (digits as the reference spells them).
+#[allow(clippy::excessive_precision)]
 pub const CLIP_STD: [f32; 3] = [0.26862954, 0.26130258, 0.27577711];
 
 /// Preprocessing parameters; the defaults are LanguageBind's (8 frames, 224 px, CLIP

@@ -1,0 +1,108 @@
+//! `ragdrive data ...` subcommands.
+
+use crate::bddx::{import_bddx, BddxPaths};
+use crate::manifest::{read_manifest, write_manifest_atomic};
+use anyhow::{bail, Result};
+use clap::{Args, Subcommand};
+use std::path::PathBuf;
+
+/// Data subcommands.
+#[derive(Debug, Subcommand)]
+pub enum DataCommand {
+    /// Turn BDD-X annotations and info files into a clip manifest.
+    ImportBddx(ImportBddxArgs),
+    /// Validate a clip manifest and print what it holds.
+    Check(CheckArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ImportBddxArgs {
+    /// BDD-X annotation CSV (BDD-X-Annotations_v1.csv).
+    #[arg(long)]
+    pub csv: PathBuf,
+    /// Directory of per-video info JSON files ({video}.json).
+    #[arg(long)]
+    pub info: PathBuf,
+    /// Directory of the videos ({video}.mov or .mp4).
+    #[arg(long)]
+    pub videos: PathBuf,
+    /// Manifest to write (JSON Lines, written atomically).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Print every skipped item, not only the counts.
+    #[arg(long)]
+    pub verbose: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// Manifest to validate.
+    #[arg(long)]
+    pub manifest: PathBuf,
+}
+
+/// Runs one data subcommand.
+pub fn run(command: &DataCommand) -> Result<()> {
+    match command {
+        DataCommand::ImportBddx(args) => run_import_bddx(args),
+        DataCommand::Check(args) => run_check(args),
+    }
+}
+
+/// `data import-bddx`: writes the manifest and prints a summary of what was skipped.
+pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
+    let paths = BddxPaths {
+        csv: args.csv.clone(),
+        info_dir: args.info.clone(),
+        video_dir: args.videos.clone(),
+    };
+    let (clips, summary) = import_bddx(&paths)?;
+    if clips.is_empty() {
+        for warning in summary.warnings.iter().take(20) {
+            eprintln!("warning: {warning}");
+        }
+        bail!(
+            "no clips imported from {} ({} rows); nothing written",
+            args.csv.display(),
+            summary.rows
+        );
+    }
+    write_manifest_atomic(&args.out, &clips)?;
+    if args.verbose {
+        for warning in &summary.warnings {
+            eprintln!("warning: {warning}");
+        }
+    }
+    println!(
+        "{} clips from {} CSV rows written to {}",
+        summary.clips,
+        summary.rows,
+        args.out.display()
+    );
+    for (reason, count) in &summary.skipped {
+        println!("  skipped {count}: {reason}");
+    }
+    let clamped = summary.warnings.len() - summary.skipped.values().sum::<usize>();
+    if clamped > 0 {
+        println!("  {clamped} segments extend past their track (last values held)");
+    }
+    if !args.verbose && !summary.warnings.is_empty() {
+        println!("  (--verbose lists each one)");
+    }
+    Ok(())
+}
+
+/// `data check`: reads and validates a manifest.
+pub fn run_check(args: &CheckArgs) -> Result<()> {
+    let clips = read_manifest(&args.manifest)?;
+    let labelled = clips
+        .iter()
+        .filter(|c| c.action.is_some() && c.justification.is_some())
+        .count();
+    println!(
+        "{}: {} clips, {labelled} with action and justification",
+        args.manifest.display(),
+        clips.len()
+    );
+    Ok(())
+}
