@@ -17,7 +17,7 @@ fn embedding_gather_f32_f16_split() {
             let idb = ctx.upload(&ids).unwrap();
             let out = ctx.scratch(ids.len() * width).unwrap();
             let mut rec = Recorder::new(ctx);
-            embedding(&mut rec, &idb, ids.len(), &m, &out).unwrap();
+            embedding(&mut rec, &idb, 0, ids.len(), &m, &out).unwrap();
             rec.submit().unwrap();
             let want: Vec<f32> = ids.iter().flat_map(|&i| stored[i as usize * width..(i as usize + 1) * width].to_vec()).collect();
             assert_close(&format!("embedding {vocab}x{width} {format:?} chunks={}", m.chunks.len()), &ctx.read(&out, 0, want.len()).unwrap(), &want, 0.0);
@@ -40,7 +40,7 @@ fn embedding_7b_table_is_split() {
     let idb = ctx.upload(&ids).unwrap();
     let out = ctx.scratch(ids.len() * width).unwrap();
     let mut rec = Recorder::new(ctx);
-    embedding(&mut rec, &idb, ids.len(), &m, &out).unwrap();
+    embedding(&mut rec, &idb, 0, ids.len(), &m, &out).unwrap();
     rec.submit().unwrap();
     let want: Vec<f32> = ids.iter().flat_map(|&i| round_f16(&table[i as usize * width..(i as usize + 1) * width])).collect();
     assert_close("7B embedding", &ctx.read(&out, 0, want.len()).unwrap(), &want, 0.0);

@@ -1,4 +1,4 @@
-// Embedding gather: out[t, :] = table[ids[t], :] for the ids that fall in this dispatch's
+// Embedding gather: out[t, :] = table[ids[ids_offset + t], :] for the ids that fall in this dispatch's
 // row-chunk [row0, row0 + rows) of a table that may be split over several buffers.
 // The table loader (w1, binding 1) comes from weights_f32.wgsl or weights_f16.wgsl.
 struct Params {
@@ -7,7 +7,7 @@ struct Params {
     w_stride: u32,
     row0: u32,
     rows: u32,
-    _pad0: u32,
+    ids_offset: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -24,7 +24,7 @@ fn embedding(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     }
     let t = id / p.width;
     let c = id % p.width;
-    let token = ids[t];
+    let token = ids[p.ids_offset + t];
     if (token >= p.row0 && token < p.row0 + p.rows) {
         out[id] = w1(token - p.row0, p.w_stride, c);
     }

@@ -13,10 +13,14 @@ const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_SRC)
     .union(wgpu::BufferUsages::COPY_DST);
 
-/// Free buffers by byte size (sizes are rounded up to a power of two, at least 256 B).
+/// Free buffers by thread and byte size (sizes are rounded up to a power of two, at least
+/// 256 B). A buffer may be dropped while a recording that uses it is still unsubmitted; it
+/// is then only safe to hand out again to work submitted after that recording, which holds
+/// within one thread (recordings are submitted in order) but not across threads, hence the
+/// per-thread free lists.
 #[derive(Default)]
 pub struct BufferPool {
-    free: Mutex<HashMap<u64, Vec<wgpu::Buffer>>>,
+    free: Mutex<HashMap<(std::thread::ThreadId, u64), Vec<wgpu::Buffer>>>,
 }
 
 impl BufferPool {
@@ -26,7 +30,8 @@ impl BufferPool {
 
     fn take(&self, device: &wgpu::Device, bytes: u64) -> wgpu::Buffer {
         let class = Self::size_class(bytes);
-        if let Some(buf) = self.free.lock().expect("pool lock").get_mut(&class).and_then(Vec::pop) {
+        let key = (std::thread::current().id(), class);
+        if let Some(buf) = self.free.lock().expect("pool lock").get_mut(&key).and_then(Vec::pop) {
             return buf;
         }
         device.create_buffer(&wgpu::BufferDescriptor {
@@ -38,7 +43,8 @@ impl BufferPool {
     }
 
     fn give_back(&self, buf: wgpu::Buffer) {
-        self.free.lock().expect("pool lock").entry(buf.size()).or_default().push(buf);
+        let key = (std::thread::current().id(), buf.size());
+        self.free.lock().expect("pool lock").entry(key).or_default().push(buf);
     }
 }
 

@@ -1,1 +1,2 @@
 //! Model implementations on the engine's kernels.
+pub mod llama;

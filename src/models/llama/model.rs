@@ -1,0 +1,225 @@
+//! The LLaMA decoder (HF LlamaForCausalLM) on the GPU, with a per-layer KV cache.
+//!
+//! Per layer, for T new tokens at positions pos0..pos0+T (shapes in f32 elements):
+//!   h = rms_norm(x)                         [T, hidden]
+//!   q = h Wq^T                              [T, heads * head_dim]
+//!   K[pos0..] = h Wk^T, V[pos0..] = h Wv^T  written straight into the cache [ctx, kv_heads * head_dim]
+//!   rope(q), rope(K[pos0..])                rotate-half, positions pos0 + t
+//!   a = attention(q, K[..pos0+T], V)        causal, grouped-query
+//!   x += a Wo^T
+//!   h = rms_norm(x); x += Wd^T (silu(h Wg^T) * (h Wu^T))
+//! then logits = rms_norm(x) Wlm^T for the rows that are asked for.
+
+use anyhow::{bail, Context, Result};
+
+use super::config::{LlamaConfig, TensorNames};
+use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat};
+use crate::kernels::attention::{attention, Attention, Strided};
+use crate::kernels::elementwise::{add_inplace, silu_mul};
+use crate::kernels::embedding::embedding;
+use crate::kernels::matmul::linear;
+use crate::kernels::norm::rms_norm;
+use crate::kernels::rope::{rope, RopeTable};
+use crate::kernels::{Matrix, Rows, Span};
+use crate::weights::WeightStore;
+
+struct Layer {
+    attn_norm: GpuBuffer,
+    q: Matrix,
+    k: Matrix,
+    v: Matrix,
+    o: Matrix,
+    mlp_norm: GpuBuffer,
+    gate: Matrix,
+    up: Matrix,
+    down: Matrix,
+}
+
+pub struct Llama {
+    pub cfg: LlamaConfig,
+    pub format: WeightFormat,
+    embed: Matrix,
+    layers: Vec<Layer>,
+    norm: GpuBuffer,
+    /// None when the head is tied to the embedding table.
+    lm_head: Option<Matrix>,
+    rope: RopeTable,
+}
+
+/// Keys and values of every layer for positions 0..len, capacity `context` positions.
+pub struct KvCache {
+    k: Vec<GpuBuffer>,
+    v: Vec<GpuBuffer>,
+    pub len: usize,
+    pub context: usize,
+}
+
+impl KvCache {
+    /// Forgets positions from `len` on (they will be overwritten).
+    pub fn truncate(&mut self, len: usize) {
+        self.len = self.len.min(len);
+    }
+}
+
+/// Scratch activations for a forward over up to `rows` tokens.
+struct Scratch {
+    h: GpuBuffer,
+    q: GpuBuffer,
+    attn: GpuBuffer,
+    tmp: GpuBuffer,
+    gate: GpuBuffer,
+    up: GpuBuffer,
+    act: GpuBuffer,
+}
+
+impl Llama {
+    /// Loads the language model from a checkpoint. `progress` is called with each tensor
+    /// name as it is uploaded.
+    pub fn load(ctx: &GpuContext, store: &WeightStore, cfg: LlamaConfig, format: WeightFormat, progress: &dyn Fn(&str)) -> Result<Self> {
+        let names = TensorNames::detect(|n| store.contains(n))?;
+        let (h, i, v) = (cfg.hidden_size, cfg.intermediate_size, cfg.vocab_size);
+        let matrix = |name: String, rows: usize, cols: usize| -> Result<Matrix> {
+            progress(&name);
+            let data = store.f32(&name, &[rows, cols])?;
+            Matrix::upload(ctx, &data, rows, cols, format).with_context(|| format!("uploading `{name}`"))
+        };
+        let vector = |name: String, len: usize| -> Result<GpuBuffer> {
+            progress(&name);
+            ctx.upload(&store.f32(&name, &[len])?)
+        };
+        let embed = matrix(names.get("embed_tokens.weight"), v, h)?;
+        let mut layers = Vec::with_capacity(cfg.num_layers);
+        for l in 0..cfg.num_layers {
+            let t = |rest: &str| names.layer(l, rest);
+            layers.push(Layer {
+                attn_norm: vector(t("input_layernorm.weight"), h)?,
+                q: matrix(t("self_attn.q_proj.weight"), cfg.q_width(), h)?,
+                k: matrix(t("self_attn.k_proj.weight"), cfg.kv_width(), h)?,
+                v: matrix(t("self_attn.v_proj.weight"), cfg.kv_width(), h)?,
+                o: matrix(t("self_attn.o_proj.weight"), h, cfg.q_width())?,
+                mlp_norm: vector(t("post_attention_layernorm.weight"), h)?,
+                gate: matrix(t("mlp.gate_proj.weight"), i, h)?,
+                up: matrix(t("mlp.up_proj.weight"), i, h)?,
+                down: matrix(t("mlp.down_proj.weight"), h, i)?,
+            });
+        }
+        let norm = vector(names.get("norm.weight"), h)?;
+        let lm_head = if store.contains(&names.lm_head) {
+            Some(matrix(names.lm_head.clone(), v, h)?)
+        } else if cfg.tie_word_embeddings {
+            None
+        } else {
+            bail!("tensor `{}` is missing and `tie_word_embeddings` is false", names.lm_head);
+        };
+        let rope = RopeTable::new(ctx, cfg.head_dim, cfg.rope_theta, cfg.max_position_embeddings)?;
+        Ok(Self { cfg, format, embed, layers, norm, lm_head, rope })
+    }
+
+    /// An empty cache for up to `context` positions (at most max_position_embeddings).
+    pub fn new_cache(&self, ctx: &GpuContext, context: usize) -> Result<KvCache> {
+        if context == 0 || context > self.cfg.max_position_embeddings {
+            bail!("context {context} must be 1..={} (max_position_embeddings)", self.cfg.max_position_embeddings);
+        }
+        let n = context * self.cfg.kv_width();
+        let mut k = Vec::new();
+        let mut v = Vec::new();
+        for _ in 0..self.cfg.num_layers {
+            k.push(ctx.zeros(n)?);
+            v.push(ctx.zeros(n)?);
+        }
+        Ok(KvCache { k, v, len: 0, context })
+    }
+
+    /// Bytes of weights on the GPU (for bandwidth estimates).
+    pub fn weight_bytes(&self) -> u64 {
+        let l: u64 = self.layers.iter().map(|l| l.q.bytes() + l.k.bytes() + l.v.bytes() + l.o.bytes() + l.gate.bytes() + l.up.bytes() + l.down.bytes()).sum();
+        l + self.lm_head.as_ref().unwrap_or(&self.embed).bytes()
+    }
+
+    fn head(&self) -> &Matrix {
+        self.lm_head.as_ref().unwrap_or(&self.embed)
+    }
+
+    /// Records the embedding lookup of `n` token ids stored at `ids[offset..]` into `out`.
+    pub fn embed_ids(&self, rec: &mut Recorder, ids: &GpuBuffer, offset: usize, n: usize, out: &GpuBuffer) -> Result<()> {
+        embedding(rec, ids, offset, n, &self.embed, out)
+    }
+
+    /// Checks host-side token ids against the vocabulary.
+    pub fn check_ids(&self, ids: &[u32]) -> Result<()> {
+        if let Some(bad) = ids.iter().find(|&&t| t as usize >= self.cfg.vocab_size) {
+            bail!("token id {bad} is outside the vocabulary of {}", self.cfg.vocab_size);
+        }
+        Ok(())
+    }
+
+    /// Records the decoder over `n` new rows of input embeddings `x` [n, hidden] (modified in
+    /// place: on return it holds the final hidden states before the last norm), appending
+    /// their keys and values to the cache. Errors if the cache would overflow.
+    pub fn record_layers(&self, ctx: &GpuContext, rec: &mut Recorder, x: &GpuBuffer, n: usize, cache: &mut KvCache) -> Result<()> {
+        let cfg = &self.cfg;
+        let pos0 = cache.len;
+        if pos0 + n > cache.context {
+            bail!("the prompt needs {} positions but the context holds {}", pos0 + n, cache.context);
+        }
+        let (h, qw, kvw) = (cfg.hidden_size, cfg.q_width(), cfg.kv_width());
+        let s = Scratch {
+            h: ctx.scratch(n * h)?,
+            q: ctx.scratch(n * qw)?,
+            attn: ctx.scratch(n * qw)?,
+            tmp: ctx.scratch(n * h)?,
+            gate: ctx.scratch(n * cfg.intermediate_size)?,
+            up: ctx.scratch(n * cfg.intermediate_size)?,
+            act: ctx.scratch(n * cfg.intermediate_size)?,
+        };
+        for (l, layer) in self.layers.iter().enumerate() {
+            let (kc, vc) = (&cache.k[l], &cache.v[l]);
+            let new_kv = |buf| Rows { buf, offset: pos0 * kvw, rows: n, stride: kvw };
+            rms_norm(rec, Rows::dense(x, n, h), h, &layer.attn_norm, cfg.rms_norm_eps, &s.h)?;
+            let hn = Rows::dense(&s.h, n, h);
+            linear(rec, hn, &layer.q, None, Rows::dense(&s.q, n, qw))?;
+            linear(rec, hn, &layer.k, None, new_kv(kc))?;
+            linear(rec, hn, &layer.v, None, new_kv(vc))?;
+            rope(rec, &self.rope, Rows::dense(&s.q, n, qw), cfg.num_heads, pos0)?;
+            rope(rec, &self.rope, new_kv(kc), cfg.num_kv_heads, pos0)?;
+            let kv = |buf| Strided { buf, offset: 0, seq_stride: kvw, batch_stride: 0 };
+            attention(
+                rec,
+                &Attention {
+                    q: Strided { buf: &s.q, offset: 0, seq_stride: qw, batch_stride: 0 },
+                    k: kv(kc),
+                    v: kv(vc),
+                    out: Strided { buf: &s.attn, offset: 0, seq_stride: qw, batch_stride: 0 },
+                    n_q: n,
+                    n_kv: pos0 + n,
+                    heads: cfg.num_heads,
+                    kv_heads: cfg.num_kv_heads,
+                    head_dim: cfg.head_dim,
+                    batches: 1,
+                    causal: Some(pos0),
+                    scale: 1.0 / (cfg.head_dim as f32).sqrt(),
+                },
+            )?;
+            linear(rec, Rows::dense(&s.attn, n, qw), &layer.o, None, Rows::dense(&s.tmp, n, h))?;
+            add_inplace(rec, n * h, Span::of(&s.tmp), Span::of(x))?;
+            rms_norm(rec, Rows::dense(x, n, h), h, &layer.mlp_norm, cfg.rms_norm_eps, &s.h)?;
+            let i = cfg.intermediate_size;
+            linear(rec, Rows::dense(&s.h, n, h), &layer.gate, None, Rows::dense(&s.gate, n, i))?;
+            linear(rec, Rows::dense(&s.h, n, h), &layer.up, None, Rows::dense(&s.up, n, i))?;
+            silu_mul(rec, n * i, Span::of(&s.gate), Span::of(&s.up), Span::of(&s.act))?;
+            linear(rec, Rows::dense(&s.act, n, i), &layer.down, None, Rows::dense(&s.tmp, n, h))?;
+            add_inplace(rec, n * h, Span::of(&s.tmp), Span::of(x))?;
+        }
+        cache.len = pos0 + n;
+        Ok(())
+    }
+
+    /// Records logits [rows, vocab] for `rows` rows of hidden states starting at row `first`
+    /// of `x` (final norm + LM head) into `logits`.
+    pub fn record_logits(&self, ctx: &GpuContext, rec: &mut Recorder, x: &GpuBuffer, first: usize, rows: usize, logits: &GpuBuffer) -> Result<()> {
+        let h = self.cfg.hidden_size;
+        let normed = ctx.scratch(rows * h)?;
+        rms_norm(rec, Rows { buf: x, offset: first * h, rows, stride: h }, h, &self.norm, self.cfg.rms_norm_eps, &normed)?;
+        linear(rec, Rows::dense(&normed, rows, h), self.head(), None, Rows::dense(logits, rows, self.cfg.vocab_size))
+    }
+}

@@ -1,0 +1,247 @@
+//! A decoding session: a model, its KV cache, and the token ids generated on the GPU.
+//! Prefill takes a sequence of segments (token ids, or embedding rows such as projected
+//! video features); decode feeds each chosen token back without leaving the GPU, and only
+//! the chosen id is read back per step (greedy). Sampling with a temperature reads the
+//! last logits row back and samples on the host with a seeded RNG.
+
+use anyhow::{bail, Result};
+
+use super::model::{KvCache, Llama};
+use crate::gpu::{GpuBuffer, GpuContext, Recorder};
+use crate::kernels::argmax::argmax;
+
+/// One part of a prompt.
+pub enum Segment<'a> {
+    Tokens(&'a [u32]),
+    /// `rows` rows of hidden_size values already on the GPU (e.g. projected video rows).
+    Embeddings { buf: &'a GpuBuffer, rows: usize },
+}
+
+impl Segment<'_> {
+    pub fn len(&self) -> usize {
+        match self {
+            Segment::Tokens(t) => t.len(),
+            Segment::Embeddings { rows, .. } => *rows,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Greedy at temperature 0; otherwise softmax(logits / T) restricted to the top-p nucleus.
+#[derive(Clone, Debug)]
+pub struct Sampling {
+    pub temperature: f32,
+    pub top_p: f32,
+    pub seed: u64,
+}
+
+impl Default for Sampling {
+    fn default() -> Self {
+        Self { temperature: 0.0, top_p: 1.0, seed: 0 }
+    }
+}
+
+/// splitmix64, for reproducible sampling.
+struct Rng(u64);
+
+impl Rng {
+    fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Samples from logits with temperature and top-p (ties in probability broken by index).
+fn sample(logits: &[f32], temperature: f32, top_p: f32, rng: &mut Rng) -> u32 {
+    let max = logits.iter().cloned().fold(f32::MIN, f32::max) as f64;
+    let mut probs: Vec<(f64, usize)> = logits.iter().enumerate().map(|(i, &l)| (((l as f64 - max) / temperature as f64).exp(), i)).collect();
+    let total: f64 = probs.iter().map(|p| p.0).sum();
+    probs.iter_mut().for_each(|p| p.0 /= total);
+    probs.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal).then(a.1.cmp(&b.1)));
+    let mut kept = 0;
+    let mut mass = 0.0;
+    for p in &probs {
+        kept += 1;
+        mass += p.0;
+        if mass >= top_p as f64 {
+            break;
+        }
+    }
+    let mut u = rng.next_f64() * mass;
+    for p in &probs[..kept] {
+        if u < p.0 {
+            return p.1 as u32;
+        }
+        u -= p.0;
+    }
+    probs[kept - 1].1 as u32
+}
+
+pub struct Session<'m> {
+    pub ctx: &'m GpuContext,
+    pub model: &'m Llama,
+    pub cache: KvCache,
+    /// Every token id the session has seen or produced, on the GPU, by position.
+    ids: GpuBuffer,
+    /// Hidden states of the last prefill/decode step (its last row gives the next logits).
+    last: Option<(GpuBuffer, usize)>,
+    rng: Rng,
+    sampling: Sampling,
+}
+
+impl<'m> Session<'m> {
+    pub fn new(ctx: &'m GpuContext, model: &'m Llama, context: usize, sampling: Sampling) -> Result<Self> {
+        if sampling.temperature < 0.0 || !(0.0..=1.0).contains(&sampling.top_p) || sampling.top_p == 0.0 {
+            bail!("temperature must be >= 0 and top-p in (0, 1]");
+        }
+        Ok(Self {
+            ctx,
+            model,
+            cache: model.new_cache(ctx, context)?,
+            ids: ctx.zeros(context + 1)?,
+            last: None,
+            rng: Rng(sampling.seed),
+            sampling,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.cache.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.cache.len == 0
+    }
+
+    /// Forgets everything after position `len` (e.g. to rerun a turn from scratch).
+    pub fn rewind(&mut self, len: usize) {
+        self.cache.truncate(len);
+        self.last = None;
+    }
+
+    /// Appends segments to the context (one submit), ready to choose the next token.
+    pub fn prefill(&mut self, segments: &[Segment]) -> Result<()> {
+        let n: usize = segments.iter().map(Segment::len).sum();
+        if n == 0 {
+            bail!("empty prompt");
+        }
+        let ctx = self.ctx;
+        let h = self.model.cfg.hidden_size;
+        if self.cache.len + n > self.cache.context {
+            bail!(
+                "the prompt needs {} tokens ({} already in context + {n} new) but the context holds {}",
+                self.cache.len + n,
+                self.cache.len,
+                self.cache.context
+            );
+        }
+        let x = ctx.scratch(n * h)?;
+        let mut rec = Recorder::new(ctx);
+        let mut row = 0;
+        for seg in segments {
+            match seg {
+                Segment::Tokens(t) => {
+                    if t.is_empty() {
+                        continue;
+                    }
+                    self.model.check_ids(t)?;
+                    ctx.write(&self.ids, self.cache.len + row, t)?;
+                    let tmp = ctx.scratch(t.len() * h)?;
+                    self.model.embed_ids(&mut rec, &self.ids, self.cache.len + row, t.len(), &tmp)?;
+                    rec.copy(&tmp, 0, &x, row * h, t.len() * h);
+                }
+                Segment::Embeddings { buf, rows } => {
+                    if buf.len < rows * h {
+                        bail!("embedding segment holds {} values, expected {rows} x {h}", buf.len);
+                    }
+                    rec.copy(buf, 0, &x, row * h, rows * h);
+                }
+            }
+            row += seg.len();
+        }
+        self.model.record_layers(ctx, &mut rec, &x, n, &mut self.cache)?;
+        rec.submit()?;
+        self.last = Some((x, n));
+        Ok(())
+    }
+
+    /// Logits [rows, vocab] for the last `rows` positions of the last step, read back.
+    pub fn logits(&self, rows: usize) -> Result<Vec<f32>> {
+        let (x, n) = self.last.as_ref().ok_or_else(|| anyhow::anyhow!("no prefill yet"))?;
+        if rows > *n {
+            bail!("asked for {rows} logits rows after a step of {n}");
+        }
+        let v = self.model.cfg.vocab_size;
+        // In blocks that keep each logits buffer well under the binding limit.
+        let block = ((64usize << 20) / (v * 4)).max(1);
+        let mut out = Vec::with_capacity(rows * v);
+        let mut first = n - rows;
+        while first < *n {
+            let r = block.min(n - first);
+            let logits = self.ctx.scratch(r * v)?;
+            let mut rec = Recorder::new(self.ctx);
+            self.model.record_logits(self.ctx, &mut rec, x, first, r, &logits)?;
+            rec.submit()?;
+            out.extend(self.ctx.read::<f32>(&logits, 0, r * v)?);
+            first += r;
+        }
+        Ok(out)
+    }
+
+    /// Chooses the next token after the last step and appends it to the context.
+    pub fn next_token(&mut self) -> Result<u32> {
+        let (x, n) = self.last.take().ok_or_else(|| anyhow::anyhow!("no prefill yet"))?;
+        let pos = self.cache.len;
+        if pos >= self.cache.context {
+            bail!("the context of {} tokens is full", self.cache.context);
+        }
+        let v = self.model.cfg.vocab_size;
+        let logits = self.ctx.scratch(v)?;
+        let mut rec = Recorder::new(self.ctx);
+        self.model.record_logits(self.ctx, &mut rec, &x, n - 1, 1, &logits)?;
+        let token = if self.sampling.temperature == 0.0 {
+            argmax(&mut rec, &logits, 0, v, &self.ids, pos)?;
+            rec.submit()?;
+            self.ctx.read::<u32>(&self.ids, pos, 1)?[0]
+        } else {
+            rec.submit()?;
+            let row = self.ctx.read::<f32>(&logits, 0, v)?;
+            let t = sample(&row, self.sampling.temperature, self.sampling.top_p, &mut self.rng);
+            self.ctx.write(&self.ids, pos, &[t])?;
+            t
+        };
+        // Feed the token: its embedding is gathered from the id already on the GPU.
+        let h = self.model.cfg.hidden_size;
+        let x1 = self.ctx.scratch(h)?;
+        let mut rec = Recorder::new(self.ctx);
+        self.model.embed_ids(&mut rec, &self.ids, pos, 1, &x1)?;
+        self.model.record_layers(self.ctx, &mut rec, &x1, 1, &mut self.cache)?;
+        rec.submit()?;
+        self.last = Some((x1, 1));
+        Ok(token)
+    }
+
+    /// Generates up to `max_new` tokens, stopping after a token in `stop_ids` (which is
+    /// included) or when `stop` returns true for the ids so far. Calls `on_token` per token.
+    pub fn generate(&mut self, max_new: usize, stop_ids: &[u32], stop: &dyn Fn(&[u32]) -> bool, on_token: &mut dyn FnMut(u32)) -> Result<Vec<u32>> {
+        let mut out = Vec::new();
+        while out.len() < max_new {
+            if self.cache.len >= self.cache.context {
+                bail!("the context of {} tokens filled up after {} generated tokens", self.cache.context, out.len());
+            }
+            let t = self.next_token()?;
+            out.push(t);
+            on_token(t);
+            if stop_ids.contains(&t) || stop(&out) {
+                break;
+            }
+        }
+        Ok(out)
+    }
+}
