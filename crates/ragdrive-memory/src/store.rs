@@ -124,7 +124,28 @@ impl Memory {
         if !dir.join(MANIFEST_NAME).exists() {
             return Err(not_a_memory("the directory has no MANIFEST file"));
         }
-        let manifest = Manifest::read(&dir)?;
+        // A writer may commit, and delete files the old manifest named, between our
+        // reading the manifest and reading those files: then a newer manifest exists
+        // and loading it again succeeds.
+        let mut manifest = Manifest::read(&dir)?;
+        loop {
+            match Memory::load(&dir, &manifest) {
+                Err(MemoryError::Io { path, source })
+                    if source.kind() == std::io::ErrorKind::NotFound =>
+                {
+                    let current = Manifest::read(&dir)?;
+                    if current.generation == manifest.generation {
+                        return Err(MemoryError::Io { path, source });
+                    }
+                    manifest = current;
+                }
+                loaded => return loaded,
+            }
+        }
+    }
+
+    /// Loads the state `manifest` describes.
+    fn load(dir: &Path, manifest: &Manifest) -> Result<Memory> {
         let header = &manifest.header;
         let live = manifest.live_rows() as usize;
         let mut memory = Memory {
@@ -134,7 +155,7 @@ impl Memory {
             retrieval_inputs: Vec::with_capacity(live * header.retrieval_input_dim as usize),
             by_id: HashMap::with_capacity(live),
             segments: Vec::with_capacity(manifest.segments.len()),
-            dir,
+            dir: dir.to_path_buf(),
             manifest: manifest.clone(),
         };
         for (index, seg) in manifest.segments.iter().enumerate() {

@@ -126,11 +126,12 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
             .collect();
         mem.append(&initial, DuplicatePolicy::Refuse, None).unwrap();
 
+        let child_log = scratch.path.join("writer.log");
         let mut child = Command::new(std::env::current_exe().unwrap())
             .args(["--exact", "child_writer", "--nocapture", "--test-threads=1"])
             .env(CHILD_ENV, scratch.mem())
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            .stderr(std::fs::File::create(&child_log).unwrap())
             .spawn()
             .unwrap();
         let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
@@ -138,7 +139,11 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         let mut seen = 0;
         let mut last_len = INITIAL;
         while seen < commits_to_see {
-            let line = lines.next().expect("writer exited early").unwrap();
+            let Some(line) = lines.next() else {
+                let log = std::fs::read_to_string(&child_log).unwrap_or_default();
+                panic!("round {round}: the writer exited early:\n{log}");
+            };
+            let line = line.unwrap();
             if let Some(n) = line.strip_prefix("COMMITTED ") {
                 last_len = n.parse().unwrap();
                 seen += 1;

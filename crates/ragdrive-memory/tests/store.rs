@@ -309,3 +309,36 @@ fn video_cache_hits_misses_and_invalidates_on_a_new_fingerprint() {
     assert!(Memory::open(scratch.mem()).unwrap().is_empty());
     cache.clear().unwrap();
 }
+
+#[test]
+fn readers_racing_a_re_embedding_writer_always_see_a_whole_state() {
+    const SEGMENTS: u64 = 24;
+    let scratch = Scratch::new("race");
+    let mut mem = Memory::create(scratch.mem(), header()).unwrap();
+    // Many small segments make a reader's load long enough to overlap a commit.
+    for i in 0..SEGMENTS {
+        mem.append(&[entry(&format!("e{i}"), i)], DuplicatePolicy::Refuse, None)
+            .unwrap();
+    }
+    let dir = scratch.mem();
+    std::thread::scope(|s| {
+        let writer = s.spawn(move || {
+            for round in 0..30u64 {
+                let dim = if round % 2 == 0 { 8 } else { 16 };
+                let rows: Vec<f32> = (0..SEGMENTS)
+                    .flat_map(|i| unit(round * 100 + i, dim))
+                    .collect();
+                mem.replace_embeddings(dim as u32, &rows, &format!("d{dim}"), None)
+                    .unwrap();
+            }
+        });
+        while !writer.is_finished() {
+            let m = Memory::open(&dir).unwrap();
+            let dim = m.header().embedding_dim;
+            if m.generation() > SEGMENTS {
+                assert_eq!(m.header().retriever_fingerprint, format!("d{dim}"));
+            }
+            assert_eq!(m.embeddings().len(), SEGMENTS as usize * dim as usize);
+        }
+    });
+}
