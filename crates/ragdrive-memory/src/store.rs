@@ -4,7 +4,7 @@
 //! rows skipped. An entry replaced through [`DuplicatePolicy::Replace`] therefore moves
 //! to the end.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -454,7 +454,7 @@ impl Memory {
     /// Deletes temporary files and segment/embedding files the manifest does not name.
     /// Only called under the writer lock.
     fn collect_garbage(&self) -> Result<()> {
-        let referenced: Vec<&str> = self
+        let referenced: HashSet<&str> = self
             .manifest
             .segments
             .iter()
