@@ -22,9 +22,10 @@ fn action(facts: &Facts, rng: &mut Rng) -> String {
         Kind::Accelerate if facts.from_standstill => (
             &[
                 "starts moving forward",
-                "begins to accelerate from a stop",
-                "pulls away from a stop",
+                "begins to accelerate",
+                "pulls away",
                 "accelerates from a standstill",
+                "starts to move",
             ],
             &[" slowly", " smoothly"],
             &[],
@@ -127,10 +128,12 @@ fn action(facts: &Facts, rng: &mut Rng) -> String {
         rng.pick(verbs).replace("{dir}", dir)
     );
     if !adverbs.is_empty() && rng.chance(0.3) {
-        sentence.push_str(*rng.pick(adverbs));
+        let adverb = *rng.pick(adverbs);
+        sentence.push_str(adverb);
     }
     if !places.is_empty() && rng.chance(0.5) {
-        sentence.push_str(*rng.pick(places));
+        let place = *rng.pick(places);
+        sentence.push_str(place);
     }
     sentence
 }
@@ -359,6 +362,8 @@ mod tests {
             "picks up speed",
             "gains speed",
             "starts moving",
+            "starts to move",
+            "pulls away",
         ]
         .iter()
         .any(|w| action.contains(w))

@@ -84,11 +84,36 @@ impl Segment {
 /// before its start (negative arc length) and after its last segment.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Path {
-    start: Pose,
-    /// Each segment with the pose and arc length where it begins.
-    pieces: Vec<(Segment, Pose, f32)>,
-    end: Pose,
+    start: Frame,
+    pieces: Vec<Piece>,
+    end: Frame,
     total: f32,
+}
+
+/// A pose with its unit vectors, precomputed because [`Path::locate`] runs per pixel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Frame {
+    pose: Pose,
+    dir: Vec2,
+    right: Vec2,
+}
+
+impl Frame {
+    fn new(pose: Pose) -> Self {
+        Frame {
+            pose,
+            dir: Vec2::heading(pose.heading),
+            right: Vec2::right_of(pose.heading),
+        }
+    }
+}
+
+/// One segment with the frame and arc length where it begins.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Piece {
+    seg: Segment,
+    at: Frame,
+    s0: f32,
 }
 
 impl Path {
@@ -102,15 +127,19 @@ impl Path {
         let mut at = start;
         let mut s = 0.0;
         for &seg in segments {
-            pieces.push((seg, at, s));
+            pieces.push(Piece {
+                seg,
+                at: Frame::new(at),
+                s0: s,
+            });
             at = advance(at, seg, seg.length());
             at.curvature = 0.0;
             s += seg.length();
         }
         Path {
-            start,
+            start: Frame::new(start),
             pieces,
-            end: at,
+            end: Frame::new(at),
             total: s,
         }
     }
@@ -122,31 +151,36 @@ impl Path {
 
     /// The pose at arc length `s` (any real number).
     pub fn pose_at(&self, s: f32) -> Pose {
+        let straight = Segment::Straight { length: 0.0 };
         if s <= 0.0 {
-            return advance(self.start, Segment::Straight { length: 0.0 }, s);
+            return advance(self.start.pose, straight, s);
         }
-        for &(seg, pose, s0) in &self.pieces {
-            if s < s0 + seg.length() {
-                return advance(pose, seg, s - s0);
+        for p in &self.pieces {
+            if s < p.s0 + p.seg.length() {
+                return advance(p.at.pose, p.seg, s - p.s0);
             }
         }
-        advance(self.end, Segment::Straight { length: 0.0 }, s - self.total)
+        advance(self.end.pose, straight, s - self.total)
     }
 
     /// Arc length and signed lateral offset (+ = right of the direction of travel) of
     /// the nearest point of the path to `p`.
     pub fn locate(&self, p: Vec2) -> (f32, f32) {
-        let mut best = locate_straight(self.start, 0.0, f32::NEG_INFINITY, 0.0, p);
-        for &(seg, pose, s0) in &self.pieces {
-            let cand = match seg {
-                Segment::Straight { length } => locate_straight(pose, s0, 0.0, length, p),
-                Segment::Arc { length, curvature } => locate_arc(pose, s0, length, curvature, p),
+        let mut best = locate_straight(&self.start, 0.0, f32::NEG_INFINITY, 0.0, p);
+        for piece in &self.pieces {
+            let cand = match piece.seg {
+                Segment::Straight { length } => {
+                    locate_straight(&piece.at, piece.s0, 0.0, length, p)
+                }
+                Segment::Arc { length, curvature } => {
+                    locate_arc(&piece.at, piece.s0, length, curvature, p)
+                }
             };
             if cand.2 < best.2 {
                 best = cand;
             }
         }
-        let tail = locate_straight(self.end, self.total, 0.0, f32::INFINITY, p);
+        let tail = locate_straight(&self.end, self.total, 0.0, f32::INFINITY, p);
         if tail.2 < best.2 {
             best = tail;
         }
@@ -176,19 +210,19 @@ fn advance(pose: Pose, seg: Segment, t: f32) -> Pose {
 }
 
 /// (arc length, lateral offset, squared distance to the clamped nearest point).
-fn locate_straight(pose: Pose, s0: f32, t_min: f32, t_max: f32, p: Vec2) -> (f32, f32, f32) {
-    let rel = p - pose.pos;
-    let t = rel.dot(Vec2::heading(pose.heading));
-    let d = rel.dot(Vec2::right_of(pose.heading));
+fn locate_straight(f: &Frame, s0: f32, t_min: f32, t_max: f32, p: Vec2) -> (f32, f32, f32) {
+    let rel = p - f.pose.pos;
+    let t = rel.dot(f.dir);
+    let d = rel.dot(f.right);
     let outside = t - t.clamp(t_min, t_max);
     (s0 + t, d, outside * outside + d * d)
 }
 
-fn locate_arc(pose: Pose, s0: f32, length: f32, k: f32, p: Vec2) -> (f32, f32, f32) {
+fn locate_arc(f: &Frame, s0: f32, length: f32, k: f32, p: Vec2) -> (f32, f32, f32) {
     let radius = 1.0 / k.abs();
     let side = k.signum();
-    let centre = pose.pos + Vec2::right_of(pose.heading) * (radius * side);
-    let q0 = pose.pos - centre;
+    let centre = f.pose.pos + f.right * (radius * side);
+    let q0 = f.pose.pos - centre;
     let q = p - centre;
     let r = q.length();
     // Swept angle from q0 to q in the direction of travel (clockwise for right turns).
@@ -201,7 +235,7 @@ fn locate_arc(pose: Pose, s0: f32, length: f32, k: f32, p: Vec2) -> (f32, f32, f
         d * d
     } else {
         let near = advance(
-            pose,
+            f.pose,
             Segment::Arc {
                 length,
                 curvature: k,

@@ -73,13 +73,16 @@ mod tests {
     fn gradient_matches_numpy() {
         let v = [0.0, 1.0, 4.0, 9.0, 16.0, 25.0, 36.0, 49.0];
         // numpy.gradient(v, 0.5)
-        let expected = [2.0, 8.0, 16.0, 24.0, 32.0, 40.0, 48.0, 26.0];
+        let expected = [2.0, 4.0, 8.0, 12.0, 16.0, 20.0, 24.0, 26.0];
         assert_eq!(gradient(&v, 0.5), expected);
     }
 
     #[test]
     fn heading_change_wraps() {
-        assert!((heading_change_deg(3.1, -3.1) - (6.2832 - 6.2).to_degrees()).abs() < 0.01);
+        assert!(
+            (heading_change_deg(3.1, -3.1) - (std::f32::consts::TAU - 6.2).to_degrees()).abs()
+                < 0.01
+        );
         assert!((heading_change_deg(0.0, 0.1) - 5.7296).abs() < 0.001);
     }
 }

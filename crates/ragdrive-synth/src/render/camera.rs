@@ -32,20 +32,22 @@ impl Camera {
         }
     }
 
-    /// For a pixel position below the horizon: the world point of the road seen there,
-    /// its forward distance and its lateral offset from the camera.
-    pub fn ground_point(&self, u: f32, v: f32) -> Option<(Vec2, f32, f32)> {
+    /// Forward distance of the road seen at row `v`, if the row is below the horizon.
+    pub fn ground_distance(&self, v: f32) -> Option<f32> {
         let dv = (v - self.cy) / self.focal;
-        if dv <= 0.0 {
-            return None;
-        }
-        let z = CAMERA_HEIGHT / dv;
+        (dv > 0.0).then(|| CAMERA_HEIGHT / dv)
+    }
+
+    /// For a pixel position below the horizon: the world point of the road seen there
+    /// and its lateral offset from the camera.
+    pub fn ground_point(&self, u: f32, v: f32) -> (Vec2, f32) {
+        let z = CAMERA_HEIGHT * self.focal / (v - self.cy);
         let x = (u - self.cx) / self.focal * z;
-        Some((self.pose.offset(z, x), z, x))
+        (self.pose.offset(z, x), x)
     }
 
     /// Lateral offset and forward distance of a world point in the camera frame.
-    pub fn to_camera(&self, p: Vec2) -> (f32, f32) {
+    pub fn camera_offset(&self, p: Vec2) -> (f32, f32) {
         let rel = p - self.pose.pos;
         (
             rel.dot(Vec2::right_of(self.pose.heading)),

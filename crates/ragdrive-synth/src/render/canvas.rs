@@ -67,3 +67,9 @@ pub fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
 pub fn scale(a: Rgb, k: f32) -> Rgb {
     [a[0] * k, a[1] * k, a[2] * k]
 }
+
+/// `x` modulo `period` in [0, period), for positive periods; much faster than
+/// `rem_euclid`, which calls `fmodf`.
+pub fn wrap(x: f32, period: f32) -> f32 {
+    x - (x / period).floor() * period
+}

@@ -2,7 +2,7 @@
 //! crossings, kerbs, sidewalks and verges, with night lighting (headlights, street
 //! lamp pools) and distance haze.
 
-use super::canvas::{mix, scale};
+use super::canvas::{mix, scale, wrap};
 use crate::domain::{CentreLine, Rgb, Style};
 use crate::geom::Vec2;
 use crate::rng::hash_unit;
@@ -23,6 +23,16 @@ pub struct Ground<'a> {
     pub lamps: Vec<Vec2>,
 }
 
+/// Radius (m) of the pool of light under a street lamp.
+const LAMP_REACH: f32 = 12.0;
+
+/// Per-row terms of the ground shading (they depend only on the distance).
+pub struct Row {
+    z: f32,
+    fog: f32,
+    headlights: f32,
+}
+
 enum Surface {
     Asphalt { marking: Option<Rgb> },
     Kerb,
@@ -31,8 +41,17 @@ enum Surface {
 }
 
 impl Ground<'_> {
-    /// Colour of world point `p` seen at forward distance `z`, lateral offset `x`.
-    pub fn shade(&self, p: Vec2, z: f32, x: f32) -> Rgb {
+    /// The terms of a ground row at forward distance `z`.
+    pub fn row(&self, z: f32) -> Row {
+        Row {
+            z,
+            fog: 1.0 - (-z / self.style.fog_distance).exp(),
+            headlights: (-z / 20.0).exp(),
+        }
+    }
+
+    /// Colour of world point `p` in ground row `row`, at lateral offset `x`.
+    pub fn shade(&self, p: Vec2, row: &Row, x: f32) -> Rgb {
         let style = self.style;
         let grain = hash_unit(
             self.texture_seed,
@@ -56,12 +75,11 @@ impl Ground<'_> {
             Surface::Verge => (scale(style.verge, 1.0 + 0.25 * grain), false),
         };
         let light = if style.night {
-            self.night_light(p, z, x, retroreflective)
+            self.night_light(p, row, x, retroreflective)
         } else {
             1.0
         };
-        let fog = 1.0 - (-z / style.fog_distance).exp();
-        mix(scale(base, light), style.haze, fog)
+        mix(scale(base, light), style.haze, row.fog)
     }
 
     fn surface(&self, p: Vec2) -> Surface {
@@ -100,20 +118,25 @@ impl Ground<'_> {
     }
 
     /// Light reaching the ground at night: ambient, the ego headlights, street lamps.
-    fn night_light(&self, p: Vec2, z: f32, x: f32, retroreflective: bool) -> f32 {
-        let beam_half_width = 0.35 * z + 1.2;
+    fn night_light(&self, p: Vec2, row: &Row, x: f32, retroreflective: bool) -> f32 {
+        let beam_half_width = 0.35 * row.z + 1.2;
         let across = (x.abs() - beam_half_width).max(0.0);
-        let headlights = 1.0 * (-z / 20.0).exp() * (-across * across / 2.0).exp();
+        let headlights = if across > 0.0 {
+            row.headlights * (-across * across / 2.0).exp()
+        } else {
+            row.headlights
+        };
+        // Lamp pools: a smooth bump of radius LAMP_REACH around each lamp.
         let lamps: f32 = self
             .lamps
             .iter()
             .map(|&l| {
                 let e = p - l;
-                let d2 = e.dot(e);
-                if d2 > 200.0 {
-                    0.0
+                let falloff = 1.0 - e.dot(e) / (LAMP_REACH * LAMP_REACH);
+                if falloff > 0.0 {
+                    0.55 * falloff * falloff
                 } else {
-                    0.5 * (-d2 / 30.0).exp()
+                    0.0
                 }
             })
             .sum();
@@ -123,7 +146,7 @@ impl Ground<'_> {
 }
 
 fn dashed(s: f32, dash: f32, period: f32) -> bool {
-    s.rem_euclid(period) < dash
+    wrap(s, period) < dash
 }
 
 /// Paint at road coordinates (s, d), if any.

@@ -80,21 +80,28 @@ fn nearby_lamps(
         .filter(|(a, _)| matches!(a.prop, Prop::StreetLamp { .. }))
         .map(|(_, s)| s.pos)
         .filter(|&p| {
-            let (x, z) = cam.to_camera(p);
+            let (x, z) = cam.camera_offset(p);
             z > -12.0 && z < 90.0 && x.abs() < z.max(0.0) + 15.0
         })
         .collect()
 }
 
 fn background(canvas: &mut Canvas, cam: &Camera, ground: &Ground, style: &Style, seed: u64) {
-    let azimuths: Vec<f32> = (0..cam.size).map(|u| cam.azimuth(u as f32 + 0.5)).collect();
+    let clouds = sky::clouds(style, seed);
+    let columns: Vec<sky::Column> = (0..cam.size)
+        .map(|u| sky::column(style, seed, &clouds, cam.azimuth(u as f32 + 0.5)))
+        .collect();
     for v in 0..cam.size {
         let vc = v as f32 + 0.5;
-        for u in 0..cam.size {
+        let ground_row = cam.ground_distance(vc).map(|z| ground.row(z));
+        for (u, column) in columns.iter().enumerate() {
             let uc = u as f32 + 0.5;
-            *canvas.at(u, v) = match cam.ground_point(uc, vc) {
-                Some((p, z, x)) => ground.shade(p, z, x),
-                None => sky::shade(style, seed, azimuths[u], (cam.cy - vc) / cam.focal),
+            *canvas.at(u, v) = match &ground_row {
+                Some(row) => {
+                    let (p, x) = cam.ground_point(uc, vc);
+                    ground.shade(p, row, x)
+                }
+                None => sky::shade(style, seed, column, (cam.cy - vc) / cam.focal),
             };
         }
     }
@@ -121,7 +128,7 @@ fn draw_props(
         .iter()
         .enumerate()
         .filter_map(|(i, s)| {
-            let (x, z) = cam.to_camera(s.pos);
+            let (x, z) = cam.camera_offset(s.pos);
             (z > 1.0).then_some((z, x, i))
         })
         .collect();

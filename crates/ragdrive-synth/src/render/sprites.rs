@@ -2,6 +2,7 @@
 //! from the billboard's top centre (`x` to the right, `y` downwards), plus the light
 //! sources it carries (drawn as glows).
 
+use super::canvas::wrap;
 use crate::actor::{ActorState, CarUse, LightState, Prop, View};
 use crate::domain::{Rgb, StopSignStyle, Style};
 use crate::rng::hash_unit;
@@ -70,7 +71,7 @@ fn car_lights(usage: CarUse, look: &Look) -> CarLights {
         },
         CarUse::Hazard => CarLights {
             main: 0,
-            hazard: look.frame % 2 == 0,
+            hazard: look.frame.is_multiple_of(2),
         },
         CarUse::Traffic => {
             let braking = look.state.accel < -0.3 || look.state.speed < 0.1;
@@ -159,7 +160,7 @@ pub fn texel(prop: &Prop, x: f32, y: f32, look: &Look) -> Option<Texel> {
                     paint([0.25, 0.25, 0.27])
                 };
             }
-            (x.abs() < 0.07).then(|| Texel {
+            (x.abs() < 0.07).then_some(Texel {
                 rgb: POLE,
                 emissive: false,
             })
@@ -266,7 +267,7 @@ fn pedestrian(shirt: Rgb, trousers: Rgb, x: f32, y: f32, stride: f32) -> Option<
     }
     if y > 0.25 && y < 0.92 {
         let arms = y < 0.85 && x.abs() < 0.28;
-        return (x.abs() < 0.19 || arms).then(|| Texel {
+        return (x.abs() < 0.19 || arms).then_some(Texel {
             rgb: shirt,
             emissive: false,
         });
@@ -277,7 +278,7 @@ fn pedestrian(shirt: Rgb, trousers: Rgb, x: f32, y: f32, stride: f32) -> Option<
         let left = -0.07 - swing * t;
         let right = 0.07 + swing * t;
         let leg = (x - left).abs() < 0.065 || (x - right).abs() < 0.065;
-        return leg.then(|| Texel {
+        return leg.then_some(Texel {
             rgb: trousers,
             emissive: false,
         });
@@ -318,7 +319,7 @@ fn house(
     let roof_h = 0.4 * height;
     if y < roof_h {
         let half = (y / roof_h) * (width / 2.0 + 0.4);
-        return (x.abs() < half).then(|| Texel {
+        return (x.abs() < half).then_some(Texel {
             rgb: roof,
             emissive: false,
         });
@@ -332,7 +333,7 @@ fn house(
     }
     let floor_y = y - roof_h;
     let window_row = floor_y > 0.6 && floor_y < 1.8;
-    let wx = (x + width / 2.0).rem_euclid(3.0);
+    let wx = wrap(x + width / 2.0, 3.0);
     if window_row && wx > 0.9 && wx < 2.1 && (x - door_x).abs() > 1.2 {
         return paint(GLASS);
     }
@@ -354,8 +355,7 @@ fn building(
     let from_ground = height - y;
     if from_ground < 3.5 {
         // Shop front: a lit window band over a dark base.
-        let shop =
-            from_ground > 0.6 && from_ground < 3.0 && (x + width / 2.0).rem_euclid(5.0) > 0.6;
+        let shop = from_ground > 0.6 && from_ground < 3.0 && wrap(x + width / 2.0, 5.0) > 0.6;
         if shop {
             let tint = hash_unit(seed, (x / 5.0).floor() as i64, 99);
             let c = [0.9, 0.75 + 0.2 * tint, 0.5 + 0.4 * tint];
@@ -369,8 +369,8 @@ fn building(
     }
     let col = ((x + width / 2.0) / 2.4).floor() as i64;
     let row = (y / 3.2).floor() as i64;
-    let wx = (x + width / 2.0).rem_euclid(2.4);
-    let wy = y.rem_euclid(3.2);
+    let wx = wrap(x + width / 2.0, 2.4);
+    let wy = wrap(y, 3.2);
     if y > 0.6 && wx > 0.5 && wx < 1.8 && wy > 0.9 && wy < 2.4 {
         let on = hash_unit(seed, col, row);
         return if night && on > 0.5 {
@@ -394,7 +394,7 @@ fn tree(width: f32, height: f32, seed: u64, x: f32, y: f32) -> Option<Texel> {
             - 0.2 * ny;
         return paint([0.16 * shade, 0.38 * shade, 0.12 * shade]);
     }
-    (y > crown_cy && x.abs() < 0.16).then(|| Texel {
+    (y > crown_cy && x.abs() < 0.16).then_some(Texel {
         rgb: [0.33, 0.22, 0.12],
         emissive: false,
     })

@@ -9,6 +9,7 @@ use crate::domain::{Roadside, Style};
 use crate::geom::Vec2;
 use crate::rng::Rng;
 use crate::road::{Road, KERB_WIDTH, SIDEWALK_WIDTH};
+use crate::CLIP_SECONDS;
 
 const SIDES: [f32; 2] = [-1.0, 1.0];
 
@@ -249,13 +250,19 @@ fn sidewalk_walker(plan: &mut Plan, style: &Style, rng: &mut Rng) {
     let pose = main.centre.pose_at(plan.ego_s0 + rng.range(6.0, 60.0));
     let direction = if rng.chance(0.5) { 1.0 } else { -1.0 };
     let velocity = Vec2::heading(pose.heading) * (direction * rng.range(1.0, 1.5));
+    let start = pose.offset(0.0, d);
+    // Stay on this sidewalk for the whole clip: never step onto another road.
+    let end = start + velocity * CLIP_SECONDS;
+    if !(is_free(plan, MAIN, start, 0.5, 1.0) && is_free(plan, MAIN, end, 0.5, 1.0)) {
+        return;
+    }
     plan.actors.push(Actor {
         prop: Prop::Pedestrian {
             shirt: *rng.pick(style.clothes),
             trousers: *rng.pick(style.clothes),
         },
         motion: Motion::Walk {
-            at_ref: pose.offset(0.0, d),
+            at_ref: start,
             t_ref: 0.0,
             velocity,
         },

@@ -76,3 +76,62 @@ impl Plan {
             .pose_at(self.ego_s0 + self.ego_speed.distance(t))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::actor::Prop;
+    use crate::domain::Domain;
+    use crate::geom::Vec2;
+    use crate::road::{CAR_LENGTH, EGO_NOSE};
+    use crate::CLIP_SECONDS;
+
+    /// Position of `p` in the ego frame: (lateral, forward).
+    fn ego_frame(ego: Pose, p: Vec2) -> (f32, f32) {
+        let rel = p - ego.pos;
+        (
+            rel.dot(Vec2::right_of(ego.heading)),
+            rel.dot(Vec2::heading(ego.heading)),
+        )
+    }
+
+    #[test]
+    fn ego_stays_on_the_road_and_never_touches_anyone() {
+        for domain in Domain::ALL {
+            for kind in Kind::ALL {
+                for seed in 0..300 {
+                    let mut rng = Rng::new(seed);
+                    let scene = build(kind, domain.style(), &mut rng);
+                    for step in 0..=35 {
+                        let t = CLIP_SECONDS * step as f32 / 35.0;
+                        let ego = scene.ego_pose(t);
+                        let on_road = scene
+                            .roads
+                            .iter()
+                            .any(|r| r.on_carriageway(r.centre.locate(ego.pos).1));
+                        assert!(
+                            on_road,
+                            "{domain:?} {kind} seed {seed}: ego off the road at t={t}"
+                        );
+                        for actor in &scene.actors {
+                            let (x, z) = ego_frame(ego, actor.motion.state_at(t, &scene.roads).pos);
+                            let (half_width, behind, ahead) = match actor.prop {
+                                Prop::Car { .. } => (1.9, CAR_LENGTH, EGO_NOSE + CAR_LENGTH / 2.0),
+                                Prop::Pedestrian { .. } => {
+                                    (1.2, CAR_LENGTH - EGO_NOSE + 0.3, EGO_NOSE + 0.3)
+                                }
+                                _ => (1.0, CAR_LENGTH - EGO_NOSE, EGO_NOSE),
+                            };
+                            let hit = x.abs() < half_width && z > -behind && z < ahead;
+                            assert!(
+                                !hit,
+                                "{domain:?} {kind} seed {seed} t={t}: {:?} at ({x:.2}, {z:.2})",
+                                actor.prop
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
