@@ -1,1 +1,80 @@
-fn main() {}
+//! The `ragdrive` command line.
+
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+use ragdrive::cli::{adapters, generate, probe_lm};
+
+#[derive(Parser)]
+#[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]
+struct Cli {
+    /// Adapter to run on: an index or a name substring from `ragdrive adapters`.
+    #[arg(long, global = true, env = "RAGDRIVE_ADAPTER")]
+    adapter: Option<String>,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the GPU adapters (and CPU adapters such as lavapipe) with their limits.
+    Adapters(adapters::AdaptersArgs),
+    /// Continue a prompt with a language model.
+    Generate(generate::GenerateArgs),
+    /// Dump intermediate results for parity checks against reference implementations.
+    #[command(subcommand)]
+    Probe(Probe),
+    /// Score predictions: COCO caption metrics or control-signal metrics.
+    Score(ragdrive_metrics::cli::ScoreArgs),
+    /// Data import and the synthetic driving world.
+    #[command(subcommand)]
+    Data(Data),
+    /// The memory database of explained driving clips.
+    #[command(subcommand)]
+    Memory(Memory),
+}
+
+#[derive(Subcommand)]
+enum Probe {
+    /// Logits of a language model for every position.
+    Lm(probe_lm::ProbeLmArgs),
+}
+
+#[derive(Subcommand)]
+enum Data {
+    /// Render synthetic driving clips with signals and explanations.
+    Synth(ragdrive_synth::cli::SynthArgs),
+    #[command(flatten)]
+    Import(ragdrive_data::cli::DataCommand),
+}
+
+#[derive(Subcommand)]
+enum Memory {
+    /// Describe a memory database.
+    Info(ragdrive_memory::cli::InfoArgs),
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<()> {
+    let adapter = cli.adapter.as_deref();
+    match &cli.command {
+        Command::Adapters(a) => adapters::run(a),
+        Command::Generate(a) => generate::run(a, adapter),
+        Command::Probe(Probe::Lm(a)) => probe_lm::run(a, adapter),
+        Command::Score(a) => ragdrive_metrics::cli::run(a),
+        Command::Data(Data::Synth(a)) => ragdrive_synth::cli::run(a),
+        Command::Data(Data::Import(c)) => ragdrive_data::cli::run(c),
+        Command::Memory(Memory::Info(a)) => ragdrive_memory::cli::run_info(a),
+    }
+}

@@ -83,12 +83,11 @@ impl AdapterSummary {
     }
 }
 
-fn instance() -> wgpu::Instance {
-    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle().with_env();
-    if std::env::var_os("WGPU_BACKEND").is_none() {
-        desc.backends = wgpu::Backends::all();
-    }
-    wgpu::Instance::new(desc)
+/// An instance over `backends`, unless `WGPU_BACKEND` names others.
+fn instance(backends: wgpu::Backends) -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+    desc.backends = backends;
+    wgpu::Instance::new(desc.with_env())
 }
 
 fn all_adapters(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
@@ -97,7 +96,7 @@ fn all_adapters(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
 
 /// Every adapter the instance can see.
 pub fn list_adapters() -> Vec<AdapterSummary> {
-    let instance = instance();
+    let instance = instance(wgpu::Backends::all());
     all_adapters(&instance)
         .iter()
         .enumerate()
@@ -183,8 +182,15 @@ impl GpuContext {
     pub fn new(selector: Option<&str>) -> Result<Self> {
         let env_sel = std::env::var("RAGDRIVE_ADAPTER").ok();
         let selector = selector.or(env_sel.as_deref());
-        let instance = instance();
-        let (index, adapter) = choose(all_adapters(&instance), selector)?;
+        // An index selects from the same list as `ragdrive adapters` (all backends).
+        // Otherwise Vulkan/Metal/DX12 come first and GL is searched only when none of them
+        // has an adapter: probing GL through EGL is slow and noisy on headless machines.
+        let by_index = selector.is_some_and(|s| s.parse::<usize>().is_ok());
+        let mut adapters = all_adapters(&instance(if by_index { wgpu::Backends::all() } else { wgpu::Backends::PRIMARY }));
+        if adapters.is_empty() && !by_index {
+            adapters = all_adapters(&instance(wgpu::Backends::all()));
+        }
+        let (index, adapter) = choose(adapters, selector)?;
         let summary = AdapterSummary::new(index, &adapter);
         // Ask for the adapter's own limits: the 128 MiB defaults are too small for 7B weights.
         let limits = adapter.limits();

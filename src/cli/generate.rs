@@ -1,0 +1,88 @@
+//! `ragdrive generate`: text continuation with the language model.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Result;
+use clap::Args;
+use serde::Serialize;
+
+use super::{ids_from_args, WeightsArg};
+use crate::gpu::GpuContext;
+use crate::models::llama::{choose_format, LanguageModel, Sampling, Segment, Session};
+
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Model directory (HF layout: config.json, safetensors, optional tokenizer.json).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Prompt text (needs tokenizer.json in the model directory).
+    #[arg(long, conflicts_with_all = ["ids", "ids_file"])]
+    pub prompt: Option<String>,
+    /// Prompt token ids, comma-separated.
+    #[arg(long)]
+    pub ids: Option<String>,
+    /// safetensors file with an int64 tensor `ids`.
+    #[arg(long)]
+    pub ids_file: Option<PathBuf>,
+    #[arg(long, default_value_t = 64)]
+    pub max_new_tokens: usize,
+    /// 0 is greedy.
+    #[arg(long, default_value_t = 0.0)]
+    pub temperature: f32,
+    #[arg(long, default_value_t = 1.0)]
+    pub top_p: f32,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Context length for the KV cache (default: the model's max_position_embeddings).
+    #[arg(long)]
+    pub context: Option<usize>,
+    /// Weight storage on the GPU (default: f16 where the adapter can unpack it).
+    #[arg(long, value_enum)]
+    pub weights: Option<WeightsArg>,
+    /// Print one JSON object instead of streaming text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct Output {
+    ids: Vec<u32>,
+    text: String,
+    prompt_tokens: usize,
+    tokens_per_s: f64,
+}
+
+pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
+    let ctx = GpuContext::new(adapter)?;
+    let format = choose_format(&ctx, args.weights.map(Into::into));
+    eprintln!("{}; weights {format:?}", ctx.describe());
+    let lm = LanguageModel::open(&ctx, &args.model, format)?;
+    let prompt = match &args.prompt {
+        Some(text) => lm.encode(text, true)?,
+        None => ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?,
+    };
+    let context = args.context.unwrap_or(lm.model.cfg.max_position_embeddings);
+    let sampling = Sampling { temperature: args.temperature, top_p: args.top_p, seed: args.seed };
+    let mut session = Session::new(&ctx, &lm.model, context, sampling)?;
+    session.prefill(&[Segment::Tokens(&prompt)])?;
+    let has_tokenizer = lm.tokenizer.is_some();
+    // Stop on an EOS id or on the text `</s>` appearing in the decoded continuation.
+    let stop = |ids: &[u32]| has_tokenizer && lm.decode(ids).map(|t| t.contains("</s>")).unwrap_or(false);
+    let start = Instant::now();
+    let ids = session.generate(args.max_new_tokens, &lm.eos_ids, &stop, &mut |_| {})?;
+    let seconds = start.elapsed().as_secs_f64();
+    let text = if has_tokenizer { lm.decode(&ids)? } else { String::new() };
+    let tokens_per_s = ids.len() as f64 / seconds.max(1e-9);
+    if args.json {
+        println!("{}", serde_json::to_string(&Output { ids, text, prompt_tokens: prompt.len(), tokens_per_s })?);
+    } else {
+        if has_tokenizer {
+            println!("{text}");
+        } else {
+            println!("{}", ids.iter().map(u32::to_string).collect::<Vec<_>>().join(","));
+        }
+        eprintln!("{} prompt tokens, {} generated, {tokens_per_s:.1} tokens/s", prompt.len(), ids.len());
+    }
+    Ok(())
+}
