@@ -19,8 +19,9 @@
 //! ```
 //! Ids are `{domain}-{seed}-{index:05}`, so datasets of different domains or seeds can
 //! be merged. Frames are RGB PNGs, `size` x `size`, under `DIR/{id}/f{0..7}.png`.
-//! Every file is written to a temporary name and renamed; the manifest is written
-//! last and synced, so it only ever lists complete frames. Frames are 0.5 s apart.
+//! Every file is written to a temporary name, synced and renamed; the manifest is
+//! written last, so it only ever lists complete frames. Rerunning into the same
+//! directory replaces the manifest and the frames of the same ids. Frames are 0.5 s apart.
 //!
 //! # Domains
 //! `suburb`: sunny, right-hand traffic, double yellow centre line, houses, trees,
@@ -106,7 +107,7 @@ pub fn synth(opts: &SynthOptions) -> Result<SynthSummary> {
         .map(|i| write_clip(opts, i))
         .collect::<Result<Vec<_>>>()?;
     let manifest = opts.out.join(MANIFEST_NAME);
-    write_atomic(&manifest, manifest_text(&records)?.as_bytes(), true)?;
+    write_atomic(&manifest, manifest_text(&records)?.as_bytes())?;
     let mut kinds = BTreeMap::new();
     for r in &records {
         *kinds.entry(r.kind).or_insert(0) += 1;
@@ -119,11 +120,12 @@ pub fn synth(opts: &SynthOptions) -> Result<SynthSummary> {
     })
 }
 
-/// The behaviour of clip `index`: every block of 8 consecutive clips holds each kind
-/// once, in a seeded random order.
+/// The behaviour of clip `index`: every block of `Kind::ALL.len()` consecutive clips
+/// holds each kind once, in a seeded random order.
 fn kind_of_clip(stream: u64, index: usize) -> Kind {
     let mut order = Kind::ALL;
-    let mut rng = Rng::new(derive_seed(stream, (index / FRAMES) as u64 ^ 0xB10C));
+    let block = index / order.len();
+    let mut rng = Rng::new(derive_seed(stream, block as u64 ^ 0xB10C));
     for i in (1..order.len()).rev() {
         order.swap(i, rng.below(i + 1));
     }
@@ -160,7 +162,7 @@ fn write_clip(opts: &SynthOptions, index: usize) -> Result<ClipRecord> {
     for (f, pose) in poses.iter().enumerate() {
         let rgb = render::render_frame(&scene, style, f, *pose, opts.size as usize);
         let name = format!("f{f}.png");
-        write_atomic(&dir.join(&name), &encode_png(&rgb, opts.size)?, false)?;
+        write_atomic(&dir.join(&name), &encode_png(&rgb, opts.size)?)?;
         frames.push(format!("{id}/{name}"));
     }
     Ok(ClipRecord {

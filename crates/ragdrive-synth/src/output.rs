@@ -72,9 +72,9 @@ pub fn encode_png(rgb: &[u8], size: u32) -> Result<Vec<u8>> {
     Ok(out)
 }
 
-/// Writes `data` to `path` through a temporary file in the same directory and a
-/// rename. With `durable`, the data is flushed to disk before the rename.
-pub fn write_atomic(path: &Path, data: &[u8], durable: bool) -> Result<()> {
+/// Writes `data` to `path` through a temporary file in the same directory, flushed to
+/// disk before it is renamed into place.
+pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
     let dir = path
         .parent()
         .filter(|p| !p.as_os_str().is_empty())
@@ -92,10 +92,8 @@ pub fn write_atomic(path: &Path, data: &[u8], durable: bool) -> Result<()> {
             .with_context(|| format!("cannot create {}", tmp.display()))?;
         file.write_all(data)
             .with_context(|| format!("cannot write {}", tmp.display()))?;
-        if durable {
-            file.sync_all()
-                .with_context(|| format!("cannot sync {}", tmp.display()))?;
-        }
+        file.sync_all()
+            .with_context(|| format!("cannot sync {}", tmp.display()))?;
         std::fs::rename(&tmp, path)
             .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
     })();
