@@ -1,2 +1,3 @@
 //! Model implementations on the engine's kernels.
+pub mod llama;
 pub mod retriever;
