@@ -1,11 +1,6 @@
-//! The CLI modules `src/cli/retriever.rs` and `src/cli/probe_topk.rs` (compiled here as
-//! the `ragdrive` binary compiles them): embed round trip, top-k against a CPU reference,
-//! and small training runs (determinism, loss going down, the --data error).
-
-#[path = "../src/cli/probe_topk.rs"]
-mod probe_topk;
-#[path = "../src/cli/retriever.rs"]
-mod retriever_cli;
+//! The commands of `ragdrive::cli::retriever` and `ragdrive::cli::probe_topk`: embed
+//! round trip, top-k against a CPU reference, and small training runs (determinism, the
+//! memory and file sources agreeing, the held-out loss going down, errors).
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -17,8 +12,9 @@ use ragdrive::models::retriever::train::rng::SplitMix64;
 use ragdrive::models::retriever::RetrieverParams;
 use ragdrive::weights::{write_f32_tensors, WeightStore};
 
-use probe_topk::{probe, ProbeTopkArgs, Storage};
-use retriever_cli::RetrieverCommand;
+use ragdrive::cli::probe_topk::{self, probe, ProbeTopkArgs};
+use ragdrive::cli::retriever::{self as retriever_cli, RetrieverCommand};
+use ragdrive::cli::WeightsArg;
 
 fn ctx() -> &'static GpuContext {
     static CTX: OnceLock<GpuContext> = OnceLock::new();
@@ -103,14 +99,15 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
     write_f32_tensors(&db_path, &[("db", vec![n, dim], &db)]).unwrap();
     write_f32_tensors(&q_path, &[("queries", vec![q, dim], &queries)]).unwrap();
     let want = cpu_topk(&db, &queries, dim, k);
-    for storage in [Storage::F32, Storage::F16] {
-        if storage == Storage::F16 && !ctx().adapter.f16_weights {
+    for storage in [WeightsArg::F32, WeightsArg::F16] {
+        let f16 = matches!(storage, WeightsArg::F16);
+        if f16 && !ctx().adapter.f16_weights {
             continue;
         }
         let args = ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage, out: None };
         let got = probe(ctx(), &args).unwrap();
         assert_eq!(got.score.len(), q);
-        if storage == Storage::F32 {
+        if !f16 {
             assert_eq!(got.index, want, "f32 top-k");
         } else {
             // f16 storage may swap near-ties; the best hit must agree.
@@ -118,11 +115,11 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
         }
     }
     let out = dir.join("hits.json");
-    probe_topk::run(&ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage: Storage::F32, out: Some(out.clone()) }, None).unwrap();
+    probe_topk::run(&ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage: WeightsArg::F32, out: Some(out.clone()) }, None).unwrap();
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(json["index"].as_array().unwrap().len(), q);
     assert_eq!(json["score"][0].as_array().unwrap().len(), k);
-    let err = probe(ctx(), &ProbeTopkArgs { db: db_path, queries: q_path, k: 33, storage: Storage::F32, out: None }).unwrap_err();
+    let err = probe(ctx(), &ProbeTopkArgs { db: db_path, queries: q_path, k: 33, storage: WeightsArg::F32, out: None }).unwrap_err();
     assert!(err.to_string().contains("-k must be in 1..=32"), "{err}");
 }
 
@@ -133,7 +130,7 @@ fn probe_topk_names_a_zero_row() {
     let mut db = vec![1.0f32; 12];
     db[4..8].fill(0.0);
     write_f32_tensors(&db_path, &[("db", vec![3, 4], &db)]).unwrap();
-    let err = probe(ctx(), &ProbeTopkArgs { db: db_path.clone(), queries: db_path, k: 1, storage: Storage::F32, out: None }).unwrap_err();
+    let err = probe(ctx(), &ProbeTopkArgs { db: db_path.clone(), queries: db_path, k: 1, storage: WeightsArg::F32, out: None }).unwrap_err();
     assert!(err.to_string().contains("row 1 of `db`"), "{err}");
 }
 

@@ -4,6 +4,8 @@
 pub mod adapters;
 pub mod generate;
 pub mod probe_lm;
+pub mod probe_topk;
+pub mod retriever;
 
 use std::path::Path;
 

@@ -4,23 +4,17 @@
 use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, ValueEnum};
+use clap::Args;
 use serde::Serialize;
 
-use ragdrive::gpu::{GpuContext, WeightFormat};
-use ragdrive::kernels::topk::{topk, MAX_K};
-use ragdrive::kernels::Matrix;
-use ragdrive::weights::WeightStore;
+use super::WeightsArg;
+use crate::gpu::{GpuContext, WeightFormat};
+use crate::kernels::topk::{topk, MAX_K};
+use crate::kernels::Matrix;
+use crate::models::retriever::io::read_matrix;
 
 /// Queries per top-k call (the kernel's grid limit).
 const QUERIES_PER_CALL: usize = 65535;
-
-/// How the database rows are stored on the GPU.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-pub enum Storage {
-    F32,
-    F16,
-}
 
 /// `ragdrive probe topk --db DB.safetensors --queries Q.safetensors -k K [--out OUT.json]`.
 #[derive(Args, Debug)]
@@ -35,8 +29,8 @@ pub struct ProbeTopkArgs {
     #[arg(short = 'k', long = "k")]
     pub k: usize,
     /// Storage of the database rows on the GPU.
-    #[arg(long, value_enum, default_value_t = Storage::F32)]
-    pub storage: Storage,
+    #[arg(long, value_enum, default_value = "f32")]
+    pub storage: WeightsArg,
     /// Write the JSON here (atomically) instead of printing it.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -52,15 +46,10 @@ pub struct TopkResult {
 /// Reads the 2-D tensor `name` and scales every row to unit L2 norm (in f64); a zero or
 /// non-finite row is an error naming it.
 pub fn read_unit_rows(path: &std::path::Path, name: &str) -> Result<(Vec<f32>, usize, usize)> {
-    let store = WeightStore::open_files(&[path.to_path_buf()])?;
-    let shape = store.shape(name).with_context(|| format!("{}: no tensor `{name}`", path.display()))?;
-    let [rows, cols] = shape[..] else {
-        bail!("{}: tensor `{name}` has shape {shape:?}, expected [rows, dim]", path.display());
-    };
+    let (mut data, rows, cols) = read_matrix(path, name)?;
     if rows == 0 || cols == 0 {
         bail!("{}: tensor `{name}` is empty ({rows} x {cols})", path.display());
     }
-    let mut data = store.f32(name, &shape)?;
     for (r, row) in data.chunks_exact_mut(cols).enumerate() {
         let norm = row.iter().map(|&v| v as f64 * v as f64).sum::<f64>().sqrt();
         if !(norm.is_finite() && norm > 0.0) {
@@ -81,11 +70,7 @@ pub fn probe(ctx: &GpuContext, args: &ProbeTopkArgs) -> Result<TopkResult> {
     if args.k == 0 || args.k > MAX_K.min(n) {
         bail!("-k must be in 1..={} (at most {MAX_K} and the {n} db rows), got {}", MAX_K.min(n), args.k);
     }
-    let format = match args.storage {
-        Storage::F32 => WeightFormat::F32,
-        Storage::F16 => WeightFormat::F16,
-    };
-    let matrix = Matrix::upload(ctx, &db, n, dim, format)?;
+    let matrix = Matrix::upload(ctx, &db, n, dim, WeightFormat::from(args.storage))?;
     drop(db);
     let mut result = TopkResult { index: Vec::new(), score: Vec::new() };
     for chunk in queries.chunks(QUERIES_PER_CALL * dim) {
@@ -102,7 +87,7 @@ pub fn run(args: &ProbeTopkArgs, adapter: Option<&str>) -> Result<()> {
     let result = probe(&ctx, args)?;
     let json = serde_json::to_string(&result).context("serialising the top-k result")?;
     match &args.out {
-        Some(path) => ragdrive::io::write_atomic(path, format!("{json}\n").as_bytes()),
+        Some(path) => crate::io::write_atomic(path, format!("{json}\n").as_bytes()),
         None => {
             println!("{json}");
             Ok(())

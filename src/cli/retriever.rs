@@ -1,17 +1,18 @@
 //! `ragdrive retriever embed` and `ragdrive retriever train`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::{ArgGroup, Args, Subcommand};
 
-use ragdrive::gpu::GpuContext;
-use ragdrive::kernels::train::adam::Adam;
-use ragdrive::models::retriever::train::data::TrainingSet;
-use ragdrive::models::retriever::train::network::{LossOn, Objective};
-use ragdrive::models::retriever::train::{train, TrainOptions};
-use ragdrive::models::retriever::Retriever;
-use ragdrive::weights::{write_f32_tensors, WeightStore};
+use crate::gpu::GpuContext;
+use crate::kernels::train::adam::Adam;
+use crate::models::retriever::io::read_matrix;
+use crate::models::retriever::train::data::TrainingSet;
+use crate::models::retriever::train::network::{LossOn, Objective};
+use crate::models::retriever::train::{train, TrainOptions};
+use crate::models::retriever::Retriever;
+use crate::weights::write_f32_tensors;
 
 #[derive(Subcommand, Debug)]
 pub enum RetrieverCommand {
@@ -90,16 +91,6 @@ pub fn run(command: &RetrieverCommand, adapter: Option<&str>) -> Result<()> {
         RetrieverCommand::Embed(args) => run_embed(args, adapter),
         RetrieverCommand::Train(args) => run_train(args, adapter),
     }
-}
-
-/// Reads a 2-D tensor `name` of `path` as f32 with its [rows, cols].
-pub fn read_matrix(path: &Path, name: &str) -> Result<(Vec<f32>, usize, usize)> {
-    let store = WeightStore::open_files(&[path.to_path_buf()])?;
-    let shape = store.shape(name).with_context(|| format!("{}: no tensor `{name}`", path.display()))?;
-    let [rows, cols] = shape[..] else {
-        bail!("{}: tensor `{name}` has shape {shape:?}, expected 2 dimensions", path.display());
-    };
-    Ok((store.f32(name, &shape)?, rows, cols))
 }
 
 pub fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {

@@ -9,6 +9,7 @@
 
 pub mod config;
 pub mod embed;
+pub mod io;
 pub mod params;
 pub mod train;
 

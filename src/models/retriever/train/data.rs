@@ -8,7 +8,7 @@ use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 
 use super::super::embed::check_rows;
-use crate::weights::WeightStore;
+use super::super::io::read_matrix;
 
 /// `n` samples: `inputs` [n, input_dim] and, per sample, `action + " " + justification`.
 pub struct TrainingSet {
@@ -60,12 +60,7 @@ impl TrainingSet {
     /// `inputs`: a safetensors file with an f32/f16/bf16 tensor `input` [N, W]; `texts`: a
     /// JSON array of N `{"action", "justification"}` objects in the same order.
     pub fn from_files(inputs: &Path, texts: &Path) -> Result<Self> {
-        let store = WeightStore::open_files(&[inputs.to_path_buf()])?;
-        let shape = store.shape("input").with_context(|| format!("{}: no tensor `input`", inputs.display()))?;
-        let [n, width] = shape[..] else {
-            bail!("{}: tensor `input` has shape {shape:?}, expected [N, video_dim + signal_dim]", inputs.display());
-        };
-        let values = store.f32("input", &shape)?;
+        let (values, n, width) = read_matrix(inputs, "input")?;
         let text = std::fs::read_to_string(texts).with_context(|| format!("reading {}", texts.display()))?;
         let samples: Vec<SampleText> = serde_json::from_str(&text).with_context(|| format!("parsing {}", texts.display()))?;
         if samples.len() != n {
