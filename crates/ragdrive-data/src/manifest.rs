@@ -13,6 +13,8 @@
 //!   paths are kept as they are.
 //! - `signals`: each series exactly 8 finite numbers (see [`Signals`]).
 //! - `action`, `justification`: optional strings (queries have none; `null` = absent).
+//! - `kind`: optional string, the behaviour class of a clip where it is known (the synthetic
+//!   world writes it; retrieval evaluation uses it to count same-kind neighbours).
 //! - Any other field is an error (it is most likely a misspelling).
 //!
 //! Errors name the file, the line (for manifests) and the field.
@@ -51,6 +53,8 @@ pub struct Clip {
     pub action: Option<String>,
     /// Human justification (absent for queries).
     pub justification: Option<String>,
+    /// Behaviour class, where the data source knows it (synthetic clips).
+    pub kind: Option<String>,
 }
 
 /// Reads a JSON Lines manifest. Blank lines are skipped; any invalid line is an error
@@ -110,7 +114,7 @@ pub fn parse_clip_json(text: &str, base: &Path) -> Result<Clip> {
     parse_clip_object(&obj, base)
 }
 
-const KNOWN_FIELDS: [&str; 8] = [
+const KNOWN_FIELDS: [&str; 9] = [
     "id",
     "video",
     "start",
@@ -119,6 +123,7 @@ const KNOWN_FIELDS: [&str; 8] = [
     "signals",
     "action",
     "justification",
+    "kind",
 ];
 
 fn parse_clip_object(obj: &Map<String, Value>, base: &Path) -> Result<Clip> {
@@ -149,6 +154,7 @@ fn parse_clip_object(obj: &Map<String, Value>, base: &Path) -> Result<Clip> {
         signals,
         action: optional_string(obj, "action")?,
         justification: optional_string(obj, "justification")?,
+        kind: optional_string(obj, "kind")?,
     })
 }
 
@@ -307,6 +313,8 @@ struct ClipRecord<'a> {
     action: Option<&'a str>,
     #[serde(skip_serializing_if = "Option::is_none")]
     justification: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    kind: Option<&'a str>,
 }
 
 #[derive(Serialize)]
@@ -362,6 +370,7 @@ impl<'a> ClipRecord<'a> {
             },
             action: clip.action.as_deref(),
             justification: clip.justification.as_deref(),
+            kind: clip.kind.as_deref(),
         })
     }
 }

@@ -178,6 +178,7 @@ fn clip_for_segment(
         signals: segment_signals(track, segment.start, segment.end),
         action: Some(segment.action.clone()),
         justification: Some(segment.justification.clone()),
+        kind: None,
     }
 }
 

@@ -1,0 +1,170 @@
+//! Engine microbenchmarks (`cargo bench --bench engine [-- FILTER]`): every GPU figure is
+//! printed beside the same work done by a multi-threaded CPU loop in the same run, and the
+//! ratio. Sections: matmul, bandwidth, topk, decode.
+
+use std::time::Instant;
+
+use ragdrive::gpu::{GpuContext, Recorder, WeightFormat};
+use ragdrive::kernels::elementwise::{add, silu_mul};
+use ragdrive::kernels::matmul::linear;
+use ragdrive::kernels::norm::rms_norm;
+use ragdrive::kernels::topk::topk;
+use ragdrive::kernels::{Matrix, Rows, Span};
+
+mod cpu;
+mod probe;
+
+/// Median seconds of `reps` runs of `f` after one warm-up.
+fn time(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let s = Instant::now();
+            f();
+            s.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    t[t.len() / 2]
+}
+
+fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed | 1;
+    (0..n)
+        .map(|_| {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        })
+        .collect()
+}
+
+fn bench_matmul(ctx: &GpuContext) {
+    println!("\n## matmul  Y = X W^T  (GFLOPS; CPU = {} threads, f32 weights)", cpu::threads());
+    let cases = [("tiny prefill", 40, 60, 60), ("tiny decode", 1, 400, 60), ("7B decode q/k/v/o", 1, 4096, 4096), ("7B decode MLP up", 1, 11008, 4096), ("7B prefill q/k/v/o", 512, 4096, 4096)];
+    for (name, m, n, k) in cases {
+        let x = rand_vec(m * k, 1);
+        let w = rand_vec(n * k, 2);
+        let flops = 2.0 * (m * n * k) as f64;
+        let reps = if flops > 1e10 { 2 } else { 5 };
+        let cpu_s = time(reps, || {
+            std::hint::black_box(cpu::linear(&x, &w, m, n, k));
+        });
+        for format in [WeightFormat::F32, WeightFormat::F16] {
+            let wm = Matrix::upload(ctx, &w, n, k, format).unwrap();
+            let xb = ctx.upload(&x).unwrap();
+            let y = ctx.scratch(m * n).unwrap();
+            let gpu_s = time(reps, || {
+                let mut rec = Recorder::new(ctx);
+                linear(&mut rec, Rows::dense(&xb, m, k), &wm, None, Rows::dense(&y, m, n)).unwrap();
+                rec.submit().unwrap();
+                ctx.wait().unwrap();
+            });
+            let weight_gbs = wm.bytes() as f64 / gpu_s / 1e9;
+            println!(
+                "{name:>20} {m}x{n}x{k} {format:?}: GPU {:8.2} GFLOPS ({weight_gbs:6.2} GB/s of weights) | CPU {:8.2} GFLOPS | ratio {:5.2}",
+                flops / gpu_s / 1e9,
+                flops / cpu_s / 1e9,
+                cpu_s / gpu_s
+            );
+        }
+    }
+}
+
+fn bench_bandwidth(ctx: &GpuContext) {
+    println!("\n## bandwidth-bound kernels (GB/s of bytes read + written)");
+    let n = 16 << 20;
+    let a = rand_vec(n, 3);
+    let b = rand_vec(n, 4);
+    let (ab, bb, out) = (ctx.upload(&a).unwrap(), ctx.upload(&b).unwrap(), ctx.scratch(n).unwrap());
+    let rows = n / 4096;
+    let gamma = ctx.upload(&vec![1.0f32; 4096]).unwrap();
+    type Kernel<'a> = Box<dyn Fn(&mut Recorder) + 'a>;
+    let kernels: Vec<(&str, f64, Kernel, Box<dyn Fn()>)> = vec![
+        ("add", 12.0, Box::new(|r: &mut Recorder| add(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()), Box::new(|| { std::hint::black_box(cpu::add(&a, &b)); })),
+        ("silu_mul", 12.0, Box::new(|r: &mut Recorder| silu_mul(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()), Box::new(|| { std::hint::black_box(cpu::silu_mul(&a, &b)); })),
+        ("rms_norm 4096", 8.0, Box::new(|r: &mut Recorder| rms_norm(r, Rows::dense(&ab, rows, 4096), 4096, &gamma, 1e-5, &out).unwrap()), Box::new(|| { std::hint::black_box(cpu::rms_norm(&a, 4096)); })),
+    ];
+    for (name, bytes_per, gpu, cpu_f) in kernels {
+        let bytes = bytes_per * n as f64;
+        let g = time(5, || {
+            let mut rec = Recorder::new(ctx);
+            gpu(&mut rec);
+            rec.submit().unwrap();
+            ctx.wait().unwrap();
+        });
+        let c = time(5, || cpu_f());
+        println!("{name:>14} {n} values: GPU {:7.2} GB/s | CPU {:7.2} GB/s | ratio {:5.2}", bytes / g / 1e9, bytes / c / 1e9, c / g);
+    }
+}
+
+fn bench_topk(ctx: &GpuContext) {
+    println!("\n## cosine top-2 over N x 1024 (queries/s; effective GB/s of embeddings scanned)");
+    let dim = 1024;
+    for (n, format) in [(100_000, WeightFormat::F32), (100_000, WeightFormat::F16), (1_000_000, WeightFormat::F16)] {
+        let db = cpu::normalised(rand_vec(n * dim, 5), dim);
+        let q = cpu::normalised(rand_vec(4 * dim, 6), dim);
+        let m = Matrix::upload(ctx, &db, n, dim, format).unwrap();
+        let g = time(3, || {
+            std::hint::black_box(topk(ctx, &m, &q, 2, &[]).unwrap());
+        });
+        let c = time(3, || {
+            std::hint::black_box(cpu::topk(&db, &q, dim, 2));
+        });
+        let qn = 4.0;
+        println!(
+            "{n:>8} x {dim} {format:?}: GPU {:8.1} q/s ({:6.2} GB/s, {} chunks) | CPU f32 {:8.1} q/s | ratio {:5.2}",
+            qn / g,
+            m.bytes() as f64 / g / 1e9,
+            m.chunks.len(),
+            qn / c,
+            c / g
+        );
+    }
+}
+
+fn bench_decode(ctx: &GpuContext) {
+    println!("\n## LLaMA decode (tokens/s) vs the memory-bandwidth bound");
+    let copy_gbs = probe::gpu_copy_gbs(ctx);
+    println!("measured GPU buffer copy bandwidth: {copy_gbs:.2} GB/s");
+    for dir in ["fixtures/llama/f32-gqa", "fixtures/llama/f16"] {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
+        let lm = ragdrive::models::llama::LanguageModel::open(ctx, &path, WeightFormat::F16).unwrap();
+        let tps = probe::decode_tokens_per_s(ctx, &lm.model, 32);
+        let bound = copy_gbs * 1e9 / lm.model.weight_bytes() as f64;
+        println!("{dir:>28}: {tps:8.1} tokens/s | bandwidth bound {bound:10.1} tokens/s | ratio {:5.3}", tps / bound);
+    }
+    // One 7B-shaped layer with random f16 weights, scaled to 32 layers + the LM head.
+    let layer = probe::seven_b_layer_decode_seconds(ctx);
+    let head = probe::seven_b_head_decode_seconds(ctx);
+    let per_token = 32.0 * layer + head;
+    let bytes = 32.0 * 2.0 * (4.0 * 4096.0 * 4096.0 + 3.0 * 11008.0 * 4096.0) + 2.0 * 32000.0 * 4096.0;
+    let bound = copy_gbs * 1e9 / bytes;
+    println!(
+        "7B-shaped (1 layer {:.1} ms x 32 + head {:.1} ms): {:6.3} tokens/s | bandwidth bound {bound:6.3} tokens/s | ratio {:5.3}",
+        layer * 1e3,
+        head * 1e3,
+        1.0 / per_token,
+        (1.0 / per_token) / bound
+    );
+}
+
+fn main() {
+    let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
+    let run = |name: &str| filter.is_empty() || filter.iter().any(|f| name.contains(f.as_str()));
+    let ctx = GpuContext::new(None).expect("a GPU adapter (lavapipe: apt-get install mesa-vulkan-drivers)");
+    println!("# ragdrive engine benchmarks on {}", ctx.describe());
+    if run("matmul") {
+        bench_matmul(&ctx);
+    }
+    if run("bandwidth") {
+        bench_bandwidth(&ctx);
+    }
+    if run("topk") {
+        bench_topk(&ctx);
+    }
+    if run("decode") {
+        bench_decode(&ctx);
+    }
+}
