@@ -1,1 +1,6 @@
 //! Model implementations on the engine's kernels.
+pub mod json_fields;
+pub mod layers;
+pub mod projector;
+pub mod video_features;
+pub mod vision;

@@ -1,0 +1,251 @@
+//! The video tower, projector and video-token selection against the reference fixtures:
+//! `fixtures/languagebind/video-tower` (LanguageBind's own code, temporal attention, 8 frames)
+//! and `fixtures/video_llava/{hf,original}` (HF `VideoLlavaForConditionalGeneration`).
+//! Tolerance: max |diff| <= 1e-4 x max |reference| in f32 (f16 weights: 1e-2).
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use ragdrive::gpu::{GpuContext, WeightFormat};
+use ragdrive::models::video_features::{ClsPolicy, VideoTokenBudget};
+use ragdrive::models::vision::{Layout, VisionConfig, VisionModel, VisionTower};
+use ragdrive::weights::{write_f32_tensors, WeightStore};
+
+const F32_TOLERANCE: f32 = 1e-4;
+
+fn ctx() -> &'static GpuContext {
+    static CTX: OnceLock<GpuContext> = OnceLock::new();
+    CTX.get_or_init(|| {
+        let ctx = GpuContext::new(None).unwrap_or_else(|e| panic!("no GPU adapter for the vision tests: {e:#}"));
+        eprintln!("vision tests on {}", ctx.describe());
+        ctx
+    })
+}
+
+fn fixture(rel: &str) -> PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures")).join(rel)
+}
+
+/// A reference tensor with its expected shape.
+fn reference(dir: &str, name: &str, shape: &[usize]) -> Vec<f32> {
+    let store = WeightStore::open_files(&[fixture(dir).join("reference.safetensors")]).expect("reference file opens");
+    store.f32(name, shape).unwrap_or_else(|e| panic!("{dir}: {e:#}"))
+}
+
+/// Asserts max |got - want| <= rel x max |want| and prints the measured ratio.
+fn assert_close(what: &str, got: &[f32], want: &[f32], rel: f32) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let scale = want.iter().fold(0.0f32, |m, x| m.max(x.abs()));
+    let (at, worst) = got.iter().zip(want).map(|(g, w)| (g - w).abs()).enumerate().fold((0, 0.0f32), |b, (i, d)| if d > b.1 || d.is_nan() { (i, d) } else { b });
+    eprintln!("{what}: max |diff| {worst:.3e}, max |ref| {scale:.3e}, ratio {:.3e}", worst / scale);
+    assert!(worst <= rel * scale, "{what}: max |diff| {worst:e} at {at} (got {}, want {}) exceeds {rel:e} x {scale:e}", got[at], want[at]);
+}
+
+fn open(dir: &str) -> VisionModel {
+    VisionModel::open(ctx(), &fixture(dir), None, WeightFormat::F32).unwrap_or_else(|e| panic!("{dir}: {e:#}"))
+}
+
+const LB: &str = "languagebind/video-tower";
+
+#[test]
+fn languagebind_tower_matches_reference() {
+    let model = open(LB);
+    assert_eq!(model.layout, Layout::Tower);
+    assert!(model.projector.is_none());
+    let pixels = reference(LB, "pixel_values", &[8, 3, 28, 28]);
+    let out = model.tower.forward(ctx(), &pixels, 8).expect("forward");
+    assert_eq!((out.frames, out.tokens, out.width, out.clips), (8, 5, 32, 1));
+    assert_close("languagebind hidden_layer_m2", &out.hidden, &reference(LB, "hidden_layer_m2", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close("languagebind pooled", &out.pooled, &reference(LB, "pooled", &[32]), F32_TOLERANCE);
+    assert_close("languagebind pooled_per_frame", &out.pooled_frames, &reference(LB, "pooled_per_frame", &[8, 32]), F32_TOLERANCE);
+}
+
+#[test]
+fn languagebind_two_clips_stay_apart() {
+    let model = open(LB);
+    let pixels = reference(LB, "batch2.pixel_values", &[16, 3, 28, 28]);
+    let out = model.tower.forward_clips(ctx(), &pixels, 2, 8).expect("forward");
+    assert_close("languagebind batch2.hidden_layer_m2", &out.hidden, &reference(LB, "batch2.hidden_layer_m2", &[16, 5, 32]), F32_TOLERANCE);
+    assert_close("languagebind batch2.pooled", &out.pooled, &reference(LB, "batch2.pooled", &[2, 32]), F32_TOLERANCE);
+}
+
+#[test]
+fn languagebind_feature_layer_selects_hidden_state() {
+    let mut cfg = VisionConfig::from_tower_dir(&fixture(LB)).expect("config");
+    cfg.feature_layer = -1;
+    let store = WeightStore::open_dir(&fixture(LB)).expect("weights");
+    let tower = VisionTower::load(ctx(), &store, "vision_model.", cfg, WeightFormat::F32).expect("load");
+    let out = tower.forward(ctx(), &reference(LB, "pixel_values", &[8, 3, 28, 28]), 8).expect("forward");
+    assert_close("languagebind last_hidden (layer -1)", &out.hidden, &reference(LB, "last_hidden", &[8, 5, 32]), F32_TOLERANCE);
+}
+
+#[test]
+fn languagebind_needs_num_frames() {
+    let model = open(LB);
+    let pixels = reference(LB, "pixel_values", &[8, 3, 28, 28]);
+    let err = model.tower.forward(ctx(), &pixels[..4 * 3 * 28 * 28], 4).expect_err("4 frames");
+    assert!(format!("{err:#}").contains("num_frames = 8"), "{err:#}");
+    let err = model.tower.forward(ctx(), &pixels[1..], 8).expect_err("short pixels");
+    assert!(format!("{err:#}").contains("pixel values"), "{err:#}");
+}
+
+const HF: &str = "video_llava/hf";
+
+/// Tower hidden state, per-frame pooled rows and projected rows (upstream budget).
+fn video_llava_outputs(model: &VisionModel) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let pixels = reference(HF, "pixel_values_videos", &[1, 8, 3, 28, 28]);
+    let out = model.tower.forward(ctx(), &pixels, 8).expect("forward");
+    let tokens = VideoTokenBudget::upstream().layout(&model.tower.cfg, 8).expect("layout");
+    assert_eq!(tokens.rows_per_video(), 40);
+    let rows = tokens.select(&out.hidden, 1).expect("select");
+    let projector = model.projector.as_ref().expect("projector");
+    let projected = projector.forward(ctx(), &rows, 40).expect("project");
+    (out.hidden, out.pooled_frames, projected)
+}
+
+#[test]
+fn hf_video_llava_matches_reference() {
+    let model = open(HF);
+    assert_eq!(model.layout, Layout::HfVideoLlava);
+    let (hidden, pooled, projected) = video_llava_outputs(&model);
+    assert_close("hf video_hidden", &hidden, &reference(HF, "video_hidden", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close("hf video_pooled", &pooled, &reference(HF, "video_pooled", &[8, 32]), F32_TOLERANCE);
+    assert_close("hf projected", &projected, &reference(HF, "projected", &[40, 64]), F32_TOLERANCE);
+}
+
+#[test]
+fn original_layout_gives_identical_results() {
+    let original = open("video_llava/original");
+    assert!(matches!(original.layout, Layout::OriginalVideoLlava { .. }));
+    let (hidden, pooled, projected) = video_llava_outputs(&original);
+    assert_close("original video_hidden", &hidden, &reference(HF, "video_hidden", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close("original projected", &projected, &reference(HF, "projected", &[40, 64]), F32_TOLERANCE);
+    let hf = video_llava_outputs(&open(HF));
+    assert!(hidden == hf.0 && pooled == hf.1 && projected == hf.2, "original and HF layouts differ");
+}
+
+#[test]
+fn f16_weights_stay_close() {
+    let model = VisionModel::open(ctx(), &fixture(HF), None, WeightFormat::F16).expect("f16 load");
+    let (hidden, _, projected) = video_llava_outputs(&model);
+    assert_close("hf video_hidden (f16 weights)", &hidden, &reference(HF, "video_hidden", &[8, 5, 32]), 1e-2);
+    assert_close("hf projected (f16 weights)", &projected, &reference(HF, "projected", &[40, 64]), 1e-2);
+}
+
+/// A copy of the LanguageBind fixture in a fresh temp dir with `edit` applied to its
+/// tensors and `config_edit` to its config text.
+fn edited_tower(name: &str, edit: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f32>)>), config_edit: impl Fn(String) -> String) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ragdrive-vision-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let store = WeightStore::open_dir(&fixture(LB)).expect("fixture");
+    let mut names: Vec<String> = store.names().map(str::to_owned).collect();
+    names.sort();
+    let mut tensors: Vec<(String, Vec<usize>, Vec<f32>)> = names
+        .into_iter()
+        .map(|n| {
+            let shape = store.shape(&n).expect("shape");
+            let data = store.f32(&n, &shape).expect("tensor");
+            (n, shape, data)
+        })
+        .collect();
+    edit(&mut tensors);
+    let views: Vec<(&str, Vec<usize>, &[f32])> = tensors.iter().map(|(n, s, d)| (n.as_str(), s.clone(), d.as_slice())).collect();
+    write_f32_tensors(&dir.join("model.safetensors"), &views).expect("write weights");
+    let config = std::fs::read_to_string(fixture(LB).join("config.json")).expect("config");
+    std::fs::write(dir.join("config.json"), config_edit(config)).expect("write config");
+    dir
+}
+
+fn open_error(dir: &Path) -> String {
+    let result = VisionModel::open(ctx(), dir, None, WeightFormat::F32);
+    let _ = std::fs::remove_dir_all(dir);
+    format!("{:#}", result.err().expect("opening must fail"))
+}
+
+#[test]
+fn missing_tensor_is_named() {
+    let name = "vision_model.encoder.layers.1.temporal_attn.k_proj.bias";
+    let dir = edited_tower("missing", |t| t.retain(|(n, _, _)| n != name), |c| c);
+    let err = open_error(&dir);
+    assert!(err.contains(name) && err.contains("missing"), "{err}");
+}
+
+#[test]
+fn misshaped_tensor_is_named() {
+    let name = "vision_model.encoder.layers.2.mlp.fc1.weight";
+    let dir = edited_tower(
+        "misshaped",
+        |t| {
+            let entry = t.iter_mut().find(|(n, _, _)| n == name).expect("tensor present");
+            entry.1 = vec![32, 64];
+        },
+        |c| c,
+    );
+    let err = open_error(&dir);
+    assert!(err.contains(name) && err.contains("[32, 64]") && err.contains("[64, 32]"), "{err}");
+}
+
+#[test]
+fn unsupported_activation_names_the_field() {
+    let dir = edited_tower("act", |_| {}, |c| c.replace("\"hidden_act\": \"gelu\",\n    \"hidden_size\": 32", "\"hidden_act\": \"relu\",\n    \"hidden_size\": 32"));
+    let err = open_error(&dir);
+    assert!(err.contains("vision_config.hidden_act") && err.contains("relu"), "{err}");
+}
+
+#[test]
+fn temporal_weights_without_add_time_attn_are_refused() {
+    let dir = edited_tower("notime", |_| {}, |c| c.replace("\"add_time_attn\": true", "\"add_time_attn\": false"));
+    let err = open_error(&dir);
+    assert!(err.contains("temporal_embedding") && err.contains("add_time_attn"), "{err}");
+}
+
+#[test]
+fn video_tower_override_needs_original_layout() {
+    let err = VisionModel::open(ctx(), &fixture(HF), Some(&fixture(LB)), WeightFormat::F32).err().expect("refused");
+    assert!(format!("{err:#}").contains("--video-tower"), "{err:#}");
+}
+
+/// The 7B tower geometry (LanguageBind video, ViT-L/14 at 224 px).
+fn vit_l14() -> VisionConfig {
+    let mut cfg = VisionConfig::from_tower_dir(&fixture(LB)).expect("config");
+    (cfg.hidden_size, cfg.num_heads, cfg.num_layers, cfg.intermediate_size, cfg.image_size) = (1024, 16, 24, 4096, 224);
+    cfg
+}
+
+#[test]
+fn default_budget_fits_three_videos_in_4096() {
+    let cfg = vit_l14();
+    let default = VideoTokenBudget::default().layout(&cfg, 8).expect("default");
+    assert_eq!(default.rows_per_video(), 8 * 64);
+    default.check_context(3, 2000, 4096).expect("three videos and 2000 text tokens fit");
+    let upstream = VideoTokenBudget::upstream().layout(&cfg, 8).expect("upstream");
+    assert_eq!(upstream.rows_per_video(), 8 * 257);
+    let err = format!("{:#}", upstream.check_context(3, 300, 4096).expect_err("6168 rows overflow"));
+    assert!(err.contains("6468") && err.contains("4096"), "{err}");
+    let fewer = VideoTokenBudget { cls: ClsPolicy::Keep, pool: 2, frames: Some(4) }.layout(&cfg, 8).expect("4 frames");
+    assert_eq!((fewer.rows_per_video(), fewer.frame_ids()), (4 * 65, &[0, 2, 4, 7][..]));
+    assert!(VideoTokenBudget { cls: ClsPolicy::Drop, pool: 3, frames: None }.layout(&cfg, 8).is_err());
+    assert!(VideoTokenBudget { cls: ClsPolicy::Drop, pool: 1, frames: Some(9) }.layout(&cfg, 8).is_err());
+}
+
+#[test]
+fn cls_policy_config_follows_the_config() {
+    let hf_cfg = open(HF).tower.cfg;
+    // vision_feature_select_strategy "default" drops CLS (for images upstream).
+    let tokens = VideoTokenBudget { cls: ClsPolicy::Config, pool: 1, frames: None }.layout(&hf_cfg, 8).expect("layout");
+    assert_eq!(tokens.rows_per_video(), 8 * 4);
+}
+
+#[test]
+fn pooling_averages_2x2_windows_and_keeps_cls() {
+    // 2 frames, 4 x 4 grid (56 px / 14), width 1: token value = 100 * frame + token index.
+    let mut cfg = vit_l14();
+    (cfg.image_size, cfg.hidden_size) = (56, 1);
+    let hidden: Vec<f32> = (0..2).flat_map(|f| (0..17).map(move |t| (100 * f + t) as f32)).collect();
+    let tokens = VideoTokenBudget { cls: ClsPolicy::Keep, pool: 2, frames: Some(1) }.layout(&cfg, 2).expect("layout");
+    let rows = tokens.select(&hidden, 1).expect("select");
+    // Patch p at (y, x) is token 1 + 4y + x; window (0, 0) holds tokens 1, 2, 5, 6.
+    assert_eq!(rows, vec![0.0, 3.5, 5.5, 11.5, 13.5]);
+    let last = VideoTokenBudget { cls: ClsPolicy::Drop, pool: 1, frames: Some(1) }.layout(&cfg, 1).expect("layout");
+    assert_eq!(last.select(&hidden[..17], 1).expect("select"), (1..17).map(|t| t as f32).collect::<Vec<_>>());
+}
