@@ -249,3 +249,28 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
     let last = VideoTokenBudget { cls: ClsPolicy::Drop, pool: 1, frames: Some(1) }.layout(&cfg, 1).expect("layout");
     assert_eq!(last.select(&hidden[..17], 1).expect("select"), (1..17).map(|t| t as f32).collect::<Vec<_>>());
 }
+
+#[test]
+fn probe_vision_cli_writes_reference_outputs() {
+    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs, WeightsArg};
+    use ragdrive::cli::video_budget::VideoBudgetArgs;
+    let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-probe.safetensors", std::process::id()));
+    let args = ProbeVisionArgs {
+        model: fixture(HF),
+        pixels: fixture(HF).join("reference.safetensors"),
+        out: out.clone(),
+        video_tower: None,
+        weights: WeightsArg::F32,
+        budget: VideoBudgetArgs { video_cls: ClsPolicy::Keep, video_pool: 1, video_frames: None },
+    };
+    run(&args, None).expect("probe runs");
+    let written = WeightStore::open_files(std::slice::from_ref(&out)).expect("output opens");
+    assert_close("probe hidden", &written.f32("hidden", &[8, 5, 32]).expect("hidden"), &reference(HF, "video_hidden", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close("probe projected", &written.f32("projected", &[40, 64]).expect("projected"), &reference(HF, "projected", &[40, 64]), F32_TOLERANCE);
+    assert_eq!(written.shape("pooled"), Some(vec![32]));
+    // The default budget: CLS dropped, the 2 x 2 grid pooled to one row per frame.
+    let args = ProbeVisionArgs { budget: VideoBudgetArgs { video_cls: ClsPolicy::Drop, video_pool: 2, video_frames: None }, ..args };
+    run(&args, None).expect("probe runs");
+    assert_eq!(WeightStore::open_files(&[out.clone()]).expect("output").shape("projected"), Some(vec![8, 64]));
+    let _ = std::fs::remove_file(&out);
+}

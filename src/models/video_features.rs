@@ -57,7 +57,7 @@ impl VideoTokenBudget {
     /// Resolves the budget for a tower and a video length.
     pub fn layout(&self, cfg: &VisionConfig, frames_per_video: usize) -> Result<VideoTokens> {
         let grid = cfg.grid();
-        if self.pool == 0 || grid % self.pool != 0 {
+        if self.pool == 0 || !grid.is_multiple_of(self.pool) {
             bail!("video pooling {}: the {grid} x {grid} patch grid is not a whole number of {0} x {0} windows", self.pool);
         }
         let kept = self.frames.unwrap_or(frames_per_video);

@@ -74,12 +74,12 @@ impl VisionConfig {
     pub fn from_tower_fields(f: &Fields) -> Result<Self> {
         let hidden_size = f.positive("hidden_size", Some(768))?;
         let num_heads = f.positive("num_attention_heads", Some(12))?;
-        if hidden_size % num_heads != 0 {
+        if !hidden_size.is_multiple_of(num_heads) {
             bail!("{}: {hidden_size} is not a multiple of num_attention_heads {num_heads}", f.name("hidden_size"));
         }
         let image_size = f.positive("image_size", Some(224))?;
         let patch_size = f.positive("patch_size", Some(32))?;
-        if image_size % patch_size != 0 {
+        if !image_size.is_multiple_of(patch_size) {
             bail!("{}: {image_size} is not a multiple of patch_size {patch_size}", f.name("image_size"));
         }
         let act = f.opt_str("hidden_act")?.unwrap_or("quick_gelu");
@@ -94,7 +94,7 @@ impl VisionConfig {
             }
         }
         let eps = f.opt_f64("layer_norm_eps")?.unwrap_or(1e-5);
-        if !(eps > 0.0) {
+        if eps.is_nan() || eps <= 0.0 {
             bail!("{}: must be positive, found {eps}", f.name("layer_norm_eps"));
         }
         Ok(Self {

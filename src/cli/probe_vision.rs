@@ -1,0 +1,118 @@
+//! `ragdrive probe vision`: runs the video tower (and the projector, when the model has one)
+//! on given pixels and writes what it computed, for checking against a reference.
+//!
+//! Input: a safetensors file with f32 `pixel_values` [frames, C, H, W] (or
+//! `pixel_values_videos` [1, frames, C, H, W], as HF's processor names it), already
+//! normalised; one video. Output (f32 safetensors, written atomically):
+//! - `hidden` [frames, tokens, width]: the config's feature layer, all tokens, CLS first;
+//! - `pooled` [width]: mean over frames of post_layernorm(CLS of the last layer);
+//! - `pooled_per_frame` [frames, width];
+//! - `projected` [rows, llm_hidden] (only with a projector): the video's LLM rows under the
+//!   video-token budget flags (`--video-cls keep --video-pool 1` for upstream's
+//!   frames x tokens rows).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+
+use super::video_budget::VideoBudgetArgs;
+use crate::gpu::{GpuContext, WeightFormat};
+use crate::models::vision::VisionModel;
+use crate::weights::{write_f32_tensors, WeightStore};
+
+/// Storage format of the weight matrices on the GPU.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightsArg {
+    F32,
+    F16,
+}
+
+impl From<WeightsArg> for WeightFormat {
+    fn from(w: WeightsArg) -> Self {
+        match w {
+            WeightsArg::F32 => WeightFormat::F32,
+            WeightsArg::F16 => WeightFormat::F16,
+        }
+    }
+}
+
+#[derive(clap::Args, Debug, Clone)]
+pub struct ProbeVisionArgs {
+    /// Model directory: HF video_llava, original Video-LLaVA, or a LanguageBind / CLIP tower.
+    #[arg(long)]
+    pub model: PathBuf,
+    /// safetensors file with f32 `pixel_values` [frames, C, H, W] (normalised).
+    #[arg(long)]
+    pub pixels: PathBuf,
+    /// Output safetensors file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Tower directory of an original Video-LLaVA model (default: the config's `mm_video_tower`).
+    #[arg(long)]
+    pub video_tower: Option<PathBuf>,
+    /// Weight storage on the GPU.
+    #[arg(long, value_enum, default_value_t = WeightsArg::F32)]
+    pub weights: WeightsArg,
+    #[command(flatten)]
+    pub budget: VideoBudgetArgs,
+}
+
+/// Reads one video's pixels: (values, frames, channels, height, width).
+fn read_pixels(path: &Path) -> Result<(Vec<f32>, [usize; 4])> {
+    let store = WeightStore::open_files(&[path.to_path_buf()])?;
+    let name = ["pixel_values", "pixel_values_videos"]
+        .into_iter()
+        .find(|n| store.contains(n))
+        .with_context(|| format!("{}: no `pixel_values` tensor", path.display()))?;
+    let shape = store.shape(name).expect("present tensor has a shape");
+    let dims: [usize; 4] = match shape.as_slice() {
+        [f, c, h, w] => [*f, *c, *h, *w],
+        [1, f, c, h, w] => [*f, *c, *h, *w],
+        other => bail!("{}: `{name}` has shape {other:?}; expected [frames, C, H, W] (one video)", path.display()),
+    };
+    Ok((store.f32(name, &shape)?, dims))
+}
+
+pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
+    let ctx = GpuContext::new(adapter)?;
+    let model = VisionModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into())?;
+    let cfg = &model.tower.cfg;
+    let (pixels, [frames, channels, height, width]) = read_pixels(&args.pixels)?;
+    if (channels, height, width) != (cfg.num_channels, cfg.image_size, cfg.image_size) {
+        bail!(
+            "{}: frames are {channels} x {height} x {width}, the tower expects {} x {} x {}",
+            args.pixels.display(),
+            cfg.num_channels,
+            cfg.image_size,
+            cfg.image_size
+        );
+    }
+    let out = model.tower.forward(&ctx, &pixels, frames)?;
+    let mut tensors: Vec<(&str, Vec<usize>, &[f32])> = vec![
+        ("hidden", vec![out.frames, out.tokens, out.width], &out.hidden),
+        ("pooled", vec![out.width], &out.pooled),
+        ("pooled_per_frame", vec![out.frames, out.width], &out.pooled_frames),
+    ];
+    let projected = match &model.projector {
+        Some(projector) => {
+            let tokens = args.budget.budget().layout(cfg, frames)?;
+            let rows = tokens.select(&out.hidden, 1)?;
+            let projected = projector.forward(&ctx, &rows, tokens.rows_per_video())?;
+            Some((vec![tokens.rows_per_video(), projector.out_width()], projected))
+        }
+        None => None,
+    };
+    if let Some((shape, data)) = &projected {
+        tensors.push(("projected", shape.clone(), data));
+    }
+    write_f32_tensors(&args.out, &tensors)?;
+    eprintln!(
+        "{:?} tower: {frames} frames x {} tokens x {}{}; wrote {}",
+        model.layout,
+        out.tokens,
+        out.width,
+        projected.as_ref().map_or(String::new(), |(s, _)| format!(", projected {} x {}", s[0], s[1])),
+        args.out.display()
+    );
+    Ok(())
+}
