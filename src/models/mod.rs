@@ -1,2 +1,7 @@
 //! Model implementations on the engine's kernels.
+pub mod json_fields;
+pub mod layers;
 pub mod llama;
+pub mod projector;
+pub mod video_features;
+pub mod vision;
