@@ -4,7 +4,9 @@
 pub mod adapters;
 pub mod generate;
 pub mod probe_lm;
+pub mod probe_topk;
 pub mod probe_vision;
+pub mod retriever;
 pub mod video_budget;
 
 use std::path::Path;

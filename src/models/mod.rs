@@ -3,5 +3,6 @@ pub mod json_fields;
 pub mod layers;
 pub mod llama;
 pub mod projector;
+pub mod retriever;
 pub mod video_features;
 pub mod vision;
