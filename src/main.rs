@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{adapters, generate, probe_lm};
+use ragdrive::cli::{adapters, generate, probe_lm, probe_topk, probe_vision, retriever};
 
 #[derive(Parser)]
 #[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]
@@ -34,12 +34,19 @@ enum Command {
     /// The memory database of explained driving clips.
     #[command(subcommand)]
     Memory(Memory),
+    /// The hybrid-embedding retriever: embed inputs, train on mined triplets.
+    #[command(subcommand)]
+    Retriever(retriever::RetrieverCommand),
 }
 
 #[derive(Subcommand)]
 enum Probe {
     /// Logits of a language model for every position.
     Lm(probe_lm::ProbeLmArgs),
+    /// Video tower hidden states, pooled embedding and projected rows.
+    Vision(probe_vision::ProbeVisionArgs),
+    /// Exact cosine top-k of queries against a matrix of embeddings.
+    Topk(probe_topk::ProbeTopkArgs),
 }
 
 #[derive(Subcommand)]
@@ -72,6 +79,9 @@ fn run(cli: Cli) -> Result<()> {
         Command::Adapters(a) => adapters::run(a),
         Command::Generate(a) => generate::run(a, adapter),
         Command::Probe(Probe::Lm(a)) => probe_lm::run(a, adapter),
+        Command::Probe(Probe::Vision(a)) => probe_vision::run(a, adapter),
+        Command::Probe(Probe::Topk(a)) => probe_topk::run(a, adapter),
+        Command::Retriever(c) => retriever::run(c, adapter),
         Command::Score(a) => ragdrive_metrics::cli::run(a),
         Command::Data(Data::Synth(a)) => ragdrive_synth::cli::run(a),
         Command::Data(Data::Import(c)) => ragdrive_data::cli::run(c),

@@ -18,7 +18,7 @@ use crate::gpu::WeightFormat;
 use crate::weights::WeightStore;
 
 /// `--weights`: how weights are stored on the GPU.
-#[derive(Debug, Clone, Copy, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum WeightsArg {
     F32,
     F16,

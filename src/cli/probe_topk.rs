@@ -7,10 +7,10 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use serde::Serialize;
 
-use ragdrive::gpu::{GpuContext, WeightFormat};
-use ragdrive::kernels::topk::{topk, MAX_K};
-use ragdrive::kernels::Matrix;
-use ragdrive::weights::WeightStore;
+use crate::gpu::{GpuContext, WeightFormat};
+use crate::kernels::topk::{topk, MAX_K};
+use crate::kernels::Matrix;
+use crate::weights::WeightStore;
 
 /// Queries per top-k call (the kernel's grid limit).
 const QUERIES_PER_CALL: usize = 65535;
@@ -102,7 +102,7 @@ pub fn run(args: &ProbeTopkArgs, adapter: Option<&str>) -> Result<()> {
     let result = probe(&ctx, args)?;
     let json = serde_json::to_string(&result).context("serialising the top-k result")?;
     match &args.out {
-        Some(path) => ragdrive::io::write_atomic(path, format!("{json}\n").as_bytes()),
+        Some(path) => crate::io::write_atomic(path, format!("{json}\n").as_bytes()),
         None => {
             println!("{json}");
             Ok(())

@@ -16,25 +16,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use super::video_budget::VideoBudgetArgs;
-use crate::gpu::{GpuContext, WeightFormat};
+use super::WeightsArg;
+use crate::gpu::GpuContext;
 use crate::models::vision::VisionModel;
 use crate::weights::{write_f32_tensors, WeightStore};
-
-/// Storage format of the weight matrices on the GPU.
-#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
-pub enum WeightsArg {
-    F32,
-    F16,
-}
-
-impl From<WeightsArg> for WeightFormat {
-    fn from(w: WeightsArg) -> Self {
-        match w {
-            WeightsArg::F32 => WeightFormat::F32,
-            WeightsArg::F16 => WeightFormat::F16,
-        }
-    }
-}
 
 #[derive(clap::Args, Debug, Clone)]
 pub struct ProbeVisionArgs {

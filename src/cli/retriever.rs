@@ -5,13 +5,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use clap::{ArgGroup, Args, Subcommand};
 
-use ragdrive::gpu::GpuContext;
-use ragdrive::kernels::train::adam::Adam;
-use ragdrive::models::retriever::train::data::TrainingSet;
-use ragdrive::models::retriever::train::network::{LossOn, Objective};
-use ragdrive::models::retriever::train::{train, TrainOptions};
-use ragdrive::models::retriever::Retriever;
-use ragdrive::weights::{write_f32_tensors, WeightStore};
+use crate::gpu::GpuContext;
+use crate::kernels::train::adam::Adam;
+use crate::models::retriever::train::data::TrainingSet;
+use crate::models::retriever::train::network::{LossOn, Objective};
+use crate::models::retriever::train::{train, TrainOptions};
+use crate::models::retriever::Retriever;
+use crate::weights::{write_f32_tensors, WeightStore};
 
 #[derive(Subcommand, Debug)]
 pub enum RetrieverCommand {
