@@ -5,7 +5,9 @@ pub mod adapters;
 pub mod generate;
 pub mod probe_lm;
 pub mod probe_topk;
+pub mod probe_vision;
 pub mod retriever;
+pub mod video_budget;
 
 use std::path::Path;
 
@@ -16,7 +18,7 @@ use crate::gpu::WeightFormat;
 use crate::weights::WeightStore;
 
 /// `--weights`: how weights are stored on the GPU.
-#[derive(Debug, Clone, Copy, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum WeightsArg {
     F32,
     F16,

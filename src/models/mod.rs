@@ -1,3 +1,8 @@
 //! Model implementations on the engine's kernels.
+pub mod json_fields;
+pub mod layers;
 pub mod llama;
+pub mod projector;
 pub mod retriever;
+pub mod video_features;
+pub mod vision;
