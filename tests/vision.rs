@@ -252,7 +252,8 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
 
 #[test]
 fn probe_vision_cli_writes_reference_outputs() {
-    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs, WeightsArg};
+    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
+    use ragdrive::cli::WeightsArg;
     use ragdrive::cli::video_budget::VideoBudgetArgs;
     let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-probe.safetensors", std::process::id()));
     let args = ProbeVisionArgs {
