@@ -7,7 +7,8 @@
 // attention over the frames at each token position (b = token, seq stride = tokens * D).
 // Grouped-query heads: query head h reads kv head h / (heads / kv_heads).
 // Causal: query t (absolute position pos0 + t) sees keys 0 ..= pos0 + t.
-// Keys are processed in blocks of 256 with an online softmax (running max and sum).
+// Keys are processed in blocks of 256 with an online softmax (running max and sum);
+// the workgroup reductions come from reduce.wgsl, composed in front.
 struct Params {
     n_q: u32,
     n_kv: u32,
@@ -41,26 +42,6 @@ const BLOCK: u32 = 256u;
 const MAX_DIMS_PER_THREAD: u32 = 4u; // head_dim <= 256
 const NEG: f32 = -3.0e38;
 var<workgroup> scores: array<f32, 256>;
-var<workgroup> red: array<f32, 64>;
-
-fn reduce(tid: u32, val: f32, take_max: bool) -> f32 {
-    red[tid] = val;
-    workgroupBarrier();
-    for (var s = 32u; s > 0u; s >>= 1u) {
-        if (tid < s) {
-            if (take_max) {
-                red[tid] = max(red[tid], red[tid + s]);
-            } else {
-                red[tid] += red[tid + s];
-            }
-        }
-        workgroupBarrier();
-    }
-    let r = red[0];
-    workgroupBarrier();
-    return r;
-}
-
 @compute @workgroup_size(64, 1, 1)
 fn attention(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_index) tid: u32) {
     let item = wg.x + wg.y * nwg.x;
@@ -97,7 +78,7 @@ fn attention(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
             scores[kk] = s;
             local_max = max(local_max, s);
         }
-        let new_m = max(m, reduce(tid, local_max, true));
+        let new_m = max(m, reduce_max(tid, local_max));
         let correction = exp(m - new_m);
         var local_sum = 0.0;
         for (var kk = tid; kk < BLOCK; kk += 64u) {
@@ -108,7 +89,7 @@ fn attention(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg:
             scores[kk] = e;
             local_sum += e;
         }
-        l = l * correction + reduce(tid, local_sum, false);
+        l = l * correction + reduce_sum(tid, local_sum);
         let block_len = min(BLOCK, n_keys - k0);
         for (var r = 0u; r < MAX_DIMS_PER_THREAD; r++) {
             let j = tid + r * 64u;

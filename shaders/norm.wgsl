@@ -1,4 +1,5 @@
-// Row-wise normalisations and softmax; one workgroup of 64 invocations per row.
+// Row-wise normalisations and softmax; one workgroup of 64 invocations per row
+// (reductions from reduce.wgsl, composed in front).
 // x [rows, width] at x_offset with row stride `stride`; out is dense [rows, width].
 struct Params {
     rows: u32,
@@ -18,38 +19,8 @@ struct Params {
 @group(0) @binding(3) var<storage, read> beta: array<f32>;
 @group(0) @binding(4) var<storage, read_write> out: array<f32>;
 
-var<workgroup> red: array<f32, 64>;
-
 fn row_of(wg: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return wg.x + wg.y * nwg.x;
-}
-
-fn reduce_sum(tid: u32, v: f32) -> f32 {
-    red[tid] = v;
-    workgroupBarrier();
-    for (var s = 32u; s > 0u; s >>= 1u) {
-        if (tid < s) {
-            red[tid] += red[tid + s];
-        }
-        workgroupBarrier();
-    }
-    let total = red[0];
-    workgroupBarrier();
-    return total;
-}
-
-fn reduce_max(tid: u32, v: f32) -> f32 {
-    red[tid] = v;
-    workgroupBarrier();
-    for (var s = 32u; s > 0u; s >>= 1u) {
-        if (tid < s) {
-            red[tid] = max(red[tid], red[tid + s]);
-        }
-        workgroupBarrier();
-    }
-    let total = red[0];
-    workgroupBarrier();
-    return total;
 }
 
 // LLaMA RMSNorm (HF LlamaRMSNorm): x * rsqrt(mean(x^2) + eps) * gamma, in f32.
