@@ -1,20 +1,9 @@
 //! Shared helpers for the kernel tests: one GPU context, a deterministic RNG, plain-Rust
 //! reference implementations and tolerance checks.
 
-use std::sync::OnceLock;
-
-use ragdrive::gpu::GpuContext;
-
-/// The one context all tests share. Fails (never skips) when no adapter exists: CI installs
-/// lavapipe, so a missing adapter is a broken environment.
-pub fn ctx() -> &'static GpuContext {
-    static CTX: OnceLock<GpuContext> = OnceLock::new();
-    CTX.get_or_init(|| {
-        let ctx = GpuContext::new(None).unwrap_or_else(|e| panic!("no GPU adapter for the kernel tests: {e:#}"));
-        eprintln!("kernel tests on {}", ctx.describe());
-        ctx
-    })
-}
+#[path = "../tests/common/mod.rs"]
+mod gpu_context;
+pub use gpu_context::ctx;
 
 /// xorshift64*: deterministic test data without a dependency.
 pub struct Rng(u64);

@@ -2,19 +2,16 @@
 //! and without the LayerNorm, one and two Adam steps of triplet training with the loss on
 //! the normalised and on the raw output, and the errors for bad retriever directories.
 
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+mod common;
+use common::ctx;
 
-use ragdrive::gpu::GpuContext;
+use std::path::{Path, PathBuf};
+
 use ragdrive::kernels::train::adam::Adam;
 use ragdrive::models::retriever::train::network::{LossOn, Objective, TrainableRetriever, TripletBatch};
 use ragdrive::models::retriever::{param_specs, Retriever, RetrieverConfig, RetrieverParams};
 use ragdrive::weights::{write_f32_tensors, WeightStore};
 
-fn ctx() -> &'static GpuContext {
-    static CTX: OnceLock<GpuContext> = OnceLock::new();
-    CTX.get_or_init(|| GpuContext::new(None).unwrap_or_else(|e| panic!("no GPU adapter for the retriever tests: {e:#}")))
-}
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/retriever")).join(name)

@@ -2,11 +2,12 @@
 //! round trip, top-k against a CPU reference, and small training runs (determinism, the
 //! memory and file sources agreeing, the held-out loss going down, errors).
 
+mod common;
+use common::ctx;
+
 use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
 
 use clap::Parser;
-use ragdrive::gpu::GpuContext;
 use ragdrive::models::retriever::train::data::TrainingSet;
 use ragdrive::models::retriever::train::rng::SplitMix64;
 use ragdrive::models::retriever::RetrieverParams;
@@ -16,10 +17,6 @@ use ragdrive::cli::probe_topk::{self, probe, ProbeTopkArgs};
 use ragdrive::cli::retriever::{self as retriever_cli, RetrieverCommand};
 use ragdrive::cli::WeightsArg;
 
-fn ctx() -> &'static GpuContext {
-    static CTX: OnceLock<GpuContext> = OnceLock::new();
-    CTX.get_or_init(|| GpuContext::new(None).unwrap_or_else(|e| panic!("no GPU adapter for the CLI tests: {e:#}")))
-}
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ragdrive-retriever-cli-{name}-{}", std::process::id()));

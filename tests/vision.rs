@@ -3,24 +3,18 @@
 //! and `fixtures/video_llava/{hf,original}` (HF `VideoLlavaForConditionalGeneration`).
 //! Tolerance: max |diff| <= 1e-4 x max |reference| in f32 (f16 weights: 1e-2).
 
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+mod common;
+use common::ctx;
 
-use ragdrive::gpu::{GpuContext, WeightFormat};
+use std::path::{Path, PathBuf};
+
+use ragdrive::gpu::WeightFormat;
 use ragdrive::models::video_features::{ClsPolicy, VideoTokenBudget};
 use ragdrive::models::vision::{Layout, VisionConfig, VisionModel, VisionTower};
 use ragdrive::weights::{write_f32_tensors, WeightStore};
 
 const F32_TOLERANCE: f32 = 1e-4;
 
-fn ctx() -> &'static GpuContext {
-    static CTX: OnceLock<GpuContext> = OnceLock::new();
-    CTX.get_or_init(|| {
-        let ctx = GpuContext::new(None).unwrap_or_else(|e| panic!("no GPU adapter for the vision tests: {e:#}"));
-        eprintln!("vision tests on {}", ctx.describe());
-        ctx
-    })
-}
 
 fn fixture(rel: &str) -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures")).join(rel)
