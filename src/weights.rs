@@ -97,16 +97,21 @@ impl WeightStore {
         shard.metadata.info(name).map(|i| i.shape.clone())
     }
 
-    /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.
-    pub fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+    /// The stored metadata and bytes of a tensor, with the file it lives in.
+    fn raw(&self, name: &str) -> Result<(&safetensors::tensor::TensorInfo, &[u8], &Path)> {
         let shard_index = *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
         let shard = &self.shards[shard_index];
         let info = shard.metadata.info(name).expect("indexed tensor has info");
-        if info.shape != shape {
-            bail!("tensor `{name}` has shape {:?}, expected {shape:?} ({})", info.shape, shard.path.display());
-        }
         let (start, end) = info.data_offsets;
-        let bytes = &shard.map[shard.data_start + start..shard.data_start + end];
+        Ok((info, &shard.map[shard.data_start + start..shard.data_start + end], &shard.path))
+    }
+
+    /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.
+    pub fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let (info, bytes, path) = self.raw(name)?;
+        if info.shape != shape {
+            bail!("tensor `{name}` has shape {:?}, expected {shape:?} ({})", info.shape, path.display());
+        }
         Ok(match info.dtype {
             Dtype::F32 => bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
             Dtype::F16 => bytes.chunks_exact(2).map(|b| f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
@@ -117,23 +122,13 @@ impl WeightStore {
 
     /// Reads an integer tensor (I64 or I32) of any shape as i64 values, with its shape.
     pub fn ints(&self, name: &str) -> Result<(Vec<i64>, Vec<usize>)> {
-        let shard_index = *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing"))?;
-        let shard = &self.shards[shard_index];
-        let info = shard.metadata.info(name).expect("indexed tensor has info");
-        let (start, end) = info.data_offsets;
-        let bytes = &shard.map[shard.data_start + start..shard.data_start + end];
+        let (info, bytes, _) = self.raw(name)?;
         let values = match info.dtype {
             Dtype::I64 => bytes.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
             Dtype::I32 => bytes.chunks_exact(4).map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")) as i64).collect(),
             other => bail!("tensor `{name}` has dtype {other:?}; expected I64 or I32"),
         };
         Ok((values, info.shape.clone()))
-    }
-
-    /// The stored dtype of the first tensor (for reporting what a checkpoint holds).
-    pub fn dtype(&self, name: &str) -> Option<Dtype> {
-        let shard = &self.shards[*self.index.get(name)?];
-        shard.metadata.info(name).map(|i| i.dtype)
     }
 }
 

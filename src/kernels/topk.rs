@@ -67,13 +67,9 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
     let threads: Vec<usize> = db.chunks.iter().map(|c| c.rows.div_ceil(ROWS_PER_THREAD)).collect();
     let n_candidates: usize = threads.iter().map(|t| t * k).sum::<usize>().max(MERGE_THREADS);
     let cand_stride = n_candidates + k;
-    let cand_score = ctx.zeros(n_queries * cand_stride)?;
-    let cand_index = ctx.zeros(n_queries * cand_stride)?;
-    // Pad unused candidate slots (when fewer lists than merge threads) with "no entry".
-    let fill_s = vec![-3.4e38f32; n_queries * cand_stride];
-    let fill_i = vec![u32::MAX; n_queries * cand_stride];
-    ctx.write(&cand_score, 0, &fill_s)?;
-    ctx.write(&cand_index, 0, &fill_i)?;
+    // Slots no list fills (fewer lists than merge threads) start as "no entry".
+    let cand_score = ctx.upload(&vec![-3.4e38f32; n_queries * cand_stride])?;
+    let cand_index = ctx.upload(&vec![u32::MAX; n_queries * cand_stride])?;
     let q_buf = ctx.upload(queries)?;
     let excl_buf = ctx.upload(&excl)?;
     let mut rec = Recorder::new(ctx);

@@ -30,7 +30,8 @@ fn usize_field(cfg: &Value, name: &str, default: Option<usize>) -> Result<usize>
     }
 }
 
-fn ids_field(v: Option<&Value>) -> Vec<u32> {
+/// A token id field given as one number or a list (`eos_token_id` may be either).
+pub(crate) fn ids_field(v: Option<&Value>) -> Vec<u32> {
     match v {
         Some(Value::Number(n)) => n.as_u64().map(|x| vec![x as u32]).unwrap_or_default(),
         Some(Value::Array(a)) => a.iter().filter_map(|x| x.as_u64().map(|x| x as u32)).collect(),

@@ -6,7 +6,7 @@ use std::path::Path;
 use anyhow::{anyhow, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::config::LlamaConfig;
+use super::config::{ids_field, LlamaConfig};
 use super::model::Llama;
 use crate::gpu::{GpuContext, WeightFormat};
 use crate::weights::WeightStore;
@@ -24,11 +24,7 @@ fn eos_ids(dir: &Path, cfg: &LlamaConfig) -> Result<Vec<u32>> {
     if path.exists() {
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
         let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-        let ids: Vec<u32> = match json.get("eos_token_id") {
-            Some(serde_json::Value::Number(n)) => n.as_u64().map(|x| vec![x as u32]).unwrap_or_default(),
-            Some(serde_json::Value::Array(a)) => a.iter().filter_map(|x| x.as_u64().map(|x| x as u32)).collect(),
-            _ => Vec::new(),
-        };
+        let ids = ids_field(json.get("eos_token_id"));
         if !ids.is_empty() {
             return Ok(ids);
         }
