@@ -202,11 +202,16 @@ impl<'m> Session<'m> {
             bail!("the context of {} tokens is full", self.cache.context);
         }
         let v = self.model.cfg.vocab_size;
+        let h = self.model.cfg.hidden_size;
         let logits = self.ctx.scratch(v)?;
+        let x1 = self.ctx.scratch(h)?;
         let mut rec = Recorder::new(self.ctx);
         self.model.record_logits(self.ctx, &mut rec, &x, n - 1, 1, &logits)?;
         let token = if self.sampling.temperature == 0.0 {
+            // Greedy: choose, embed and run the token in one submit; the id never has to
+            // come back before the next step, it is read once the step has run.
             argmax(&mut rec, &logits, 0, v, &self.ids, pos)?;
+            self.record_feed(&mut rec, pos, &x1)?;
             rec.submit()?;
             self.ctx.read::<u32>(&self.ids, pos, 1)?[0]
         } else {
@@ -214,17 +219,20 @@ impl<'m> Session<'m> {
             let row = self.ctx.read::<f32>(&logits, 0, v)?;
             let t = sample(&row, self.sampling.temperature, self.sampling.top_p, &mut self.rng);
             self.ctx.write(&self.ids, pos, &[t])?;
+            let mut rec = Recorder::new(self.ctx);
+            self.record_feed(&mut rec, pos, &x1)?;
+            rec.submit()?;
             t
         };
-        // Feed the token: its embedding is gathered from the id already on the GPU.
-        let h = self.model.cfg.hidden_size;
-        let x1 = self.ctx.scratch(h)?;
-        let mut rec = Recorder::new(self.ctx);
-        self.model.embed_ids(&mut rec, &self.ids, pos, 1, &x1)?;
-        self.model.record_layers(self.ctx, &mut rec, &x1, 1, &mut self.cache)?;
-        rec.submit()?;
         self.last = Some((x1, 1));
         Ok(token)
+    }
+
+    /// Records the token whose id sits at `ids[pos]`: its embedding, gathered from the id on
+    /// the GPU, goes through the decoder into `x1` and the cache.
+    fn record_feed(&mut self, rec: &mut Recorder, pos: usize, x1: &GpuBuffer) -> Result<()> {
+        self.model.embed_ids(rec, &self.ids, pos, 1, x1)?;
+        self.model.record_layers(self.ctx, rec, x1, 1, &mut self.cache)
     }
 
     /// Generates up to `max_new` tokens, stopping after a token in `stop_ids` (which is
