@@ -252,12 +252,12 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
 
 #[test]
 fn probe_vision_cli_writes_reference_outputs() {
-    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs, WeightsArg};
+    use ragdrive::cli::probe_vision::{run, PixelInput, ProbeVisionArgs, WeightsArg};
     use ragdrive::cli::video_budget::VideoBudgetArgs;
     let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-probe.safetensors", std::process::id()));
     let args = ProbeVisionArgs {
         model: fixture(HF),
-        pixels: fixture(HF).join("reference.safetensors"),
+        input: PixelInput { pixels: Some(fixture(HF).join("reference.safetensors")), ..Default::default() },
         out: out.clone(),
         video_tower: None,
         weights: WeightsArg::F32,
@@ -273,4 +273,51 @@ fn probe_vision_cli_writes_reference_outputs() {
     run(&args, None).expect("probe runs");
     assert_eq!(WeightStore::open_files(&[out.clone()]).expect("output").shape("projected"), Some(vec![8, 64]));
     let _ = std::fs::remove_file(&out);
+}
+
+#[test]
+fn probe_vision_preprocesses_a_frame_directory() {
+    use ragdrive::cli::probe_vision::{run, PixelInput, ProbeVisionArgs, WeightsArg};
+    use ragdrive::cli::video_budget::VideoBudgetArgs;
+    use ragdrive_data::frames::{load_clip, PreprocessConfig};
+    use ragdrive_data::manifest::ClipSource;
+    let frames = fixture("data/preprocess/portrait_300x500");
+    let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-frames.safetensors", std::process::id()));
+    let args = ProbeVisionArgs {
+        model: fixture(LB),
+        input: PixelInput { frames: vec![frames.clone()], ..Default::default() },
+        out: out.clone(),
+        video_tower: None,
+        weights: WeightsArg::F32,
+        budget: VideoBudgetArgs { video_cls: ClsPolicy::Drop, video_pool: 2, video_frames: None },
+    };
+    run(&args, None).expect("probe runs on frames");
+    let written = WeightStore::open_files(std::slice::from_ref(&out)).expect("output opens");
+    let pixels = written.f32("pixel_values", &[8, 3, 28, 28]).expect("pixel_values written");
+    let config = PreprocessConfig { num_frames: 8, size: 28, ..Default::default() };
+    assert_eq!(pixels, load_clip(&ClipSource::FrameDir(frames), &config).expect("clip").normalised());
+    let want = open(LB).tower.forward(ctx(), &pixels, 8).expect("forward");
+    assert_eq!(written.f32("hidden", &[8, 5, 32]).expect("hidden"), want.hidden);
+    assert!(!written.contains("projected"), "a bare tower has no projector");
+    let _ = std::fs::remove_file(&out);
+}
+
+#[test]
+fn probe_vision_flags_parse() {
+    use clap::{CommandFactory, Parser};
+    use ragdrive::cli::probe_vision::ProbeVisionArgs;
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        probe: ProbeVisionArgs,
+    }
+    Cli::command().debug_assert();
+    let cli = Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p.safetensors", "--out", "o.safetensors"]).expect("minimal flags");
+    let budget = cli.probe.budget.budget();
+    assert_eq!(budget, VideoTokenBudget::default());
+    let cli = Cli::try_parse_from(["probe", "--model", "m", "--frames", "a.png", "b.png", "--out", "o", "--video-cls", "keep", "--video-pool", "1", "--weights", "f16"]).expect("frames");
+    assert_eq!(cli.probe.input.frames.len(), 2);
+    assert_eq!(cli.probe.budget.budget(), VideoTokenBudget::upstream());
+    assert!(Cli::try_parse_from(["probe", "--model", "m", "--out", "o"]).is_err(), "an input is required");
+    assert!(Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p", "--video", "v.mp4", "--out", "o"]).is_err(), "one input only");
 }

@@ -1,23 +1,30 @@
 //! `ragdrive probe vision`: runs the video tower (and the projector, when the model has one)
 //! on given pixels and writes what it computed, for checking against a reference.
 //!
-//! Input: a safetensors file with f32 `pixel_values` [frames, C, H, W] (or
-//! `pixel_values_videos` [1, frames, C, H, W], as HF's processor names it), already
-//! normalised; one video. Output (f32 safetensors, written atomically):
+//! Input, one video: `--pixels`, a safetensors file with f32 `pixel_values` [frames, C, H, W]
+//! (or `pixel_values_videos` [1, frames, C, H, W], as HF's processor names it), already
+//! normalised; or `--frames DIR | FILE...` / `--video MP4`, preprocessed by `ragdrive-data`
+//! (T = the tower's `num_frames`, else Video-LLaVA's 8, picked with floor(linspace); short
+//! side scaled to `image_size`, centre crop, CLIP mean/std). Output (f32 safetensors,
+//! written atomically):
 //! - `hidden` [frames, tokens, width]: the config's feature layer, all tokens, CLS first;
 //! - `pooled` [width]: mean over frames of post_layernorm(CLS of the last layer);
 //! - `pooled_per_frame` [frames, width];
 //! - `projected` [rows, llm_hidden] (only with a projector): the video's LLM rows under the
 //!   video-token budget flags (`--video-cls keep --video-pool 1` for upstream's
-//!   frames x tokens rows).
+//!   frames x tokens rows);
+//! - `pixel_values` [frames, C, S, S]: the preprocessed input (with `--frames` / `--video`).
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
 use super::video_budget::VideoBudgetArgs;
+use ragdrive_data::frames::{load_clip, PreprocessConfig};
+use ragdrive_data::manifest::ClipSource;
+
 use crate::gpu::{GpuContext, WeightFormat};
-use crate::models::vision::VisionModel;
+use crate::models::vision::{VisionConfig, VisionModel};
 use crate::weights::{write_f32_tensors, WeightStore};
 
 /// Storage format of the weight matrices on the GPU.
@@ -41,9 +48,8 @@ pub struct ProbeVisionArgs {
     /// Model directory: HF video_llava, original Video-LLaVA, or a LanguageBind / CLIP tower.
     #[arg(long)]
     pub model: PathBuf,
-    /// safetensors file with f32 `pixel_values` [frames, C, H, W] (normalised).
-    #[arg(long)]
-    pub pixels: PathBuf,
+    #[command(flatten)]
+    pub input: PixelInput,
     /// Output safetensors file.
     #[arg(long)]
     pub out: PathBuf,
@@ -55,6 +61,56 @@ pub struct ProbeVisionArgs {
     pub weights: WeightsArg,
     #[command(flatten)]
     pub budget: VideoBudgetArgs,
+}
+
+/// Where the video's pixels come from (exactly one).
+#[derive(clap::Args, Debug, Clone, Default)]
+#[group(required = true, multiple = false)]
+pub struct PixelInput {
+    /// safetensors file with f32 `pixel_values` [frames, C, H, W] (normalised).
+    #[arg(long)]
+    pub pixels: Option<PathBuf>,
+    /// A directory of frame images (natural name order), or the frame image files in order.
+    #[arg(long, num_args = 1..)]
+    pub frames: Vec<PathBuf>,
+    /// An MP4 video.
+    #[arg(long)]
+    pub video: Option<PathBuf>,
+}
+
+/// Frames per video Video-LLaVA samples when the tower does not fix a number.
+const VIDEO_LLAVA_FRAMES: usize = 8;
+
+impl PixelInput {
+    /// The normalised pixels [frames, C, S, S], their frame count, and whether they were
+    /// computed here (and so belong in the output).
+    fn load(&self, cfg: &VisionConfig) -> Result<(Vec<f32>, usize, bool)> {
+        let source = match (&self.pixels, self.frames.as_slice(), &self.video) {
+            (Some(path), [], None) => {
+                let (pixels, [frames, channels, height, width]) = read_pixels(path)?;
+                if (channels, height, width) != (cfg.num_channels, cfg.image_size, cfg.image_size) {
+                    bail!(
+                        "{}: frames are {channels} x {height} x {width}, the tower expects {} x {} x {}",
+                        path.display(),
+                        cfg.num_channels,
+                        cfg.image_size,
+                        cfg.image_size
+                    );
+                }
+                return Ok((pixels, frames, false));
+            }
+            (None, [dir], None) if dir.is_dir() => ClipSource::FrameDir(dir.clone()),
+            (None, files, None) if !files.is_empty() => ClipSource::FrameFiles(files.to_vec()),
+            (None, [], Some(video)) => ClipSource::Video { path: video.clone(), start: None, end: None },
+            _ => bail!("give exactly one of --pixels, --frames, --video"),
+        };
+        if cfg.num_channels != 3 {
+            bail!("frame preprocessing gives RGB, but the tower expects {} channels", cfg.num_channels);
+        }
+        let config = PreprocessConfig { num_frames: cfg.temporal_frames.unwrap_or(VIDEO_LLAVA_FRAMES), size: cfg.image_size, ..Default::default() };
+        let clip = load_clip(&source, &config)?;
+        Ok((clip.normalised(), clip.num_frames(), true))
+    }
 }
 
 /// Reads one video's pixels: (values, frames, channels, height, width).
@@ -77,16 +133,7 @@ pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let model = VisionModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into())?;
     let cfg = &model.tower.cfg;
-    let (pixels, [frames, channels, height, width]) = read_pixels(&args.pixels)?;
-    if (channels, height, width) != (cfg.num_channels, cfg.image_size, cfg.image_size) {
-        bail!(
-            "{}: frames are {channels} x {height} x {width}, the tower expects {} x {} x {}",
-            args.pixels.display(),
-            cfg.num_channels,
-            cfg.image_size,
-            cfg.image_size
-        );
-    }
+    let (pixels, frames, preprocessed) = args.input.load(cfg)?;
     let out = model.tower.forward(&ctx, &pixels, frames)?;
     let mut tensors: Vec<(&str, Vec<usize>, &[f32])> = vec![
         ("hidden", vec![out.frames, out.tokens, out.width], &out.hidden),
@@ -104,6 +151,9 @@ pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     };
     if let Some((shape, data)) = &projected {
         tensors.push(("projected", shape.clone(), data));
+    }
+    if preprocessed {
+        tensors.push(("pixel_values", vec![frames, cfg.num_channels, cfg.image_size, cfg.image_size], &pixels));
     }
     write_f32_tensors(&args.out, &tensors)?;
     eprintln!(
