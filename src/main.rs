@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{adapters, generate, probe_lm, probe_topk, probe_vision, retriever};
+use ragdrive::cli::{adapters, generate, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
 
 #[derive(Parser)]
 #[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]
@@ -45,6 +45,8 @@ enum Probe {
     Lm(probe_lm::ProbeLmArgs),
     /// Video tower hidden states, pooled embedding and projected rows.
     Vision(probe_vision::ProbeVisionArgs),
+    /// Logits of a Video-LLaVA model with a video spliced into the prompt.
+    Mllm(probe_mllm::ProbeMllmArgs),
     /// Exact cosine top-k of queries against a matrix of embeddings.
     Topk(probe_topk::ProbeTopkArgs),
 }
@@ -80,6 +82,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Generate(a) => generate::run(a, adapter),
         Command::Probe(Probe::Lm(a)) => probe_lm::run(a, adapter),
         Command::Probe(Probe::Vision(a)) => probe_vision::run(a, adapter),
+        Command::Probe(Probe::Mllm(a)) => probe_mllm::run(a, adapter),
         Command::Probe(Probe::Topk(a)) => probe_topk::run(a, adapter),
         Command::Retriever(c) => retriever::run(c, adapter),
         Command::Score(a) => ragdrive_metrics::cli::run(a),

@@ -7,19 +7,25 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
+use super::pixel_input::PixelInput;
+use super::video_budget::VideoBudgetArgs;
 use super::{ids_from_args, WeightsArg};
 use crate::gpu::GpuContext;
-use crate::models::llama::{choose_format, LanguageModel, Sampling, Segment, Session};
+use crate::models::llama::{choose_format, LanguageModel, Sampling, Session};
+use crate::models::multimodal::{check_video_count, positions, segments, MultimodalModel, Part, VideoRows};
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
-    /// Model directory (HF layout: config.json, safetensors, optional tokenizer.json).
+    /// Model directory (HF layout: config.json, safetensors, optional tokenizer.json; a
+    /// Video-LLaVA directory when a video is given).
     #[arg(long)]
     pub model: PathBuf,
-    /// Prompt text (needs tokenizer.json in the model directory).
+    /// Prompt text (needs tokenizer.json in the model directory); with a video, `<video>`
+    /// marks where its rows go.
     #[arg(long, conflicts_with_all = ["ids", "ids_file"])]
     pub prompt: Option<String>,
-    /// Prompt token ids, comma-separated.
+    /// Prompt token ids, comma-separated; with a video, a run of the config's
+    /// `video_token_index` marks where its rows go.
     #[arg(long)]
     pub ids: Option<String>,
     /// safetensors file with an int64 tensor `ids`.
@@ -43,6 +49,14 @@ pub struct GenerateArgs {
     /// Print one JSON object instead of streaming text.
     #[arg(long)]
     pub json: bool,
+    /// One video for a Video-LLaVA model.
+    #[command(flatten)]
+    pub video: PixelInput,
+    /// Tower directory of an original Video-LLaVA model (default: the config's `mm_video_tower`).
+    #[arg(long)]
+    pub video_tower: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub budget: VideoBudgetArgs,
 }
 
 #[derive(Serialize)]
@@ -53,19 +67,49 @@ struct Output {
     tokens_per_s: f64,
 }
 
+/// The model with the prompt's parts and its videos on the GPU (none for a text prompt).
+struct Prepared {
+    lm: LanguageModel,
+    parts: Vec<Part>,
+    videos: Vec<VideoRows>,
+    rows_per_video: usize,
+}
+
+fn prepare(args: &GenerateArgs, ctx: &GpuContext) -> Result<Prepared> {
+    let format = choose_format(ctx, args.weights.map(Into::into));
+    eprintln!("{}; weights {format:?}", ctx.describe());
+    if !args.video.is_given() {
+        let lm = LanguageModel::open(ctx, &args.model, format)?;
+        let ids = match &args.prompt {
+            Some(text) => lm.encode(text, true)?,
+            None => ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?,
+        };
+        return Ok(Prepared { lm, parts: vec![Part::Tokens(ids)], videos: Vec::new(), rows_per_video: 0 });
+    }
+    let model = MultimodalModel::open(ctx, &args.model, args.video_tower.as_deref(), format, args.budget.budget())?;
+    let parts = match &args.prompt {
+        Some(text) => model.text_parts(text, true)?,
+        None => model.id_parts(&ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?)?,
+    };
+    check_video_count(&parts, 1).map_err(|e| e.context("put `<video>` in --prompt where the video goes"))?;
+    let (pixels, frames, _) = args.video.load(&model.vision.tower.cfg)?;
+    if frames != model.frames_per_video() {
+        anyhow::bail!("the video has {frames} frames; this model takes {} per video", model.frames_per_video());
+    }
+    let encoded = model.encode_videos(ctx, &pixels, 1)?;
+    let videos = vec![model.upload_rows(ctx, &encoded.projected)?];
+    let rows_per_video = model.rows_per_video();
+    Ok(Prepared { lm: model.lm, parts, videos, rows_per_video })
+}
+
 pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let format = choose_format(&ctx, args.weights.map(Into::into));
-    eprintln!("{}; weights {format:?}", ctx.describe());
-    let lm = LanguageModel::open(&ctx, &args.model, format)?;
-    let prompt = match &args.prompt {
-        Some(text) => lm.encode(text, true)?,
-        None => ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?,
-    };
+    let Prepared { lm, parts, videos, rows_per_video } = prepare(args, &ctx)?;
+    let prompt_positions = positions(&parts, rows_per_video);
     let context = args.context.unwrap_or(lm.model.cfg.max_position_embeddings);
     let sampling = Sampling { temperature: args.temperature, top_p: args.top_p, seed: args.seed };
     let mut session = Session::new(&ctx, &lm.model, context, sampling)?;
-    session.prefill(&[Segment::Tokens(&prompt)])?;
+    session.prefill(&segments(&parts, &videos)?)?;
     let has_tokenizer = lm.tokenizer.is_some();
     // Stop on an EOS id or on the text `</s>` appearing in the decoded continuation.
     let stop = |ids: &[u32]| has_tokenizer && lm.decode(ids).map(|t| t.contains("</s>")).unwrap_or(false);
@@ -75,14 +119,14 @@ pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
     let text = if has_tokenizer { lm.decode(&ids)? } else { String::new() };
     let tokens_per_s = ids.len() as f64 / seconds.max(1e-9);
     if args.json {
-        println!("{}", serde_json::to_string(&Output { ids, text, prompt_tokens: prompt.len(), tokens_per_s })?);
+        println!("{}", serde_json::to_string(&Output { ids, text, prompt_tokens: prompt_positions, tokens_per_s })?);
     } else {
         if has_tokenizer {
             println!("{text}");
         } else {
             println!("{}", ids.iter().map(u32::to_string).collect::<Vec<_>>().join(","));
         }
-        eprintln!("{} prompt tokens, {} generated, {tokens_per_s:.1} tokens/s", prompt.len(), ids.len());
+        eprintln!("{prompt_positions} prompt positions, {} generated, {tokens_per_s:.1} tokens/s", ids.len());
     }
     Ok(())
 }

@@ -3,7 +3,9 @@
 
 pub mod adapters;
 pub mod generate;
+pub mod pixel_input;
 pub mod probe_lm;
+pub mod probe_mllm;
 pub mod probe_topk;
 pub mod probe_vision;
 pub mod retriever;

@@ -15,18 +15,17 @@
 //!   frames x tokens rows);
 //! - `pixel_values` [frames, C, S, S]: the preprocessed input (with `--frames` / `--video`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 
+use super::pixel_input::PixelInput;
 use super::video_budget::VideoBudgetArgs;
-use ragdrive_data::frames::{load_clip, PreprocessConfig};
-use ragdrive_data::manifest::ClipSource;
 
 use super::WeightsArg;
 use crate::gpu::GpuContext;
-use crate::models::vision::{VisionConfig, VisionModel};
-use crate::weights::{write_f32_tensors, WeightStore};
+use crate::models::vision::VisionModel;
+use crate::weights::write_f32_tensors;
 
 /// Storage format of the weight matrices on the GPU.
 
@@ -48,72 +47,6 @@ pub struct ProbeVisionArgs {
     pub weights: WeightsArg,
     #[command(flatten)]
     pub budget: VideoBudgetArgs,
-}
-
-/// Where the video's pixels come from (exactly one).
-#[derive(clap::Args, Debug, Clone, Default)]
-#[group(required = true, multiple = false)]
-pub struct PixelInput {
-    /// safetensors file with f32 `pixel_values` [frames, C, H, W] (normalised).
-    #[arg(long)]
-    pub pixels: Option<PathBuf>,
-    /// A directory of frame images (natural name order), or the frame image files in order.
-    #[arg(long, num_args = 1..)]
-    pub frames: Vec<PathBuf>,
-    /// An MP4 video.
-    #[arg(long)]
-    pub video: Option<PathBuf>,
-}
-
-/// Frames per video Video-LLaVA samples when the tower does not fix a number.
-const VIDEO_LLAVA_FRAMES: usize = 8;
-
-impl PixelInput {
-    /// The normalised pixels [frames, C, S, S], their frame count, and whether they were
-    /// computed here (and so belong in the output).
-    fn load(&self, cfg: &VisionConfig) -> Result<(Vec<f32>, usize, bool)> {
-        let source = match (&self.pixels, self.frames.as_slice(), &self.video) {
-            (Some(path), [], None) => {
-                let (pixels, [frames, channels, height, width]) = read_pixels(path)?;
-                if (channels, height, width) != (cfg.num_channels, cfg.image_size, cfg.image_size) {
-                    bail!(
-                        "{}: frames are {channels} x {height} x {width}, the tower expects {} x {} x {}",
-                        path.display(),
-                        cfg.num_channels,
-                        cfg.image_size,
-                        cfg.image_size
-                    );
-                }
-                return Ok((pixels, frames, false));
-            }
-            (None, [dir], None) if dir.is_dir() => ClipSource::FrameDir(dir.clone()),
-            (None, files, None) if !files.is_empty() => ClipSource::FrameFiles(files.to_vec()),
-            (None, [], Some(video)) => ClipSource::Video { path: video.clone(), start: None, end: None },
-            _ => bail!("give exactly one of --pixels, --frames, --video"),
-        };
-        if cfg.num_channels != 3 {
-            bail!("frame preprocessing gives RGB, but the tower expects {} channels", cfg.num_channels);
-        }
-        let config = PreprocessConfig { num_frames: cfg.temporal_frames.unwrap_or(VIDEO_LLAVA_FRAMES), size: cfg.image_size, ..Default::default() };
-        let clip = load_clip(&source, &config)?;
-        Ok((clip.normalised(), clip.num_frames(), true))
-    }
-}
-
-/// Reads one video's pixels: (values, frames, channels, height, width).
-fn read_pixels(path: &Path) -> Result<(Vec<f32>, [usize; 4])> {
-    let store = WeightStore::open_files(&[path.to_path_buf()])?;
-    let name = ["pixel_values", "pixel_values_videos"]
-        .into_iter()
-        .find(|n| store.contains(n))
-        .with_context(|| format!("{}: no `pixel_values` tensor", path.display()))?;
-    let shape = store.shape(name).expect("present tensor has a shape");
-    let dims: [usize; 4] = match shape.as_slice() {
-        [f, c, h, w] => [*f, *c, *h, *w],
-        [1, f, c, h, w] => [*f, *c, *h, *w],
-        other => bail!("{}: `{name}` has shape {other:?}; expected [frames, C, H, W] (one video)", path.display()),
-    };
-    Ok((store.f32(name, &shape)?, dims))
 }
 
 pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {

@@ -2,6 +2,7 @@
 pub mod json_fields;
 pub mod layers;
 pub mod llama;
+pub mod multimodal;
 pub mod projector;
 pub mod retriever;
 pub mod video_features;

@@ -12,6 +12,7 @@
 use std::path::Path;
 
 use anyhow::{bail, Result};
+use ragdrive_data::frames::PreprocessConfig;
 
 use crate::kernels::Activation;
 use crate::models::json_fields::{read_object, Fields};
@@ -170,4 +171,20 @@ impl VisionConfig {
     pub fn head_dim(&self) -> usize {
         self.hidden_size / self.num_heads
     }
+
+    /// Frames per video: the temporal tower's `num_frames`, else the 8 frames Video-LLaVA
+    /// samples.
+    pub fn frames_per_video(&self) -> usize {
+        self.temporal_frames.unwrap_or(VIDEO_LLAVA_FRAMES)
+    }
+
+    /// How a clip's frames are prepared for this tower: `frames_per_video` frames picked
+    /// with floor(linspace), short side scaled to `image_size`, centre crop, CLIP mean/std
+    /// (LanguageBind's and Video-LLaVA's processors; the configs carry no other values).
+    pub fn preprocess(&self) -> PreprocessConfig {
+        PreprocessConfig { num_frames: self.frames_per_video(), size: self.image_size, ..Default::default() }
+    }
 }
+
+/// Frames per video Video-LLaVA samples when the tower does not fix a number.
+const VIDEO_LLAVA_FRAMES: usize = 8;

@@ -1,0 +1,121 @@
+//! Video-LLaVA with a video spliced into the prompt, against HF
+//! `VideoLlavaForConditionalGeneration` (fixtures/video_llava/hf, reference.json): full logits
+//! and 16 greedy tokens, through both splicing paths (runs of `video_token_index` in the HF
+//! port's ids; `<video>` in prompt text for the original layout), plus the errors.
+
+mod common;
+use common::ctx;
+
+use std::path::{Path, PathBuf};
+
+use clap::Parser;
+use ragdrive::cli::probe_mllm::{self, ProbeMllmArgs};
+use ragdrive::gpu::WeightFormat;
+use ragdrive::models::llama::{Sampling, Session};
+use ragdrive::models::multimodal::{positions, segments, MultimodalModel, Part};
+use ragdrive::models::video_features::VideoTokenBudget;
+use ragdrive::weights::WeightStore;
+
+const PROMPT: &str = "USER: <video> What is the action of ego car? ASSISTANT:";
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/video_llava")).join(name)
+}
+
+fn reference() -> WeightStore {
+    WeightStore::open_files(&[fixture("hf").join("reference.safetensors")]).unwrap()
+}
+
+fn open(name: &str) -> MultimodalModel {
+    MultimodalModel::open(ctx(), &fixture(name), None, WeightFormat::F32, VideoTokenBudget::upstream()).unwrap()
+}
+
+fn ints(store: &WeightStore, name: &str) -> Vec<u32> {
+    store.ints(name).unwrap().0.into_iter().map(|v| v as u32).collect()
+}
+
+/// max |a - b| / max |b|.
+fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max) / scale
+}
+
+/// Logits for every position and 16 greedy tokens of `parts` with the reference video.
+fn run(model: &MultimodalModel, parts: &[Part]) -> (Vec<f32>, Vec<u32>) {
+    let r = reference();
+    let pixels = r.f32("pixel_values_videos", &[1, 8, 3, 28, 28]).unwrap();
+    let encoded = model.encode_videos(ctx(), &pixels, 1).unwrap();
+    let videos = [model.upload_rows(ctx(), &encoded.projected).unwrap()];
+    let n = positions(parts, model.rows_per_video());
+    let mut session = Session::new(ctx(), &model.lm.model, n + 16, Sampling::default()).unwrap();
+    session.prefill(&segments(parts, &videos).unwrap()).unwrap();
+    let logits = session.logits(n).unwrap();
+    let greedy = session.generate(16, &[], &|_| false, &mut |_| {}).unwrap();
+    (logits, greedy)
+}
+
+#[test]
+fn hf_port_ids_with_a_video_run_match_transformers() {
+    let model = open("hf");
+    let r = reference();
+    let parts = model.id_parts(&ints(&r, "ids")).unwrap();
+    assert_eq!(parts.len(), 3, "text, video, text");
+    let (logits, greedy) = run(&model, &parts);
+    let diff = rel_diff(&logits, &r.f32("logits", &[78, 402]).unwrap());
+    assert!(diff <= 1e-4, "logits max|diff|/max|logit| = {diff}");
+    assert_eq!(greedy, ints(&r, "greedy"));
+}
+
+#[test]
+fn original_layout_splits_prompt_text_at_the_video_marker() {
+    let model = open("original");
+    let pieces = WeightStore::open_files(&[fixture("original").join("reference.safetensors")]).unwrap();
+    let parts = model.text_parts(PROMPT, true).unwrap();
+    assert_eq!(parts, vec![Part::Tokens(ints(&pieces, "piece0_ids")), Part::Video(0), Part::Tokens(ints(&pieces, "piece1_ids"))]);
+    let r = reference();
+    let (logits, greedy) = run(&model, &parts);
+    let diff = rel_diff(&logits, &r.f32("logits", &[78, 402]).unwrap());
+    assert!(diff <= 1e-4, "logits max|diff|/max|logit| = {diff}");
+    assert_eq!(greedy, ints(&r, "greedy"));
+}
+
+#[derive(Parser)]
+struct Cli {
+    #[command(flatten)]
+    args: ProbeMllmArgs,
+}
+
+fn probe(extra: &[&str]) -> anyhow::Result<PathBuf> {
+    let out = std::env::temp_dir().join(format!("ragdrive-mllm-{}-{}.safetensors", std::process::id(), extra.len()));
+    let pixels = fixture("hf").join("reference.safetensors");
+    let mut argv = vec!["probe-mllm", "--model", fixture("hf").to_str().unwrap().to_owned().leak(), "--pixels", pixels.to_str().unwrap().to_owned().leak(), "--out", out.to_str().unwrap().to_owned().leak()];
+    argv.extend_from_slice(extra);
+    let cli = Cli::try_parse_from(argv)?;
+    probe_mllm::run(&cli.args, None)?;
+    Ok(out)
+}
+
+#[test]
+fn probe_mllm_writes_the_reference_logits() {
+    let ids = fixture("hf").join("ids_file.safetensors");
+    let out = probe(&["--ids-file", ids.to_str().unwrap(), "--video-cls", "keep", "--video-pool", "1"]).unwrap();
+    let got = WeightStore::open_files(&[out]).unwrap().f32("logits", &[78, 402]).unwrap();
+    let diff = rel_diff(&got, &reference().f32("logits", &[78, 402]).unwrap());
+    assert!(diff <= 1e-4, "{diff}");
+}
+
+#[test]
+fn a_video_run_of_the_wrong_length_is_an_error() {
+    // The default budget (drop CLS, pool 2) gives 8 rows, the ids hold a run of 40.
+    let ids = fixture("hf").join("ids_file.safetensors");
+    let err = probe(&["--ids-file", ids.to_str().unwrap()]).unwrap_err();
+    let msg = format!("{err:#}");
+    assert!(msg.contains("run of 40 video tokens") && msg.contains("8 rows"), "{msg}");
+}
+
+#[test]
+fn a_prompt_without_the_marker_is_an_error() {
+    let err = probe(&["--prompt", "USER: What is the action of ego car? ASSISTANT:"]).unwrap_err();
+    assert!(format!("{err:#}").contains("0 video place(s) but 1 video(s)"), "{err:#}");
+}
