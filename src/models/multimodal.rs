@@ -18,6 +18,7 @@ use super::llama::{LanguageModel, Segment};
 use super::video_features::{VideoTokenBudget, VideoTokens};
 use super::vision::VisionModel;
 use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
+use crate::retrieval::model_fingerprint;
 
 /// One part of a multimodal prompt: token ids, or the rows of the `n`-th video.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -53,6 +54,9 @@ pub struct MultimodalModel {
     pub tokens: VideoTokens,
     /// HF port: the id whose runs receive video rows.
     pub video_token_index: Option<u32>,
+    /// Identifies the weights and the budget that produce a video's rows (the key of the
+    /// memory's cache of encoded example videos).
+    pub video_fingerprint: String,
 }
 
 impl MultimodalModel {
@@ -72,7 +76,8 @@ impl MultimodalModel {
             None | Some(serde_json::Value::Null) => None,
             Some(v) => Some(v.as_u64().and_then(|v| u32::try_from(v).ok()).with_context(|| format!("{}/config.json: `video_token_index` = {v} is not a token id", dir.display()))?),
         };
-        Ok(Self { lm, vision, tokens, video_token_index })
+        let video_fingerprint = format!("{} {budget:?}", model_fingerprint(&vision, dir)?);
+        Ok(Self { lm, vision, tokens, video_token_index, video_fingerprint })
     }
 
     /// How clips are prepared for this model's tower.

@@ -183,6 +183,18 @@ impl Conversation {
         }
     }
 
+    /// Text to append for turn `turn` > 0 when the previous answer's generated `</s>` is
+    /// already in the KV cache: `USER: {q_t} ASSISTANT:`. The cache then holds exactly the
+    /// training layout of [`Conversation::full_text`] (one `</s>` per answer), which is what
+    /// ragdrive's scheduler does; appending [`Conversation::turn_prefix`] instead reproduces
+    /// the original evaluation's `</s></s>` (see the module doc).
+    ///
+    /// Panics if `turn` is 0 or `>= NUM_TURNS` (a programming error).
+    pub fn turn_text_after_eos(&self, turn: usize) -> String {
+        assert!((1..NUM_TURNS).contains(&turn), "turn {turn} out of range 1..{NUM_TURNS}");
+        format!("{USER}: {}{SEP}{ASSISTANT}:", self.user_messages[turn])
+    }
+
     /// The whole conversation as `get_prompt` writes it after `answers` (at most 3):
     /// with fewer than 3 answers it ends with the next open `ASSISTANT:`, with 3 it ends
     /// with `{a3}</s>`.
@@ -244,6 +256,10 @@ mod tests {
         assert_eq!(
             conv.turn_prefix(2),
             "</s>USER: Predict the control signal for next frame. ASSISTANT:"
+        );
+        assert_eq!(
+            conv.turn_text_after_eos(1),
+            "USER: Why does the ego car doing this? ASSISTANT:"
         );
         assert_eq!(conv.num_videos(), 1);
         assert_eq!(conv.full_text(&[]), expected_turn0);
