@@ -5,4 +5,5 @@ pub mod gpu;
 pub mod io;
 pub mod kernels;
 pub mod models;
+pub mod retrieval;
 pub mod weights;

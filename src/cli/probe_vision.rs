@@ -20,12 +20,13 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 
 use super::video_budget::VideoBudgetArgs;
-use ragdrive_data::frames::{load_clip, PreprocessConfig};
+use ragdrive_data::frames::load_clip;
 use ragdrive_data::manifest::ClipSource;
 
 use super::WeightsArg;
 use crate::gpu::GpuContext;
-use crate::models::vision::{VisionConfig, VisionModel};
+use crate::models::vision::{VisionModel, VisionTower};
+use crate::retrieval::{check_rgb_tower, preprocess_config};
 use crate::weights::{write_f32_tensors, WeightStore};
 
 /// Storage format of the weight matrices on the GPU.
@@ -65,13 +66,11 @@ pub struct PixelInput {
     pub video: Option<PathBuf>,
 }
 
-/// Frames per video Video-LLaVA samples when the tower does not fix a number.
-const VIDEO_LLAVA_FRAMES: usize = 8;
-
 impl PixelInput {
     /// The normalised pixels [frames, C, S, S], their frame count, and whether they were
     /// computed here (and so belong in the output).
-    fn load(&self, cfg: &VisionConfig) -> Result<(Vec<f32>, usize, bool)> {
+    fn load(&self, tower: &VisionTower) -> Result<(Vec<f32>, usize, bool)> {
+        let cfg = &tower.cfg;
         let source = match (&self.pixels, self.frames.as_slice(), &self.video) {
             (Some(path), [], None) => {
                 let (pixels, [frames, channels, height, width]) = read_pixels(path)?;
@@ -91,11 +90,8 @@ impl PixelInput {
             (None, [], Some(video)) => ClipSource::Video { path: video.clone(), start: None, end: None },
             _ => bail!("give exactly one of --pixels, --frames, --video"),
         };
-        if cfg.num_channels != 3 {
-            bail!("frame preprocessing gives RGB, but the tower expects {} channels", cfg.num_channels);
-        }
-        let config = PreprocessConfig { num_frames: cfg.temporal_frames.unwrap_or(VIDEO_LLAVA_FRAMES), size: cfg.image_size, ..Default::default() };
-        let clip = load_clip(&source, &config)?;
+        check_rgb_tower(tower)?;
+        let clip = load_clip(&source, &preprocess_config(tower))?;
         Ok((clip.normalised(), clip.num_frames(), true))
     }
 }
@@ -120,7 +116,7 @@ pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let model = VisionModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into())?;
     let cfg = &model.tower.cfg;
-    let (pixels, frames, preprocessed) = args.input.load(cfg)?;
+    let (pixels, frames, preprocessed) = args.input.load(&model.tower)?;
     let out = model.tower.forward(&ctx, &pixels, frames)?;
     let mut tensors: Vec<(&str, Vec<usize>, &[f32])> = vec![
         ("hidden", vec![out.frames, out.tokens, out.width], &out.hidden),
