@@ -5,5 +5,6 @@ pub mod gpu;
 pub mod io;
 pub mod kernels;
 pub mod models;
+pub mod pipeline;
 pub mod retrieval;
 pub mod weights;

@@ -1,0 +1,402 @@
+//! The RA-ICL scheduler: one query from its frames and signals to the three answers
+//! (REFERENCE.md sections 1 and 2).
+//!
+//! Steps and GPU submits of one query:
+//! 1. the query's frames through the video tower and projector (one submit for the tower,
+//!    one for the projector);
+//! 2. retrieval: the hybrid key (retriever MLP, one submit) and exact cosine top-k over the
+//!    memory (one submit), the query's own entry excluded when it is in the memory;
+//! 3. the retrieved examples' videos from the memory's cache of encoded videos, else from
+//!    their stored frames, all uncached examples in one tower forward;
+//! 4. the prompt `Conversation::turn_prefix(0)` split at `<video>` (examples' videos, then
+//!    the query's), prefilled in one submit; the action decoded greedily (one submit per
+//!    token, only the id read back);
+//! 5. turns 2 and 3 append `USER: {q} ASSISTANT:` after the generated `</s>` that is
+//!    already in the KV cache ([`TurnMode::KvCache`]), so the cache holds exactly the
+//!    training layout `... ASSISTANT: {a1}</s>USER: {q2} ASSISTANT: ...`.
+//!    [`TurnMode::Recompute`] instead re-encodes everything from position 0 for each turn
+//!    (as RAG-Driver's evaluation did); it exists to check that both give the same tokens.
+//!
+//! Stage times are wall-clock times of each step including its read-back (each step ends
+//! with one), so they are what a user waits for.
+
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use ragdrive_data::frames::{load_clip, PreprocessedClip};
+use ragdrive_data::manifest::Clip;
+use ragdrive_data::prompt::{Conversation, IclExample, QUESTIONS};
+use ragdrive_data::signals::Signals;
+use ragdrive_memory::{Memory, VideoCache};
+use serde::Serialize;
+
+use crate::gpu::GpuContext;
+use crate::models::llama::{Sampling, Segment, Session};
+use crate::models::multimodal::{positions, segments, MultimodalModel, Part, VideoRows};
+use crate::models::retriever::Retriever;
+use crate::retrieval::{retrieval_input, MemoryIndex, RetrievalKey};
+
+/// How turns 2 and 3 are run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TurnMode {
+    /// Append each new question to the KV cache of the previous turns.
+    #[default]
+    KvCache,
+    /// Re-encode the whole conversation from position 0 for every turn.
+    Recompute,
+}
+
+#[derive(Clone, Debug)]
+pub struct Options {
+    /// Retrieved examples (0 = the base model without retrieval).
+    pub k: usize,
+    pub max_new_tokens: usize,
+    pub turn_mode: TurnMode,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self { k: 2, max_new_tokens: 64, turn_mode: TurnMode::KvCache }
+    }
+}
+
+/// The memory side of RA-ICL: the database, its GPU index and the query-key encoder.
+pub struct Retrieval<'a> {
+    pub memory: &'a Memory,
+    pub index: MemoryIndex,
+    /// Needed for the hybrid key.
+    pub retriever: Option<Retriever>,
+}
+
+impl<'a> Retrieval<'a> {
+    /// Uploads the memory's keys of kind `key`; the hybrid key needs the retriever the
+    /// memory was embedded with.
+    pub fn new(ctx: &GpuContext, memory: &'a Memory, key: RetrievalKey, retriever: Option<Retriever>) -> Result<Self> {
+        if key == RetrievalKey::Hybrid && retriever.is_none() {
+            bail!("hybrid retrieval needs a retriever (--retriever DIR, or `retriever/` inside the memory directory)");
+        }
+        Ok(Self { memory, index: MemoryIndex::new(ctx, memory, key)?, retriever })
+    }
+}
+
+/// A query: an id (to exclude it from its own retrieval), frames and signals.
+pub struct Query {
+    pub id: Option<String>,
+    pub frames: PreprocessedClip,
+    pub signals: Signals,
+}
+
+impl Query {
+    /// Loads a manifest clip's frames with the model's preprocessing.
+    pub fn from_clip(model: &MultimodalModel, clip: &Clip) -> Result<Self> {
+        let frames = load_clip(&clip.source, &model.preprocess()).with_context(|| format!("clip {:?}", clip.id))?;
+        Ok(Self { id: Some(clip.id.clone()), frames, signals: clip.signals.clone() })
+    }
+}
+
+/// One retrieved example as the prompt uses it.
+#[derive(Clone, Debug, Serialize)]
+pub struct Example {
+    /// Entry index in the memory.
+    pub index: usize,
+    pub id: String,
+    pub similarity: f32,
+    pub action: String,
+    pub justification: String,
+    #[serde(skip)]
+    pub signals: Signals,
+    /// Whether its video came from the cache of encoded videos.
+    pub cached: bool,
+}
+
+/// One question and its answer.
+#[derive(Clone, Debug, Serialize)]
+pub struct Turn {
+    pub question: &'static str,
+    pub answer: String,
+    /// Generated ids, the closing EOS included when it was produced.
+    pub ids: Vec<u32>,
+    /// Positions encoded before this turn's decoding (prompt + earlier turns).
+    pub context_before: usize,
+    pub prefill_s: f64,
+    pub decode_s: f64,
+}
+
+/// Wall-clock seconds per stage.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Timings {
+    pub preprocess_s: f64,
+    pub query_video_s: f64,
+    pub retrieval_s: f64,
+    pub example_videos_s: f64,
+    pub prefill_s: f64,
+    pub decode_s: f64,
+    pub generated_tokens: usize,
+    pub decode_tokens_per_s: f64,
+    pub total_s: f64,
+}
+
+/// Token counts of the first prompt, per part.
+#[derive(Clone, Debug, Serialize)]
+pub struct PromptStats {
+    pub text_tokens: usize,
+    pub videos: usize,
+    pub rows_per_video: usize,
+    pub positions: usize,
+    pub context: usize,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Inference {
+    pub id: Option<String>,
+    pub examples: Vec<Example>,
+    pub action: String,
+    pub justification: String,
+    pub control: String,
+    /// Parsed from `control` (`None` if it does not parse).
+    pub speed: Option<f64>,
+    pub course: Option<f64>,
+    pub turns: Vec<Turn>,
+    pub prompt: PromptStats,
+    pub turn_mode: TurnMode,
+    pub timings: Timings,
+}
+
+/// The first prompt of a query: its conversation, parts and the videos in marker order.
+pub struct PreparedPrompt {
+    pub conversation: Conversation,
+    pub examples: Vec<Example>,
+    pub parts: Vec<Part>,
+    /// Projected rows per video, in the prompt's order (examples, then the query).
+    pub videos: Vec<Vec<f32>>,
+    pub stats: PromptStats,
+}
+
+pub struct Scheduler<'a> {
+    pub ctx: &'a GpuContext,
+    pub model: &'a MultimodalModel,
+    pub retrieval: Option<Retrieval<'a>>,
+    pub options: Options,
+    /// KV-cache positions (the model's max_position_embeddings unless set).
+    pub context: usize,
+}
+
+impl<'a> Scheduler<'a> {
+    pub fn new(ctx: &'a GpuContext, model: &'a MultimodalModel, retrieval: Option<Retrieval<'a>>, options: Options, context: Option<usize>) -> Result<Self> {
+        if options.k > 0 && retrieval.is_none() {
+            bail!("k = {} examples need a memory (or pass --no-retrieval)", options.k);
+        }
+        if let Some(r) = &retrieval {
+            if options.k > r.memory.len() {
+                bail!("k = {} examples but the memory holds {} entries", options.k, r.memory.len());
+            }
+        }
+        let context = context.unwrap_or(model.lm.model.cfg.max_position_embeddings);
+        Ok(Self { ctx, model, retrieval, options, context })
+    }
+
+    /// Steps 1-3 and the prompt: everything before the LLM runs. Adds to `timings`.
+    pub fn prepare(&self, query: &Query, timings: &mut Timings) -> Result<PreparedPrompt> {
+        let model = self.model;
+        let start = Instant::now();
+        let encoded = model.encode_videos(self.ctx, &query.frames.normalised(), 1)?;
+        timings.query_video_s += start.elapsed().as_secs_f64();
+
+        let mut examples = Vec::new();
+        let mut videos = Vec::new();
+        if self.options.k > 0 {
+            let retrieval = self.retrieval.as_ref().expect("checked in new");
+            let start = Instant::now();
+            examples = self.retrieve(retrieval, query, &encoded.pooled)?;
+            timings.retrieval_s += start.elapsed().as_secs_f64();
+            let start = Instant::now();
+            videos = self.example_videos(retrieval.memory, &mut examples)?;
+            timings.example_videos_s += start.elapsed().as_secs_f64();
+        }
+        videos.push(encoded.projected);
+
+        let icl: Vec<IclExample> = examples.iter().map(|e| IclExample { signals: &e.signals, action: &e.action, justification: &e.justification }).collect();
+        let conversation = Conversation::new(&query.signals, &icl);
+        let parts = model.text_parts(&conversation.turn_prefix(0), true)?;
+        let rows = model.rows_per_video();
+        let positions = positions(&parts, rows);
+        let stats = PromptStats { text_tokens: positions - videos.len() * rows, videos: videos.len(), rows_per_video: rows, positions, context: self.context };
+        Ok(PreparedPrompt { conversation, examples, parts, videos, stats })
+    }
+
+    /// The top-k entries for the query's key, without the query's own entry.
+    fn retrieve(&self, retrieval: &Retrieval, query: &Query, pooled: &[f32]) -> Result<Vec<Example>> {
+        let memory = retrieval.memory;
+        let input = retrieval_input(pooled, &query.signals);
+        let key = retrieval.index.query_keys(self.ctx, retrieval.retriever.as_ref(), &input)?;
+        let exclude: Vec<usize> = query.id.as_deref().and_then(|id| memory.find_id(id)).into_iter().collect();
+        if memory.len() - exclude.len() < self.options.k {
+            bail!("k = {} examples but the memory holds only {} entries besides the query", self.options.k, memory.len() - exclude.len());
+        }
+        let hits = retrieval.index.search(self.ctx, &key, self.options.k, &exclude)?;
+        Ok(hits
+            .into_iter()
+            .map(|hit| {
+                let r = memory.record(hit.index);
+                Example {
+                    index: hit.index,
+                    id: r.id.clone(),
+                    similarity: hit.score,
+                    action: r.action.clone(),
+                    justification: r.justification.clone(),
+                    signals: prompt_signals(&r.signals),
+                    cached: false,
+                }
+            })
+            .collect())
+    }
+
+    /// The examples' projected rows: from the memory's cache, else encoded from their
+    /// stored frames (all missing ones in one tower forward) and put into the cache.
+    fn example_videos(&self, memory: &Memory, examples: &mut [Example]) -> Result<Vec<Vec<f32>>> {
+        let model = self.model;
+        let cache = VideoCache::new(memory.dir());
+        let fingerprint = &model.video_fingerprint;
+        let mut videos: Vec<Option<Vec<f32>>> = examples.iter().map(|e| cache.get(&e.id, fingerprint).map(|v| v.data)).collect();
+        for (e, v) in examples.iter_mut().zip(&videos) {
+            e.cached = v.is_some();
+        }
+        let missing: Vec<usize> = (0..examples.len()).filter(|&i| videos[i].is_none()).collect();
+        if !missing.is_empty() {
+            let preprocess = model.preprocess();
+            let mut pixels = Vec::new();
+            for &i in &missing {
+                let frames = memory.frames(examples[i].index)?;
+                let clip = PreprocessedClip::from_u8(frames.data, &preprocess)
+                    .with_context(|| format!("memory entry {:?}: its stored frames ({} x {} x {}) do not fit this model's preprocessing", examples[i].id, frames.t, frames.h, frames.w))?;
+                pixels.extend(clip.normalised());
+            }
+            let encoded = model.encode_videos(self.ctx, &pixels, missing.len())?;
+            let per_video = encoded.projected.len() / missing.len();
+            let width = model.lm.model.cfg.hidden_size;
+            for (j, &i) in missing.iter().enumerate() {
+                let rows = encoded.projected[j * per_video..(j + 1) * per_video].to_vec();
+                // The cache is derived data: a read-only memory directory only costs time.
+                if let Err(e) = cache.put(&examples[i].id, fingerprint, (per_video / width) as u32, width as u32, &rows) {
+                    eprintln!("note: cannot cache the encoded video of {:?}: {e}", examples[i].id);
+                }
+                videos[i] = Some(rows);
+            }
+        }
+        Ok(videos.into_iter().map(|v| v.expect("filled above")).collect())
+    }
+
+    /// Runs one manifest clip end to end (its frames loaded and preprocessed here).
+    pub fn infer_clip(&self, clip: &Clip) -> Result<Inference> {
+        let start = Instant::now();
+        let query = Query::from_clip(self.model, clip)?;
+        let mut timings = Timings { preprocess_s: start.elapsed().as_secs_f64(), ..Default::default() };
+        let prepared = self.prepare(&query, &mut timings)?;
+        self.converse(query.id.clone(), prepared, timings, start)
+    }
+
+    /// Runs one query end to end.
+    pub fn infer(&self, query: &Query) -> Result<Inference> {
+        let start = Instant::now();
+        let mut timings = Timings::default();
+        let prepared = self.prepare(query, &mut timings)?;
+        self.converse(query.id.clone(), prepared, timings, start)
+    }
+
+    /// Steps 4-5: the three turns.
+    fn converse(&self, id: Option<String>, prepared: PreparedPrompt, mut timings: Timings, start: Instant) -> Result<Inference> {
+        let model = self.model;
+        let lm = &model.lm;
+        let PreparedPrompt { conversation, examples, parts, videos, stats } = prepared;
+        let eos = *lm.eos_ids.first().context("the model defines no EOS token (eos_token_id), which ends each answer")?;
+        let later: Vec<Vec<u32>> = (1..QUESTIONS.len()).map(|t| lm.encode(&conversation.turn_text_after_eos(t), false)).collect::<Result<_>>()?;
+        self.check_fits(&stats, &later)?;
+        let gpu_videos: Vec<VideoRows> = videos.iter().map(|v| model.upload_rows(self.ctx, v)).collect::<Result<_>>()?;
+
+        let mut session = Session::new(self.ctx, &lm.model, self.context, Sampling::default())?;
+        // Everything encoded so far, for TurnMode::Recompute.
+        let mut history: Vec<Part> = parts.clone();
+        let mut turns = Vec::new();
+        for (t, question) in QUESTIONS.iter().enumerate() {
+            let t0 = Instant::now();
+            match (t, self.options.turn_mode) {
+                (0, _) => session.prefill(&segments(&parts, &gpu_videos)?)?,
+                (_, TurnMode::KvCache) => session.prefill(&[Segment::Tokens(&later[t - 1])])?,
+                (_, TurnMode::Recompute) => {
+                    session.rewind(0);
+                    session.prefill(&segments(&history, &gpu_videos)?)?;
+                }
+            }
+            let prefill_s = t0.elapsed().as_secs_f64();
+            let context_before = session.len();
+            let t1 = Instant::now();
+            let mut ids = session.generate(self.options.max_new_tokens, &lm.eos_ids, &|_| false, &mut |_| {})?;
+            let decode_s = t1.elapsed().as_secs_f64();
+            let ended = ids.last().is_some_and(|i| lm.eos_ids.contains(i));
+            let answer_ids = if ended { &ids[..ids.len() - 1] } else { &ids[..] };
+            let answer = lm.decode(answer_ids)?.trim().to_string();
+            timings.prefill_s += prefill_s;
+            timings.decode_s += decode_s;
+            timings.generated_tokens += ids.len();
+            history.push(Part::Tokens(ids.clone()));
+            if !ended {
+                // Cut at max_new_tokens: close the answer as the model would have.
+                history.push(Part::Tokens(vec![eos]));
+                if t + 1 < QUESTIONS.len() && self.options.turn_mode == TurnMode::KvCache {
+                    session.prefill(&[Segment::Tokens(&[eos])])?;
+                }
+                ids.push(eos);
+            }
+            if t + 1 < QUESTIONS.len() {
+                history.push(Part::Tokens(later[t].clone()));
+            }
+            turns.push(Turn { question, answer, ids, context_before, prefill_s, decode_s });
+        }
+        timings.decode_tokens_per_s = timings.generated_tokens as f64 / timings.decode_s.max(1e-9);
+        timings.total_s = start.elapsed().as_secs_f64();
+        let control = turns[2].answer.clone();
+        let parsed = ragdrive_metrics::signal::parse_signal(&control);
+        Ok(Inference {
+            id,
+            examples,
+            action: turns[0].answer.clone(),
+            justification: turns[1].answer.clone(),
+            speed: parsed.map(|s| s.speed),
+            course: parsed.map(|s| s.course),
+            control,
+            turns,
+            prompt: stats,
+            turn_mode: self.options.turn_mode,
+            timings,
+        })
+    }
+
+    /// Fails, with the token counts, unless the prompt, the later questions and three
+    /// answers of up to `max_new_tokens` (plus their EOS) fit the context.
+    fn check_fits(&self, stats: &PromptStats, later: &[Vec<u32>]) -> Result<()> {
+        let questions: usize = later.iter().map(Vec::len).sum();
+        let answers = QUESTIONS.len() * (self.options.max_new_tokens + 1);
+        let needed = stats.positions + questions + answers;
+        if needed > self.context {
+            bail!(
+                "the conversation does not fit the context of {} positions: the first prompt takes {} ({} text tokens + {} videos x {} rows), \
+                 the later questions {questions} tokens and three answers of up to {} tokens {answers}, {needed} in all; \
+                 use fewer examples (--k), a smaller video-token budget (--video-pool, --video-frames), fewer --max-new-tokens, or a larger --context",
+                self.context,
+                stats.positions,
+                stats.text_tokens,
+                stats.videos,
+                stats.rows_per_video,
+                self.options.max_new_tokens
+            );
+        }
+        Ok(())
+    }
+}
+
+/// A memory entry's signals as the prompt prints them.
+fn prompt_signals(s: &ragdrive_memory::Signals) -> Signals {
+    let f = |v: &[f32; 8]| v.map(|x| x as f64);
+    Signals { speed: f(&s.speed), curvature: f(&s.curvature), acceleration: f(&s.acceleration), course: f(&s.course) }
+}
