@@ -59,8 +59,18 @@ enum Data {
 
 #[derive(Subcommand)]
 enum Memory {
+    /// Build a new memory from a clip manifest (video tower + retriever).
+    Build(ragdrive::cli::memory::BuildCmd),
+    /// Add the clips of a manifest to a memory (--replace for ids already in it).
+    Add(ragdrive::cli::memory::AddCmd),
     /// Describe a memory database.
     Info(ragdrive_memory::cli::InfoArgs),
+    /// Retrieve the entries most similar to a clip or to an entry.
+    Search(ragdrive::cli::memory::SearchCmd),
+    /// Recompute every embedding with a (retrained) retriever.
+    Reembed(ragdrive::cli::memory::ReembedArgs),
+    /// Leave-one-out top-k over the memory: how often neighbours share the query's kind.
+    Neighbours(ragdrive::cli::memory::NeighboursArgs),
 }
 
 fn main() -> ExitCode {
@@ -85,6 +95,11 @@ fn run(cli: Cli) -> Result<()> {
         Command::Score(a) => ragdrive_metrics::cli::run(a),
         Command::Data(Data::Synth(a)) => ragdrive_synth::cli::run(a),
         Command::Data(Data::Import(c)) => ragdrive_data::cli::run(c),
+        Command::Memory(Memory::Build(a)) => ragdrive::cli::memory::run_build(a, adapter),
+        Command::Memory(Memory::Add(a)) => ragdrive::cli::memory::run_add(a, adapter),
         Command::Memory(Memory::Info(a)) => ragdrive_memory::cli::run_info(a),
+        Command::Memory(Memory::Search(a)) => ragdrive::cli::memory::run_search(a, adapter),
+        Command::Memory(Memory::Reembed(a)) => ragdrive::cli::memory::run_reembed(a, adapter),
+        Command::Memory(Memory::Neighbours(a)) => ragdrive::cli::memory::run_neighbours(a, adapter),
     }
 }

@@ -3,6 +3,7 @@
 
 pub mod adapters;
 pub mod generate;
+pub mod memory;
 pub mod probe_lm;
 pub mod probe_topk;
 pub mod probe_vision;

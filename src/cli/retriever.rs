@@ -1,11 +1,14 @@
 //! `ragdrive retriever embed` and `ragdrive retriever train`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use clap::{ArgGroup, Args, Subcommand};
 
+use crate::cli::memory::{ClipEncoder, EncoderArgs, ManifestClips};
 use crate::gpu::GpuContext;
+use crate::retrieval::SIGNAL_KEY_LEN;
+use ragdrive_memory::tfidf::sample_text;
 use crate::kernels::train::adam::Adam;
 use crate::models::retriever::io::read_matrix;
 use crate::models::retriever::train::data::TrainingSet;
@@ -49,13 +52,24 @@ pub struct TrainArgs {
     /// JSON array of N {"action", "justification"} objects, in --inputs row order.
     #[arg(long, requires = "inputs")]
     pub texts: Option<PathBuf>,
-    /// Clip manifest (JSONL): needs the video tower to compute inputs (not available in
-    /// this build; use --memory or --inputs/--texts).
-    #[arg(long)]
+    /// Clip manifest (JSONL, every clip with action and justification): the inputs are
+    /// computed with the video tower of --model.
+    #[arg(long, requires = "model")]
     pub data: Option<PathBuf>,
+    /// Model directory whose video tower encodes the clips of --data.
+    #[arg(long, requires = "data")]
+    pub model: Option<PathBuf>,
+    #[command(flatten)]
+    pub encoder: EncoderArgs,
+    /// With --memory: re-embed that memory with the trained retriever afterwards
+    /// (`ragdrive memory reembed`).
+    #[arg(long, requires = "memory")]
+    pub reembed: bool,
     /// Output retriever directory.
     #[arg(long)]
     pub out: PathBuf,
+    /// Epochs; 0 writes the initial weights (seeded PyTorch-style init) untrained, exactly
+    /// the weights a run with the same data, seed and options starts from.
     #[arg(long, default_value_t = 10)]
     pub epochs: usize,
     /// Triplets per step.
@@ -110,15 +124,27 @@ pub fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
     Ok(())
 }
 
+/// Training samples from a clip manifest: retriever inputs computed with the tower of
+/// `model`, texts from each clip's action and justification.
+pub fn training_set_from_manifest(ctx: &GpuContext, data: &Path, model: &Path, encoder: &EncoderArgs, show_progress: bool) -> Result<TrainingSet> {
+    let m = ManifestClips::read_explained(data)?;
+    let encoder = ClipEncoder::open(ctx, model, encoder)?;
+    let inputs = encoder.manifest_inputs(ctx, &m, show_progress)?;
+    let texts = m
+        .clips
+        .iter()
+        .map(|c| sample_text(c.action.as_deref().unwrap_or_default(), c.justification.as_deref().unwrap_or_default()))
+        .collect();
+    TrainingSet::new(inputs, encoder.video_dim() + SIGNAL_KEY_LEN, texts).with_context(|| format!("{}", data.display()))
+}
+
 pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
-    let set = match (&args.memory, &args.inputs, &args.texts, &args.data) {
+    let ctx = GpuContext::new(adapter)?;
+    let set = match (&args.memory, &args.inputs, &args.texts, &args.data, &args.model) {
         (Some(memory), ..) => TrainingSet::from_memory(memory)?,
-        (None, Some(inputs), Some(texts), _) => TrainingSet::from_files(inputs, texts)?,
-        (.., Some(data)) => bail!(
-            "--data {}: computing retriever inputs from clips needs the video tower, which this build of the retriever trainer does not have; build a memory first (`ragdrive memory build`) and pass --memory, or pass --inputs and --texts",
-            data.display()
-        ),
-        _ => bail!("give --memory, or --inputs with --texts"),
+        (None, Some(inputs), Some(texts), ..) => TrainingSet::from_files(inputs, texts)?,
+        (.., Some(data), Some(model)) => training_set_from_manifest(&ctx, data, model, &args.encoder, !args.quiet)?,
+        _ => bail!("give --memory, --inputs with --texts, or --data with --model"),
     };
     let options = TrainOptions {
         epochs: args.epochs,
@@ -131,18 +157,31 @@ pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
         seed: args.seed,
         ..TrainOptions::default()
     };
-    let ctx = GpuContext::new(adapter)?;
     eprintln!("training on {} samples of {} values on {}", set.len(), set.input_dim, ctx.describe());
     let outcome = train(&ctx, &set, &options, !args.quiet)?;
     outcome.params.save(&args.out)?;
-    let last = outcome.epochs.last().expect("at least one epoch");
-    eprintln!(
-        "{} train anchors, {} held-out anchors; final train loss {:.5}{}; saved {}",
-        outcome.train_anchors,
-        outcome.held_out_anchors,
-        last.train_loss,
-        last.held_out_loss.map(|h| format!(", held-out loss {h:.5}")).unwrap_or_default(),
-        args.out.display()
-    );
+    match outcome.epochs.last() {
+        Some(last) => eprintln!(
+            "{} train anchors, {} held-out anchors; final train loss {:.5}{}; saved {}",
+            outcome.train_anchors,
+            outcome.held_out_anchors,
+            last.train_loss,
+            last.held_out_loss.map(|h| format!(", held-out loss {h:.5}")).unwrap_or_default(),
+            args.out.display()
+        ),
+        None => eprintln!("--epochs 0: saved the untrained initial weights (seed {}) to {}", args.seed, args.out.display()),
+    }
+    if let Some(memory) = &args.memory {
+        if args.reembed {
+            crate::cli::memory::reembed(&ctx, memory, &args.out)?;
+        } else {
+            eprintln!(
+                "the embeddings of {} still come from its old retriever; to search with this one: ragdrive memory reembed --memory {} --retriever {}",
+                memory.display(),
+                memory.display(),
+                args.out.display()
+            );
+        }
+    }
     Ok(())
 }

@@ -8,6 +8,8 @@
 //!   weights (PyTorch's default `nn.Linear` init: weight and bias uniform in
 //!   +-1/sqrt(fan_in); LayerNorm 1 and 0), the anchor order and the positive/negative
 //!   picks all come from one [`rng::SplitMix64`]; the GPU kernels use no atomics.
+//! - `epochs: 0` returns the initial weights unchanged: exactly the weights a run with
+//!   the same data, seed and options starts from (the untrained baseline).
 //! - Held-out loss: triplets mined inside the held-out part (its own TF-IDF fit), with a
 //!   positive and negative drawn once, evaluated after every epoch.
 
@@ -98,8 +100,8 @@ fn options_config(set: &TrainingSet, options: &TrainOptions) -> Result<Retriever
     if set.input_dim <= options.signal_dim {
         bail!("input rows have {} values, not more than the {} signal values", set.input_dim, options.signal_dim);
     }
-    if options.batch == 0 || options.epochs == 0 {
-        bail!("--batch and --epochs must be positive");
+    if options.batch == 0 {
+        bail!("--batch must be positive");
     }
     if !(0.0..1.0).contains(&options.holdout) {
         bail!("--holdout must be in [0, 1), got {}", options.holdout);
@@ -150,14 +152,20 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
     let train_candidates = mine_subset(set, &train_ids, Some(&mining));
     let held_candidates: Vec<Candidates> = if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, Some(&mining)) };
     mining.finish_and_clear();
-    if train_candidates.is_empty() {
+    let untrained = options.epochs == 0;
+    if train_candidates.is_empty() && !untrained {
         bail!("no training anchor has both a positive and a negative among {} training samples (TF-IDF bands of RAG-Driver need more, or more varied, texts)", train_ids.len());
     }
-    if !held_ids.is_empty() && held_candidates.is_empty() {
+    if !held_ids.is_empty() && held_candidates.is_empty() && !untrained {
         bail!("no held-out anchor has both a positive and a negative among {} held-out samples; use more data, a larger --holdout, or --holdout 0", held_ids.len());
     }
     let held_triplets = sample_epoch(&held_candidates, &mut rng);
     let initial = init_params(&config, &mut rng)?;
+    if untrained {
+        // The weights a run with this seed and data starts from (the "before training"
+        // baseline).
+        return Ok(TrainOutcome { params: initial, epochs: Vec::new(), train_anchors: train_candidates.len(), held_out_anchors: held_candidates.len() });
+    }
     let mut net = TrainableRetriever::new(ctx, &initial, options.objective, options.adam)?;
     let steps_per_epoch = train_candidates.len().div_ceil(options.batch);
     let bar = progress_bar((steps_per_epoch * options.epochs) as u64, show_progress);
