@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{adapters, generate, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
+use ragdrive::cli::{adapters, eval, generate, infer, prompt, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
 
 #[derive(Parser)]
 #[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]
@@ -23,6 +23,12 @@ enum Command {
     Adapters(adapters::AdaptersArgs),
     /// Continue a prompt with a language model.
     Generate(generate::GenerateArgs),
+    /// Explain one driving clip: retrieve examples, answer action, justification, control.
+    Infer(infer::InferArgs),
+    /// Run RA-ICL over a test manifest and score it like the paper (resumable).
+    Eval(eval::EvalArgs),
+    /// Show the RA-ICL prompt of a clip (text, retrieved examples, token counts).
+    Prompt(prompt::PromptArgs),
     /// Dump intermediate results for parity checks against reference implementations.
     #[command(subcommand)]
     Probe(Probe),
@@ -90,6 +96,9 @@ fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Adapters(a) => adapters::run(a),
         Command::Generate(a) => generate::run(a, adapter),
+        Command::Infer(a) => infer::run(a, adapter),
+        Command::Eval(a) => eval::run(a, adapter),
+        Command::Prompt(a) => prompt::run(a, adapter),
         Command::Probe(Probe::Lm(a)) => probe_lm::run(a, adapter),
         Command::Probe(Probe::Vision(a)) => probe_vision::run(a, adapter),
         Command::Probe(Probe::Mllm(a)) => probe_mllm::run(a, adapter),

@@ -32,6 +32,7 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use ragdrive_data::frames::{load_clip, PreprocessConfig, PreprocessedClip};
 use ragdrive_data::manifest::{read_clip_file, read_manifest, Clip, ClipSource};
+use ragdrive_data::paths::relative_to;
 use ragdrive_memory::cli::{print_search_hits, progress_bar, AddArgs, BuildArgs, SearchArgs};
 use ragdrive_memory::{
     AppendSummary, DuplicatePolicy, FrameGeometry, Frames, Memory, MemoryEntry, MemoryHeader,
@@ -153,17 +154,29 @@ pub struct Sources {
 pub const SOURCES_FILE: &str = "sources.json";
 
 impl Sources {
+    /// Reads `MEM/sources.json`; relative paths are taken from the memory directory.
     pub fn read(memory: &Path) -> Result<Option<Sources>> {
         let path = memory.join(SOURCES_FILE);
         if !path.exists() {
             return Ok(None);
         }
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        Ok(Some(serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?))
+        let stored: Sources = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        let resolve = |p: PathBuf| if p.is_relative() { memory.join(p) } else { p };
+        Ok(Some(Sources { model: resolve(stored.model), video_tower: stored.video_tower.map(resolve), retriever: resolve(stored.retriever) }))
     }
 
+    /// Writes `MEM/sources.json` atomically. A path beside the memory (under the memory
+    /// directory's parent) is stored relative to the memory, so that a memory moved or
+    /// cloned together with its model (as the bundled demo assets are) still finds it;
+    /// any other path is stored absolute.
     pub fn write(&self, memory: &Path) -> Result<()> {
-        let mut text = serde_json::to_string_pretty(self)?;
+        let relative = |p: &Path| match relative_to(p, memory) {
+            Ok(rel) if rel.is_relative() && rel.components().filter(|c| matches!(c, std::path::Component::ParentDir)).count() <= 1 => rel,
+            _ => absolute(p),
+        };
+        let stored = Sources { model: relative(&self.model), video_tower: self.video_tower.as_deref().map(relative), retriever: relative(&self.retriever) };
+        let mut text = serde_json::to_string_pretty(&stored)?;
         text.push('\n');
         crate::io::write_atomic(&memory.join(SOURCES_FILE), text.as_bytes())
     }
@@ -482,7 +495,9 @@ fn memory_encoder(ctx: &GpuContext, memory: &Memory, flag: Option<&Path>, encode
     Ok(encoder)
 }
 
-fn memory_retriever(ctx: &GpuContext, memory: &Memory, flag: Option<&Path>) -> Result<Retriever> {
+/// The memory's retriever (the flag, else sources.json), checked against the fingerprint
+/// its embeddings were made with.
+pub fn memory_retriever(ctx: &GpuContext, memory: &Memory, flag: Option<&Path>) -> Result<Retriever> {
     let dir = resolve_retriever(memory, flag)?;
     let header = memory.header();
     let fp = retriever_fingerprint(&dir)?;

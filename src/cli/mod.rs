@@ -2,13 +2,18 @@
 //! the commands of the workspace crates (score, data, memory) are wired in `main.rs`.
 
 pub mod adapters;
+pub mod eval;
 pub mod generate;
+pub mod infer;
 pub mod memory;
 pub mod pixel_input;
 pub mod probe_lm;
+pub mod prompt;
 pub mod probe_mllm;
 pub mod probe_topk;
 pub mod probe_vision;
+pub mod query_input;
+pub mod ra_icl;
 pub mod retriever;
 pub mod video_budget;
 

@@ -54,6 +54,9 @@ pub struct MultimodalModel {
     pub tokens: VideoTokens,
     /// HF port: the id whose runs receive video rows.
     pub video_token_index: Option<u32>,
+    /// `retrieval::model_fingerprint` of the tower and projector: what a memory built with
+    /// this model records.
+    pub fingerprint: String,
     /// Identifies the weights and the budget that produce a video's rows (the key of the
     /// memory's cache of encoded example videos).
     pub video_fingerprint: String,
@@ -76,8 +79,9 @@ impl MultimodalModel {
             None | Some(serde_json::Value::Null) => None,
             Some(v) => Some(v.as_u64().and_then(|v| u32::try_from(v).ok()).with_context(|| format!("{}/config.json: `video_token_index` = {v} is not a token id", dir.display()))?),
         };
-        let video_fingerprint = format!("{} {budget:?}", model_fingerprint(&vision, dir)?);
-        Ok(Self { lm, vision, tokens, video_token_index, video_fingerprint })
+        let fingerprint = model_fingerprint(&vision, dir)?;
+        let video_fingerprint = format!("{fingerprint} {budget:?}");
+        Ok(Self { lm, vision, tokens, video_token_index, fingerprint, video_fingerprint })
     }
 
     /// How clips are prepared for this model's tower.

@@ -28,7 +28,7 @@ use ragdrive_data::manifest::Clip;
 use ragdrive_data::prompt::{Conversation, IclExample, QUESTIONS};
 use ragdrive_data::signals::Signals;
 use ragdrive_memory::{Memory, VideoCache};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::gpu::GpuContext;
 use crate::models::llama::{Sampling, Segment, Session};
@@ -37,7 +37,7 @@ use crate::models::retriever::Retriever;
 use crate::retrieval::{retrieval_input, MemoryIndex, RetrievalKey};
 
 /// How turns 2 and 3 are run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TurnMode {
     /// Append each new question to the KV cache of the previous turns.
@@ -96,7 +96,7 @@ impl Query {
 }
 
 /// One retrieved example as the prompt uses it.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Example {
     /// Entry index in the memory.
     pub index: usize,
@@ -104,16 +104,16 @@ pub struct Example {
     pub similarity: f32,
     pub action: String,
     pub justification: String,
-    #[serde(skip)]
+    #[serde(skip, default = "no_signals")]
     pub signals: Signals,
     /// Whether its video came from the cache of encoded videos.
     pub cached: bool,
 }
 
 /// One question and its answer.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Turn {
-    pub question: &'static str,
+    pub question: String,
     pub answer: String,
     /// Generated ids, the closing EOS included when it was produced.
     pub ids: Vec<u32>,
@@ -124,7 +124,7 @@ pub struct Turn {
 }
 
 /// Wall-clock seconds per stage.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Timings {
     pub preprocess_s: f64,
     pub query_video_s: f64,
@@ -138,7 +138,7 @@ pub struct Timings {
 }
 
 /// Token counts of the first prompt, per part.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PromptStats {
     pub text_tokens: usize,
     pub videos: usize,
@@ -147,7 +147,7 @@ pub struct PromptStats {
     pub context: usize,
 }
 
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Inference {
     pub id: Option<String>,
     pub examples: Vec<Example>,
@@ -328,6 +328,8 @@ impl<'a> Scheduler<'a> {
                     session.prefill(&segments(&history, &gpu_videos)?)?;
                 }
             }
+            // Submits return at once; wait so that the prefill is timed, not the first token.
+            self.ctx.wait()?;
             let prefill_s = t0.elapsed().as_secs_f64();
             let context_before = session.len();
             let t1 = Instant::now();
@@ -351,7 +353,7 @@ impl<'a> Scheduler<'a> {
             if t + 1 < QUESTIONS.len() {
                 history.push(Part::Tokens(later[t].clone()));
             }
-            turns.push(Turn { question, answer, ids, context_before, prefill_s, decode_s });
+            turns.push(Turn { question: question.to_string(), answer, ids, context_before, prefill_s, decode_s });
         }
         timings.decode_tokens_per_s = timings.generated_tokens as f64 / timings.decode_s.max(1e-9);
         timings.total_s = start.elapsed().as_secs_f64();
@@ -399,4 +401,9 @@ impl<'a> Scheduler<'a> {
 fn prompt_signals(s: &ragdrive_memory::Signals) -> Signals {
     let f = |v: &[f32; 8]| v.map(|x| x as f64);
     Signals { speed: f(&s.speed), curvature: f(&s.curvature), acceleration: f(&s.acceleration), course: f(&s.course) }
+}
+
+/// Signals of an example read back from a results file (the prompt is not rebuilt from it).
+fn no_signals() -> Signals {
+    Signals { speed: [0.0; 8], curvature: [0.0; 8], acceleration: [0.0; 8], course: [0.0; 8] }
 }

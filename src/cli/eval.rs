@@ -1,0 +1,225 @@
+//! `ragdrive eval`: RA-ICL over a test manifest, scored like the paper.
+//!
+//! Writes into `--out`:
+//! - `run.json`: what produced the results (model fingerprint, memory, k, key, budget, ...);
+//!   resuming with other settings is an error rather than a silent mix;
+//! - `results.jsonl`: one inference per finished clip, rewritten atomically after each
+//!   clip, so an interrupted run keeps its finished clips and skips them on restart;
+//! - `pred_action.json`, `pred_justification.json`, `pred_control_signal.json` and the
+//!   matching `ref_*.json` (`[{"image_id", "caption"}]`, the scorer's format);
+//! - `metrics.json`: the scores of the three, as `ragdrive score --json` gives them.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use ragdrive_data::manifest::Clip;
+use ragdrive_data::prompt::control_answer;
+use ragdrive_metrics::{score_files, Kind};
+use serde::Serialize;
+use serde_json::{json, Value};
+
+use super::memory::ManifestClips;
+use super::ra_icl::PipelineArgs;
+use crate::gpu::GpuContext;
+use crate::io::write_atomic;
+use crate::pipeline::report::{write_report, Filmstrip, GroundTruth, ReportItem};
+use crate::pipeline::{Inference, Query, Scheduler};
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+    /// Test manifest (JSON lines; every clip needs its action and justification).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Output directory (created; an earlier run of the same settings is resumed).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only the first N clips of the manifest.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// METEOR 1.5 jar (else $RAGDRIVE_METEOR_JAR or a pycocoevalcap install).
+    #[arg(long)]
+    pub meteor_jar: Option<PathBuf>,
+    /// Also write a self-contained HTML page of every clip.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+const RESULTS: &str = "results.jsonl";
+const RUN: &str = "run.json";
+
+/// Everything that changes the answers (compared on resume).
+#[derive(Serialize)]
+struct RunConfig {
+    model_fingerprint: String,
+    memory: Option<String>,
+    memory_generation: Option<u64>,
+    k: usize,
+    key: String,
+    turns: String,
+    video_budget: String,
+    max_new_tokens: usize,
+    context: usize,
+    data: String,
+}
+
+fn run_config(args: &EvalArgs, scheduler: &Scheduler) -> Value {
+    let memory = scheduler.retrieval.as_ref().map(|r| r.memory);
+    let p = &args.pipeline;
+    serde_json::to_value(RunConfig {
+        model_fingerprint: scheduler.model.fingerprint.clone(),
+        memory: memory.map(|m| m.dir().display().to_string()),
+        memory_generation: memory.map(|m| m.generation()),
+        k: scheduler.options.k,
+        key: if scheduler.options.k == 0 { "none".into() } else { p.key.to_string() },
+        turns: format!("{:?}", p.turns),
+        video_budget: format!("{:?}", p.budget.budget()),
+        max_new_tokens: p.max_new_tokens,
+        context: scheduler.context,
+        data: std::fs::canonicalize(&args.data).unwrap_or(args.data.clone()).display().to_string(),
+    })
+    .expect("plain data serialises")
+}
+
+/// The run's directory: creates it with `run.json`, or checks that the stored settings are
+/// these, and loads the finished results.
+fn open_out(out: &Path, config: &Value) -> Result<Vec<Inference>> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let run_path = out.join(RUN);
+    if run_path.exists() {
+        let text = std::fs::read_to_string(&run_path).with_context(|| format!("reading {}", run_path.display()))?;
+        let stored: Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", run_path.display()))?;
+        if &stored != config {
+            bail!(
+                "{} holds results of other settings ({}); these are {}; use another --out or delete it",
+                out.display(),
+                stored,
+                config
+            );
+        }
+    } else {
+        write_atomic(&run_path, format!("{}\n", serde_json::to_string_pretty(config)?).as_bytes())?;
+    }
+    let path = out.join(RESULTS);
+    if !path.exists() {
+        return Ok(Vec::new());
+    }
+    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| serde_json::from_str(l).with_context(|| format!("{}:{}: not a result line (delete the file to start over)", path.display(), i + 1)))
+        .collect()
+}
+
+fn save_results(out: &Path, results: &[Inference]) -> Result<()> {
+    let mut text = String::new();
+    for r in results {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    write_atomic(&out.join(RESULTS), text.as_bytes())
+}
+
+fn caption_file(entries: impl Iterator<Item = (String, String)>) -> Vec<u8> {
+    let list: Vec<Value> = entries.map(|(id, caption)| json!({ "image_id": id, "caption": caption })).collect();
+    let mut text = serde_json::to_string_pretty(&list).expect("plain data serialises");
+    text.push('\n');
+    text.into_bytes()
+}
+
+/// Writes the prediction and reference files and `metrics.json`; prints the tables.
+fn score(out: &Path, clips: &[&Clip], results: &HashMap<&str, &Inference>, meteor_jar: Option<&Path>) -> Result<()> {
+    type Field = fn(&Inference) -> &str;
+    let fields: [(&str, Field, Kind); 3] = [
+        ("action", |r| &r.action, Kind::Caption),
+        ("justification", |r| &r.justification, Kind::Caption),
+        ("control_signal", |r| &r.control, Kind::Signal),
+    ];
+    let mut metrics = serde_json::Map::new();
+    for (name, field, kind) in fields {
+        let pred = out.join(format!("pred_{name}.json"));
+        let reference = out.join(format!("ref_{name}.json"));
+        write_atomic(&pred, &caption_file(clips.iter().map(|c| (c.id.clone(), field(results[c.id.as_str()]).to_string()))))?;
+        let truth = |c: &Clip| match name {
+            "action" => c.action.clone().unwrap_or_default(),
+            "justification" => c.justification.clone().unwrap_or_default(),
+            _ => control_answer(&c.signals),
+        };
+        write_atomic(&reference, &caption_file(clips.iter().map(|c| (c.id.clone(), truth(c)))))?;
+        let scores = score_files(&pred, &reference, kind, meteor_jar).with_context(|| format!("scoring {name}"))?;
+        println!("{name}\n{}", scores.render_table());
+        metrics.insert(name.to_string(), scores.to_json());
+    }
+    let metrics = Value::Object(metrics);
+    write_atomic(&out.join("metrics.json"), format!("{}\n", serde_json::to_string_pretty(&metrics)?).as_bytes())
+
+}
+
+pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
+    let manifest = ManifestClips::read_explained(&args.data)?;
+    let clips: Vec<&Clip> = manifest.clips.iter().take(args.limit.unwrap_or(usize::MAX)).collect();
+    let ctx = GpuContext::new(adapter)?;
+    let opened = args.pipeline.open(&ctx)?;
+    let scheduler = args.pipeline.scheduler(&ctx, &opened)?;
+    let mut results = open_out(&args.out, &run_config(args, &scheduler))?;
+    let done: std::collections::HashSet<String> = results.iter().filter_map(|r| r.id.clone()).collect();
+    let todo: Vec<&Clip> = clips.iter().copied().filter(|c| !done.contains(&c.id)).collect();
+    if !done.is_empty() {
+        eprintln!("{}: resuming, {} of {} clips already done", args.out.display(), clips.len() - todo.len(), clips.len());
+    }
+    let bar = ProgressBar::new(clips.len() as u64).with_style(
+        ProgressStyle::with_template("eval [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta} {msg}").expect("static template").progress_chars("=> "),
+    );
+    bar.set_position((clips.len() - todo.len()) as u64);
+    bar.reset_eta();
+    for clip in todo {
+        bar.set_message(clip.id.clone());
+        let inference = scheduler.infer_clip(clip).with_context(|| format!("clip {:?}", clip.id))?;
+        results.push(inference);
+        save_results(&args.out, &results)?;
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let by_id: HashMap<&str, &Inference> = results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
+    score(&args.out, &clips, &by_id, args.meteor_jar.as_deref())?;
+    if let Some(path) = &args.report {
+        write_eval_report(path, &opened, &clips, &by_id, &ctx.describe())?;
+        eprintln!("wrote {}", path.display());
+    }
+    eprintln!("wrote predictions, references and metrics.json to {}", args.out.display());
+    Ok(())
+}
+
+/// The report of every clip (frames reloaded from the clips' sources and the memory).
+pub fn write_eval_report(path: &Path, opened: &super::ra_icl::Opened, clips: &[&Clip], results: &HashMap<&str, &Inference>, summary: &str) -> Result<()> {
+    let mut frames = Vec::new();
+    for clip in clips {
+        let query = Query::from_clip(&opened.model, clip)?;
+        let inf = results[clip.id.as_str()];
+        let examples: Vec<Vec<u8>> = match &opened.memory {
+            Some(m) => inf.examples.iter().map(|e| m.frames(e.index).map(|f| f.data)).collect::<Result<_, _>>()?,
+            None => Vec::new(),
+        };
+        frames.push((query, examples));
+    }
+    let items: Vec<ReportItem> = clips
+        .iter()
+        .zip(&frames)
+        .map(|(clip, (query, examples))| {
+            let (count, size) = (query.frames.num_frames(), query.frames.size());
+            ReportItem {
+                title: clip.id.clone(),
+                query: Filmstrip { frames: query.frames.frames_u8(), count, size },
+                examples: examples.iter().map(|f| Filmstrip { frames: f, count, size }).collect(),
+                inference: results[clip.id.as_str()],
+                truth: GroundTruth { action: clip.action.clone(), justification: clip.justification.clone(), control: Some(control_answer(&clip.signals)) },
+            }
+        })
+        .collect();
+    write_report(path, "ragdrive eval", summary, &items)
+}

@@ -1,0 +1,96 @@
+//! `ragdrive infer`: RA-ICL on one query clip; prints the answers, the retrieved examples
+//! and the stage timings (`--json`: one object with all of it), optionally an HTML report.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::Args;
+use ragdrive_data::prompt::control_answer;
+
+use super::query_input::QueryArgs;
+use super::ra_icl::PipelineArgs;
+use crate::gpu::GpuContext;
+use crate::pipeline::report::{write_report, Filmstrip, GroundTruth, ReportItem};
+use crate::pipeline::{Inference, Query};
+
+#[derive(Args, Debug)]
+pub struct InferArgs {
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+    #[command(flatten)]
+    pub query: QueryArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Also write a self-contained HTML page with the frames, examples and answers.
+    #[arg(long)]
+    pub report: Option<PathBuf>,
+}
+
+/// Prints one inference as text, with the ground truth where known.
+pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
+    for (n, ex) in inf.examples.iter().enumerate() {
+        println!("example {n}: {} (similarity {:.4}{})", ex.id, ex.similarity, if ex.cached { ", cached video" } else { "" });
+        println!("    action:        {}", ex.action);
+        println!("    justification: {}", ex.justification);
+    }
+    if inf.examples.is_empty() {
+        println!("(no retrieval)");
+    }
+    let line = |label: &str, answer: &str, truth: &Option<String>| match truth {
+        Some(t) => println!("{label:<14} {answer}\n{:<14} {t}", "  truth"),
+        None => println!("{label:<14} {answer}"),
+    };
+    line("action", &inf.action, &truth.action);
+    line("justification", &inf.justification, &truth.justification);
+    line("control", &inf.control, &truth.control);
+    let t = &inf.timings;
+    println!(
+        "timings        preprocess {:.3} s, query video {:.3} s, retrieval {:.3} s, example videos {:.3} s, prefill {:.3} s, decode {:.3} s ({} tokens, {:.1} tokens/s), total {:.3} s",
+        t.preprocess_s, t.query_video_s, t.retrieval_s, t.example_videos_s, t.prefill_s, t.decode_s, t.generated_tokens, t.decode_tokens_per_s, t.total_s
+    );
+    println!(
+        "prompt         {} positions: {} text tokens + {} videos x {} rows (context {})",
+        inf.prompt.positions, inf.prompt.text_tokens, inf.prompt.videos, inf.prompt.rows_per_video, inf.prompt.context
+    );
+}
+
+pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
+    let query = args.query.load()?;
+    let ctx = GpuContext::new(adapter)?;
+    let opened = args.pipeline.open(&ctx)?;
+    let scheduler = args.pipeline.scheduler(&ctx, &opened)?;
+    let start = std::time::Instant::now();
+    let q = Query::from_clip(&opened.model, &query.clip)?;
+    let preprocess_s = start.elapsed().as_secs_f64();
+    let mut inference = scheduler.infer(&q)?;
+    inference.timings.preprocess_s = preprocess_s;
+    inference.timings.total_s += preprocess_s;
+    let truth = GroundTruth {
+        action: query.clip.action.clone(),
+        justification: query.clip.justification.clone(),
+        control: query.target_known.then(|| control_answer(&query.clip.signals)),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&inference)?);
+    } else {
+        print_inference(&inference, &truth);
+    }
+    if let Some(path) = &args.report {
+        let size = q.frames.size();
+        let example_frames: Vec<Vec<u8>> = match &opened.memory {
+            Some(memory) => inference.examples.iter().map(|e| memory.frames(e.index).map(|f| f.data)).collect::<Result<_, _>>()?,
+            None => Vec::new(),
+        };
+        let item = ReportItem {
+            title: format!("query {}", query.clip.id),
+            query: Filmstrip { frames: q.frames.frames_u8(), count: q.frames.num_frames(), size },
+            examples: example_frames.iter().map(|f| Filmstrip { frames: f, count: q.frames.num_frames(), size }).collect(),
+            inference: &inference,
+            truth,
+        };
+        write_report(path, "ragdrive infer", &ctx.describe(), &[item])?;
+        eprintln!("wrote {}", path.display());
+    }
+    Ok(())
+}

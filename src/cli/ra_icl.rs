@@ -1,0 +1,136 @@
+//! What `ragdrive prompt`, `infer`, `eval` and `demo` share: the model, memory and retrieval
+//! flags, and opening all of it into a [`Scheduler`].
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use ragdrive_memory::Memory;
+
+use super::memory::{memory_retriever, Sources};
+use super::video_budget::VideoBudgetArgs;
+use super::WeightsArg;
+use crate::gpu::GpuContext;
+use crate::models::llama::choose_format;
+use crate::models::multimodal::MultimodalModel;
+use crate::pipeline::{Options, Retrieval, Scheduler, TurnMode};
+use crate::retrieval::RetrievalKey;
+
+#[derive(Args, Debug, Clone)]
+pub struct PipelineArgs {
+    /// Video-LLaVA / RAG-Driver model directory [default: the model the memory was built with].
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// Memory database of explained clips (not needed with --no-retrieval).
+    #[arg(long)]
+    pub memory: Option<PathBuf>,
+    /// Retriever directory [default: the one the memory's embeddings were made with].
+    #[arg(long)]
+    pub retriever: Option<PathBuf>,
+    /// Tower directory of an original Video-LLaVA model (default: the config's `mm_video_tower`).
+    #[arg(long)]
+    pub video_tower: Option<PathBuf>,
+    /// Retrieved examples per query.
+    #[arg(long, default_value_t = 2)]
+    pub k: usize,
+    /// The base model without examples (no memory needed).
+    #[arg(long)]
+    pub no_retrieval: bool,
+    /// Retrieval key: RAG-Driver's hybrid embedding, or the pooled video embedding alone.
+    #[arg(long, value_enum, default_value_t = RetrievalKey::Hybrid)]
+    pub key: RetrievalKey,
+    /// Most tokens per answer.
+    #[arg(long, default_value_t = 64)]
+    pub max_new_tokens: usize,
+    /// KV-cache positions [default: the model's max_position_embeddings].
+    #[arg(long)]
+    pub context: Option<usize>,
+    /// How turns 2 and 3 run: on the KV cache of the earlier turns, or re-encoded from scratch.
+    #[arg(long, value_enum, default_value_t = TurnMode::KvCache)]
+    pub turns: TurnMode,
+    /// Weight storage on the GPU [default: f16 where the adapter can unpack it].
+    #[arg(long, value_enum)]
+    pub weights: Option<WeightsArg>,
+    #[command(flatten)]
+    pub budget: VideoBudgetArgs,
+}
+
+/// The opened model and memory of a pipeline command.
+pub struct Opened {
+    pub model: MultimodalModel,
+    pub memory: Option<Memory>,
+}
+
+impl PipelineArgs {
+    fn examples(&self) -> usize {
+        if self.no_retrieval {
+            0
+        } else {
+            self.k
+        }
+    }
+
+    /// Opens the model and (unless --no-retrieval) the memory, checking that the memory was
+    /// built with this model's tower.
+    pub fn open(&self, ctx: &GpuContext) -> Result<Opened> {
+        let memory = match (&self.memory, self.examples()) {
+            (_, 0) => None,
+            (Some(dir), _) => Some(Memory::open(dir)?),
+            (None, _) => bail!("retrieval needs --memory MEM (or pass --no-retrieval for the base model)"),
+        };
+        let sources = match &self.memory {
+            Some(dir) => Sources::read(dir)?,
+            None => None,
+        };
+        let model_dir = match (&self.model, &sources) {
+            (Some(dir), _) => dir.clone(),
+            (None, Some(s)) => s.model.clone(),
+            (None, None) => bail!("give --model DIR (no memory with a sources.json names one)"),
+        };
+        let video_tower = self.video_tower.clone().or_else(|| sources.as_ref().filter(|_| self.model.is_none()).and_then(|s| s.video_tower.clone()));
+        let format = choose_format(ctx, self.weights.map(Into::into));
+        eprintln!("{}; weights {format:?}", ctx.describe());
+        let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), format, self.budget.budget()).with_context(|| format!("opening model {}", model_dir.display()))?;
+        if let Some(memory) = &memory {
+            check_memory_model(&model, memory, &model_dir)?;
+        }
+        Ok(Opened { model, memory })
+    }
+
+    /// The scheduler over what [`PipelineArgs::open`] gave.
+    pub fn scheduler<'a>(&self, ctx: &'a GpuContext, opened: &'a Opened) -> Result<Scheduler<'a>> {
+        let retrieval = match &opened.memory {
+            Some(memory) => {
+                let retriever = match self.key {
+                    RetrievalKey::Hybrid => Some(memory_retriever(ctx, memory, self.retriever.as_deref())?),
+                    RetrievalKey::Video => None,
+                };
+                Some(Retrieval::new(ctx, memory, self.key, retriever)?)
+            }
+            None => None,
+        };
+        let options = Options { k: self.examples(), max_new_tokens: self.max_new_tokens, turn_mode: self.turns };
+        Scheduler::new(ctx, &opened.model, retrieval, options, self.context)
+    }
+}
+
+/// A memory's keys come from one tower: querying it with another would compare
+/// incomparable vectors, so that is an error rather than a silently poor retrieval.
+fn check_memory_model(model: &MultimodalModel, memory: &Memory, dir: &Path) -> Result<()> {
+    let header = memory.header();
+    if model.fingerprint != header.model_fingerprint {
+        bail!(
+            "model {} has fingerprint {}, but memory {} was built with model {}; its entries are not comparable (build a memory with this model)",
+            dir.display(),
+            model.fingerprint,
+            memory.dir().display(),
+            header.model_fingerprint
+        );
+    }
+    let pre = model.preprocess();
+    let f = header.frames;
+    if (f.t as usize, f.h as usize, f.w as usize) != (pre.num_frames, pre.size, pre.size) {
+        bail!("memory {} stores {} frames of {}x{}, the model takes {} of {}x{}", memory.dir().display(), f.t, f.h, f.w, pre.num_frames, pre.size, pre.size);
+    }
+    Ok(())
+}
