@@ -75,13 +75,7 @@ pub fn retrieval_input(pooled: &[f32], signals: &Signals) -> Vec<f32> {
 
 /// A manifest's signals in the memory's storage type (all 8 values of each series).
 pub fn memory_signals(signals: &Signals) -> ragdrive_memory::Signals {
-    let f = |s: &[f64; 8]| s.map(|v| v as f32);
-    ragdrive_memory::Signals {
-        speed: f(&signals.speed),
-        curvature: f(&signals.curvature),
-        acceleration: f(&signals.acceleration),
-        course: f(&signals.course),
-    }
+    ragdrive_memory::Signals { speed: signals.speed, curvature: signals.curvature, acceleration: signals.acceleration, course: signals.course }
 }
 
 /// Clips one tower forward takes: `limit` (default [`DEFAULT_CLIPS_PER_FORWARD`]), fewer

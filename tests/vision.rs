@@ -246,7 +246,8 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
 
 #[test]
 fn probe_vision_cli_writes_reference_outputs() {
-    use ragdrive::cli::probe_vision::{run, PixelInput, ProbeVisionArgs};
+    use ragdrive::cli::pixel_input::PixelInput;
+    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
     use ragdrive::cli::WeightsArg;
     use ragdrive::cli::video_budget::VideoBudgetArgs;
     let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-probe.safetensors", std::process::id()));
@@ -272,7 +273,8 @@ fn probe_vision_cli_writes_reference_outputs() {
 
 #[test]
 fn probe_vision_preprocesses_a_frame_directory() {
-    use ragdrive::cli::probe_vision::{run, PixelInput, ProbeVisionArgs};
+    use ragdrive::cli::pixel_input::PixelInput;
+    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
     use ragdrive::cli::WeightsArg;
     use ragdrive::cli::video_budget::VideoBudgetArgs;
     use ragdrive_data::frames::{load_clip, PreprocessConfig};

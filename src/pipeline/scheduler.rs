@@ -399,8 +399,7 @@ impl<'a> Scheduler<'a> {
 
 /// A memory entry's signals as the prompt prints them.
 fn prompt_signals(s: &ragdrive_memory::Signals) -> Signals {
-    let f = |v: &[f32; 8]| v.map(|x| x as f64);
-    Signals { speed: f(&s.speed), curvature: f(&s.curvature), acceleration: f(&s.acceleration), course: f(&s.course) }
+    Signals { speed: s.speed, curvature: s.curvature, acceleration: s.acceleration, course: s.course }
 }
 
 /// Signals of an example read back from a results file (the prompt is not rebuilt from it).

@@ -25,6 +25,12 @@ impl ByteWriter {
         }
     }
 
+    pub(crate) fn f64s(&mut self, values: &[f64]) {
+        for v in values {
+            self.buf.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
     /// A `u32` byte length followed by the UTF-8 bytes.
     pub(crate) fn str(&mut self, s: &str) {
         self.u32(s.len() as u32);
@@ -87,6 +93,14 @@ impl<'a> ByteReader<'a> {
         let bytes = self.take(out.len() * 4)?;
         for (dst, src) in out.iter_mut().zip(bytes.chunks_exact(4)) {
             *dst = f32::from_le_bytes(src.try_into().expect("4 bytes"));
+        }
+        Ok(())
+    }
+
+    pub(crate) fn f64s_into(&mut self, out: &mut [f64]) -> Result<()> {
+        let bytes = self.take(out.len() * 8)?;
+        for (dst, src) in out.iter_mut().zip(bytes.chunks_exact(8)) {
+            *dst = f64::from_le_bytes(src.try_into().expect("8 bytes"));
         }
         Ok(())
     }

@@ -10,27 +10,29 @@ use crate::manifest::MemoryHeader;
 /// 8th, the next-frame target (REFERENCE.md §3).
 pub const SIGNAL_STEPS: usize = 8;
 
-/// Number of f32 values of [`Signals`] on disk: four series of [`SIGNAL_STEPS`].
+/// Number of f64 values of [`Signals`] on disk: four series of [`SIGNAL_STEPS`].
 pub const SIGNAL_VALUES: usize = 4 * SIGNAL_STEPS;
 
 /// How far an embedding's L2 norm may be from 1 before `append` refuses it.
 pub const NORM_TOLERANCE: f64 = 1e-3;
 
-/// The four control-signal series of a clip, each sub-sampled to 8 values.
+/// The four control-signal series of a clip, each sub-sampled to 8 values. Kept in f64, as
+/// the manifests' JSON numbers are: the prompt prints them with Python's `round(x, 2)`, and
+/// an f32 copy would round some values (e.g. 1.845) the other way.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Signals {
     /// m/s
-    pub speed: [f32; SIGNAL_STEPS],
-    pub curvature: [f32; SIGNAL_STEPS],
+    pub speed: [f64; SIGNAL_STEPS],
+    pub curvature: [f64; SIGNAL_STEPS],
     /// m/s^2
-    pub acceleration: [f32; SIGNAL_STEPS],
+    pub acceleration: [f64; SIGNAL_STEPS],
     /// frame-to-frame heading change in degrees (first value 0)
-    pub course: [f32; SIGNAL_STEPS],
+    pub course: [f64; SIGNAL_STEPS],
 }
 
 impl Signals {
     /// speed x8, curvature x8, acceleration x8, course x8 (the on-disk order).
-    pub fn to_flat(&self) -> [f32; SIGNAL_VALUES] {
+    pub fn to_flat(&self) -> [f64; SIGNAL_VALUES] {
         let mut out = [0.0; SIGNAL_VALUES];
         for (k, series) in self.series().iter().enumerate() {
             out[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS].copy_from_slice(&series[..]);
@@ -39,8 +41,8 @@ impl Signals {
     }
 
     /// Inverse of [`Signals::to_flat`].
-    pub fn from_flat(flat: &[f32; SIGNAL_VALUES]) -> Signals {
-        let series = |k: usize| -> [f32; SIGNAL_STEPS] {
+    pub fn from_flat(flat: &[f64; SIGNAL_VALUES]) -> Signals {
+        let series = |k: usize| -> [f64; SIGNAL_STEPS] {
             flat[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS]
                 .try_into()
                 .expect("SIGNAL_STEPS values")
@@ -53,7 +55,7 @@ impl Signals {
         }
     }
 
-    fn series(&self) -> [&[f32; SIGNAL_STEPS]; 4] {
+    fn series(&self) -> [&[f64; SIGNAL_STEPS]; 4] {
         [
             &self.speed,
             &self.curvature,
@@ -190,10 +192,10 @@ fn check_len(name: &str, found: usize, expected: u32) -> std::result::Result<(),
     }
 }
 
-fn check_finite(values: &[f32]) -> std::result::Result<(), String> {
-    match values.iter().position(|v| !v.is_finite()) {
+fn check_finite<T: Copy + Into<f64>>(values: &[T]) -> std::result::Result<(), String> {
+    match values.iter().position(|v| !(*v).into().is_finite()) {
         None => Ok(()),
-        Some(i) => Err(format!("value {i} is {}", values[i])),
+        Some(i) => Err(format!("value {i} is {}", values[i].into())),
     }
 }
 

@@ -74,7 +74,7 @@ impl SegmentWriter {
         m.str(&entry.action);
         m.str(&entry.justification);
         m.str(&entry.source);
-        m.f32s(&entry.signals.to_flat());
+        m.f64s(&entry.signals.to_flat());
         m.u32(entry.retrieval_input.len() as u32);
         m.f32s(&entry.retrieval_input);
         m.u32(frames.t);
@@ -214,8 +214,8 @@ impl SegmentFile {
             let action = r.str()?;
             let justification = r.str()?;
             let source = r.str()?;
-            let mut flat = [0f32; SIGNAL_VALUES];
-            r.f32s_into(&mut flat)?;
+            let mut flat = [0f64; SIGNAL_VALUES];
+            r.f64s_into(&mut flat)?;
             let input_dim = r.u32()?;
             if input_dim != header.retrieval_input_dim {
                 return Err(self.bad_row(

@@ -149,7 +149,7 @@ fn invalid_entries_name_the_field() {
     let err = mem.append(&[e], DuplicatePolicy::Refuse, None).unwrap_err();
     assert!(err.to_string().contains("`retrieval_input`"), "{err}");
     let mut e = entry("x", 1);
-    e.signals.course[7] = f32::NAN;
+    e.signals.course[7] = f64::NAN;
     let err = mem.append(&[e], DuplicatePolicy::Refuse, None).unwrap_err();
     assert!(err.to_string().contains("`signals`"), "{err}");
     let mut e = entry("x", 1);

@@ -79,7 +79,7 @@ pub fn entry(id: &str, seed: u64) -> MemoryEntry {
 
 pub fn entry_with(id: &str, seed: u64, g: FrameGeometry) -> MemoryEntry {
     let s = values(seed + 7, 32);
-    let series = |k: usize| -> [f32; 8] { s[k * 8..(k + 1) * 8].try_into().unwrap() };
+    let series = |k: usize| -> [f64; 8] { std::array::from_fn(|i| s[k * 8 + i] as f64) };
     MemoryEntry {
         id: id.to_string(),
         embedding: unit(seed, DIM as usize),
