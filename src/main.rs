@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{adapters, eval, generate, infer, prompt, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
+use ragdrive::cli::{adapters, demo, eval, generate, infer, prompt, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
 
 #[derive(Parser)]
 #[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]
@@ -21,6 +21,8 @@ struct Cli {
 enum Command {
     /// List the GPU adapters (and CPU adapters such as lavapipe) with their limits.
     Adapters(adapters::AdaptersArgs),
+    /// Run RA-ICL on the bundled tiny model and held-out clips of two domains (offline).
+    Demo(demo::DemoArgs),
     /// Continue a prompt with a language model.
     Generate(generate::GenerateArgs),
     /// Explain one driving clip: retrieve examples, answer action, justification, control.
@@ -95,6 +97,7 @@ fn run(cli: Cli) -> Result<()> {
     let adapter = cli.adapter.as_deref();
     match &cli.command {
         Command::Adapters(a) => adapters::run(a),
+        Command::Demo(a) => demo::run(a, adapter),
         Command::Generate(a) => generate::run(a, adapter),
         Command::Infer(a) => infer::run(a, adapter),
         Command::Eval(a) => eval::run(a, adapter),

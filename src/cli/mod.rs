@@ -2,6 +2,7 @@
 //! the commands of the workspace crates (score, data, memory) are wired in `main.rs`.
 
 pub mod adapters;
+pub mod demo;
 pub mod eval;
 pub mod generate;
 pub mod infer;

@@ -18,6 +18,14 @@ pub struct VideoBudgetArgs {
     pub video_frames: Option<usize>,
 }
 
+impl Default for VideoBudgetArgs {
+    /// The flags' defaults: [`VideoTokenBudget::default`].
+    fn default() -> Self {
+        let b = VideoTokenBudget::default();
+        Self { video_cls: b.cls, video_pool: b.pool, video_frames: b.frames }
+    }
+}
+
 impl VideoBudgetArgs {
     pub fn budget(&self) -> VideoTokenBudget {
         VideoTokenBudget { cls: self.video_cls, pool: self.video_pool, frames: self.video_frames }

@@ -62,4 +62,4 @@ pub use manifest::MemoryHeader;
 pub use store::{AppendSummary, Appender, DiskUsage, DuplicatePolicy, Memory};
 
 /// Version of every file kind of the on-disk format (FORMAT.md).
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
