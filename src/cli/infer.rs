@@ -49,6 +49,12 @@ pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
         "timings        preprocess {:.3} s, query video {:.3} s, retrieval {:.3} s, example videos {:.3} s, prefill {:.3} s, decode {:.3} s ({} tokens, {:.1} tokens/s), total {:.3} s",
         t.preprocess_s, t.query_video_s, t.retrieval_s, t.example_videos_s, t.prefill_s, t.decode_s, t.generated_tokens, t.decode_tokens_per_s, t.total_s
     );
+    if let Some(g) = &t.gpu {
+        println!(
+            "GPU time       query video {:.3} s, retrieval {:.3} s, example videos {:.3} s, prefill {:.3} s, decode {:.3} s (timestamp queries)",
+            g.query_video_s, g.retrieval_s, g.example_videos_s, g.prefill_s, g.decode_s
+        );
+    }
     println!(
         "prompt         {} positions: {} text tokens + {} videos x {} rows (context {})",
         inf.prompt.positions, inf.prompt.text_tokens, inf.prompt.videos, inf.prompt.rows_per_video, inf.prompt.context

@@ -173,6 +173,8 @@ pub struct GpuContext {
     pub checked_shaders: bool,
     pub(crate) pool: std::sync::Arc<super::buffer::BufferPool>,
     pub(crate) pipelines: super::pipelines::PipelineCache,
+    /// Pending pass timestamps, when `timestamps` is on (`RAGDRIVE_GPU_TIMING=0` turns them off).
+    pub(crate) timer: Option<super::timer::GpuTimer>,
     dummy: std::sync::OnceLock<super::buffer::GpuBuffer>,
 }
 
@@ -208,10 +210,12 @@ impl GpuContext {
         }))
         .with_context(|| format!("creating a device on adapter `{}`", summary.name))?;
         let family = KernelFamily::for_device(adapter.get_info().device_type)?;
+        let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY) && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
         Ok(Self {
             device,
             queue,
-            timestamps: features.contains(wgpu::Features::TIMESTAMP_QUERY),
+            timestamps,
+            timer: timestamps.then(Default::default),
             adapter: summary,
             limits,
             family,

@@ -5,6 +5,7 @@ pub mod context;
 pub mod pipelines;
 pub mod recorder;
 pub mod shaders;
+pub mod timer;
 
 pub use buffer::GpuBuffer;
 pub use context::{AdapterSummary, GpuContext, KernelFamily};

@@ -7,6 +7,7 @@ use anyhow::Result;
 use super::buffer::GpuBuffer;
 use super::context::GpuContext;
 use super::shaders::ShaderSource;
+use super::timer::PassQueries;
 
 /// Uniform bytes per dispatch (each parameter block starts on a 256-byte boundary).
 const PARAM_SLOT: u64 = 256;
@@ -21,6 +22,8 @@ pub struct Recorder<'a> {
     pass: Option<wgpu::ComputePass<'static>>,
     arenas: Vec<(wgpu::Buffer, Vec<u8>)>,
     dispatches: usize,
+    /// Timestamps of each pass, when the context times GPU work.
+    queries: Option<PassQueries>,
 }
 
 /// Splits a linear workgroup count over x and y (kernels linearise `wg.x + wg.y * nwg.x`).
@@ -36,8 +39,9 @@ pub fn grid(workgroups: u32) -> [u32; 3] {
 impl<'a> Recorder<'a> {
     pub fn new(ctx: &'a GpuContext) -> Self {
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
-        let pass = encoder.begin_compute_pass(&Default::default()).forget_lifetime();
-        Self { ctx, encoder: Some(encoder), pass: Some(pass), arenas: Vec::new(), dispatches: 0 }
+        let mut queries = ctx.timer.as_ref().filter(|t| t.enabled()).map(|_| PassQueries::new(ctx));
+        let pass = begin_pass(&mut encoder, queries.as_mut());
+        Self { ctx, encoder: Some(encoder), pass: Some(pass), arenas: Vec::new(), dispatches: 0, queries }
     }
 
     pub fn ctx(&self) -> &'a GpuContext {
@@ -105,7 +109,7 @@ impl<'a> Recorder<'a> {
         self.pass = None;
         let encoder = self.encoder.as_mut().expect("encoder open while recording");
         encoder.copy_buffer_to_buffer(src.raw(), src_offset as u64 * 4, dst.raw(), dst_offset as u64 * 4, len as u64 * 4);
-        self.pass = Some(encoder.begin_compute_pass(&Default::default()).forget_lifetime());
+        self.pass = Some(begin_pass(encoder, self.queries.as_mut()));
     }
 
     /// Number of dispatches recorded so far.
@@ -119,8 +123,18 @@ impl<'a> Recorder<'a> {
         for (buffer, bytes) in &self.arenas {
             self.ctx.queue.write_buffer(buffer, 0, bytes);
         }
-        let encoder = self.encoder.take().expect("encoder present");
+        let mut encoder = self.encoder.take().expect("encoder present");
+        let timestamps = self.queries.as_ref().and_then(|q| q.resolve(self.ctx, &mut encoder));
         self.ctx.queue.submit([encoder.finish()]);
+        if let (Some(timer), Some(t)) = (&self.ctx.timer, timestamps) {
+            timer.push(t);
+        }
         Ok(())
     }
+}
+
+/// Opens a compute pass, with timestamp writes while `queries` has room.
+fn begin_pass(encoder: &mut wgpu::CommandEncoder, queries: Option<&mut PassQueries>) -> wgpu::ComputePass<'static> {
+    let timestamp_writes = queries.and_then(PassQueries::next);
+    encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes }).forget_lifetime()
 }

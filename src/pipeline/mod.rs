@@ -4,4 +4,4 @@
 pub mod report;
 pub mod scheduler;
 
-pub use scheduler::{Example, Inference, Options, Query, Retrieval, Scheduler, Timings, Turn, TurnMode};
+pub use scheduler::{Example, GpuTimings, Inference, Options, Query, Retrieval, Scheduler, Timings, Turn, TurnMode};

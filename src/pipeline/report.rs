@@ -117,6 +117,13 @@ pub fn write_report(path: &Path, title: &str, summary: &str, items: &[ReportItem
             t.decode_tokens_per_s,
             t.total_s
         )?;
+        if let Some(g) = &t.gpu {
+            write!(
+                html,
+                "<p class=\"small\">GPU time (timestamp queries): video {:.3} s, retrieval {:.3} s, example videos {:.3} s, prefill {:.3} s, decode {:.3} s</p>",
+                g.query_video_s, g.retrieval_s, g.example_videos_s, g.prefill_s, g.decode_s
+            )?;
+        }
     }
     html.push_str("</body></html>\n");
     write_atomic(path, html.as_bytes())

@@ -18,7 +18,8 @@
 //!    (as RAG-Driver's evaluation did); it exists to check that both give the same tokens.
 //!
 //! Stage times are wall-clock times of each step including its read-back (each step ends
-//! with one), so they are what a user waits for.
+//! with one), so they are what a user waits for, and, where the adapter offers timestamp
+//! queries, the GPU compute time of the same step (`Timings::gpu`).
 
 use std::time::Instant;
 
@@ -123,7 +124,17 @@ pub struct Turn {
     pub decode_s: f64,
 }
 
-/// Wall-clock seconds per stage.
+/// GPU compute seconds per stage, from timestamp queries (see `gpu::timer`).
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+pub struct GpuTimings {
+    pub query_video_s: f64,
+    pub retrieval_s: f64,
+    pub example_videos_s: f64,
+    pub prefill_s: f64,
+    pub decode_s: f64,
+}
+
+/// Wall-clock seconds per stage, and GPU seconds where the adapter offers timestamps.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct Timings {
     pub preprocess_s: f64,
@@ -135,6 +146,15 @@ pub struct Timings {
     pub generated_tokens: usize,
     pub decode_tokens_per_s: f64,
     pub total_s: f64,
+    pub gpu: Option<GpuTimings>,
+}
+
+/// Adds the GPU seconds since the last lap to the field `pick` chooses.
+fn gpu_lap(ctx: &GpuContext, timings: &mut Timings, pick: fn(&mut GpuTimings) -> &mut f64) -> Result<()> {
+    if let Some(seconds) = ctx.take_gpu_seconds()? {
+        *pick(timings.gpu.get_or_insert_with(Default::default)) += seconds;
+    }
+    Ok(())
 }
 
 /// Token counts of the first prompt, per part.
@@ -193,6 +213,7 @@ impl<'a> Scheduler<'a> {
             }
         }
         let context = context.unwrap_or(model.lm.model.cfg.max_position_embeddings);
+        ctx.set_gpu_timing(true);
         Ok(Self { ctx, model, retrieval, options, context })
     }
 
@@ -200,8 +221,10 @@ impl<'a> Scheduler<'a> {
     pub fn prepare(&self, query: &Query, timings: &mut Timings) -> Result<PreparedPrompt> {
         let model = self.model;
         let start = Instant::now();
+        self.ctx.take_gpu_seconds()?;
         let encoded = model.encode_videos(self.ctx, &query.frames.normalised(), 1)?;
         timings.query_video_s += start.elapsed().as_secs_f64();
+        gpu_lap(self.ctx, timings, |g| &mut g.query_video_s)?;
 
         let mut examples = Vec::new();
         let mut videos = Vec::new();
@@ -210,9 +233,11 @@ impl<'a> Scheduler<'a> {
             let start = Instant::now();
             examples = self.retrieve(retrieval, query, &encoded.pooled)?;
             timings.retrieval_s += start.elapsed().as_secs_f64();
+            gpu_lap(self.ctx, timings, |g| &mut g.retrieval_s)?;
             let start = Instant::now();
             videos = self.example_videos(retrieval.memory, &mut examples)?;
             timings.example_videos_s += start.elapsed().as_secs_f64();
+            gpu_lap(self.ctx, timings, |g| &mut g.example_videos_s)?;
         }
         videos.push(encoded.projected);
 
@@ -331,10 +356,12 @@ impl<'a> Scheduler<'a> {
             // Submits return at once; wait so that the prefill is timed, not the first token.
             self.ctx.wait()?;
             let prefill_s = t0.elapsed().as_secs_f64();
+            gpu_lap(self.ctx, &mut timings, |g| &mut g.prefill_s)?;
             let context_before = session.len();
             let t1 = Instant::now();
             let mut ids = session.generate(self.options.max_new_tokens, &lm.eos_ids, &|_| false, &mut |_| {})?;
             let decode_s = t1.elapsed().as_secs_f64();
+            gpu_lap(self.ctx, &mut timings, |g| &mut g.decode_s)?;
             let ended = ids.last().is_some_and(|i| lm.eos_ids.contains(i));
             let answer_ids = if ended { &ids[..ids.len() - 1] } else { &ids[..] };
             let answer = lm.decode(answer_ids)?.trim().to_string();
