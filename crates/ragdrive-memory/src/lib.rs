@@ -32,9 +32,14 @@
 //!   ([`cli::BuildArgs`]), `ragdrive memory add --memory MEM --data MORE.jsonl
 //!   [--replace]` ([`cli::AddArgs`]), `ragdrive memory search --memory MEM (--clip
 //!   CLIP.json | --id ID) [-k 2] [--json]` ([`cli::SearchArgs`]): argument types only;
-//!   the `ragdrive` binary runs them with the engine, using [`Memory`],
-//!   [`cli::progress_bar`] and [`cli::print_search_hits`].
+//!   the `ragdrive` binary runs them with the engine (`src/cli/memory.rs`, which adds
+//!   the engine's flags: `--key`, `--model`/`--retriever` for `add` and `search --clip`,
+//!   tower options), using [`Memory`], [`cli::progress_bar`] and
+//!   [`cli::print_search_hits`]; it also adds `memory reembed` and `memory neighbours`.
 //!   [`cli::MemoryCommand`] groups the four as a clap subcommand.
+//! - Fingerprints in the header are computed by the engine (`ragdrive::retrieval::
+//!   model_fingerprint` / `retriever_fingerprint`); this crate only stores and compares
+//!   them.
 
 mod action_kind;
 mod atomic;
