@@ -249,10 +249,11 @@ fn training_lowers_the_held_out_loss() {
 }
 
 #[test]
-fn train_command_explains_the_missing_video_tower_and_bad_texts() {
+fn train_command_needs_a_model_for_data_and_names_bad_texts() {
     let dir = temp("train-errors");
+    // --data is encoded by the video tower of --model (tests/memory_cli.rs runs it).
     let err = run_cli(&["train", "--data", "clips.jsonl", "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
-    assert!(format!("{err:#}").contains("video tower"), "{err:#}");
+    assert!(format!("{err:#}").contains("--model"), "{err:#}");
     let (inputs, texts) = write_training_set(&dir);
     std::fs::write(&texts, r#"[{"action": "stop", "justificaton": "red"}]"#).unwrap();
     let err = run_cli(&["train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
