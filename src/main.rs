@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{adapters, generate, probe_lm, probe_topk, probe_vision, retriever};
+use ragdrive::cli::{adapters, demo, eval, generate, infer, prompt, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
 
 #[derive(Parser)]
 #[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]
@@ -21,8 +21,16 @@ struct Cli {
 enum Command {
     /// List the GPU adapters (and CPU adapters such as lavapipe) with their limits.
     Adapters(adapters::AdaptersArgs),
+    /// Run RA-ICL on the bundled tiny model and held-out clips of two domains (offline).
+    Demo(demo::DemoArgs),
     /// Continue a prompt with a language model.
     Generate(generate::GenerateArgs),
+    /// Explain one driving clip: retrieve examples, answer action, justification, control.
+    Infer(infer::InferArgs),
+    /// Run RA-ICL over a test manifest and score it like the paper (resumable).
+    Eval(eval::EvalArgs),
+    /// Show the RA-ICL prompt of a clip (text, retrieved examples, token counts).
+    Prompt(prompt::PromptArgs),
     /// Dump intermediate results for parity checks against reference implementations.
     #[command(subcommand)]
     Probe(Probe),
@@ -45,6 +53,8 @@ enum Probe {
     Lm(probe_lm::ProbeLmArgs),
     /// Video tower hidden states, pooled embedding and projected rows.
     Vision(probe_vision::ProbeVisionArgs),
+    /// Logits of a Video-LLaVA model with a video spliced into the prompt.
+    Mllm(probe_mllm::ProbeMllmArgs),
     /// Exact cosine top-k of queries against a matrix of embeddings.
     Topk(probe_topk::ProbeTopkArgs),
 }
@@ -87,9 +97,14 @@ fn run(cli: Cli) -> Result<()> {
     let adapter = cli.adapter.as_deref();
     match &cli.command {
         Command::Adapters(a) => adapters::run(a),
+        Command::Demo(a) => demo::run(a, adapter),
         Command::Generate(a) => generate::run(a, adapter),
+        Command::Infer(a) => infer::run(a, adapter),
+        Command::Eval(a) => eval::run(a, adapter),
+        Command::Prompt(a) => prompt::run(a, adapter),
         Command::Probe(Probe::Lm(a)) => probe_lm::run(a, adapter),
         Command::Probe(Probe::Vision(a)) => probe_vision::run(a, adapter),
+        Command::Probe(Probe::Mllm(a)) => probe_mllm::run(a, adapter),
         Command::Probe(Probe::Topk(a)) => probe_topk::run(a, adapter),
         Command::Retriever(c) => retriever::run(c, adapter),
         Command::Score(a) => ragdrive_metrics::cli::run(a),

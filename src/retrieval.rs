@@ -42,9 +42,6 @@ use crate::kernels::Matrix;
 use crate::models::retriever::Retriever;
 use crate::models::vision::{Layout, VisionModel, VisionTower};
 
-/// Frames per clip Video-LLaVA samples when the tower does not fix a number.
-pub const VIDEO_LLAVA_FRAMES: usize = 8;
-
 /// Values of the signal half of a retrieval input (4 series x 7 observed values).
 pub const SIGNAL_KEY_LEN: usize = KEY_LEN;
 
@@ -54,14 +51,9 @@ const QUERIES_PER_CALL: usize = 65535;
 /// Most clips [`pooled_embeddings`] puts into one tower forward by default.
 pub const DEFAULT_CLIPS_PER_FORWARD: usize = 8;
 
-/// The frame preprocessing the tower expects: `num_frames` of a temporal (LanguageBind)
-/// tower, else Video-LLaVA's 8; the tower's `image_size`; CLIP mean/std.
+/// The frame preprocessing the tower expects (`VisionConfig::preprocess`).
 pub fn preprocess_config(tower: &VisionTower) -> PreprocessConfig {
-    PreprocessConfig {
-        num_frames: tower.cfg.temporal_frames.unwrap_or(VIDEO_LLAVA_FRAMES),
-        size: tower.cfg.image_size,
-        ..Default::default()
-    }
+    tower.cfg.preprocess()
 }
 
 /// Errors unless the tower takes RGB frames (what the preprocessing produces).
@@ -83,13 +75,7 @@ pub fn retrieval_input(pooled: &[f32], signals: &Signals) -> Vec<f32> {
 
 /// A manifest's signals in the memory's storage type (all 8 values of each series).
 pub fn memory_signals(signals: &Signals) -> ragdrive_memory::Signals {
-    let f = |s: &[f64; 8]| s.map(|v| v as f32);
-    ragdrive_memory::Signals {
-        speed: f(&signals.speed),
-        curvature: f(&signals.curvature),
-        acceleration: f(&signals.acceleration),
-        course: f(&signals.course),
-    }
+    ragdrive_memory::Signals { speed: signals.speed, curvature: signals.curvature, acceleration: signals.acceleration, course: signals.course }
 }
 
 /// Clips one tower forward takes: `limit` (default [`DEFAULT_CLIPS_PER_FORWARD`]), fewer
@@ -97,7 +83,7 @@ pub fn memory_signals(signals: &Signals) -> ragdrive_memory::Signals {
 /// [frames x tokens, intermediate]) would exceed the adapter's binding limit.
 pub fn clips_per_forward(ctx: &GpuContext, tower: &VisionTower, limit: Option<usize>) -> usize {
     let cfg = &tower.cfg;
-    let frames = cfg.temporal_frames.unwrap_or(VIDEO_LLAVA_FRAMES);
+    let frames = cfg.frames_per_video();
     let widest = cfg.intermediate_size.max(cfg.hidden_size).max(cfg.num_channels * cfg.patch_size * cfg.patch_size);
     let per_clip = (frames * cfg.tokens() * widest * 4) as u64;
     let fit = (ctx.max_binding_bytes() / per_clip.max(1)) as usize;

@@ -146,9 +146,10 @@ fn build_info_and_search_by_id_agree_with_cpu_brute_force() {
         let record = memory.record(i);
         assert_eq!(record.id, clip["id"].as_str().unwrap(), "entries keep manifest order");
         assert_eq!(record.action, clip["action"].as_str().unwrap());
-        let speed: Vec<f32> = clip["signals"]["speed"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap() as f32).collect();
+        let speed: Vec<f64> = clip["signals"]["speed"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         assert_eq!(&record.signals.speed[..], &speed[..]);
-        assert_eq!(&memory.retrieval_input(i)[32..39], &speed[..7], "retrieval input = pooled ++ speed x7 ...");
+        let speed7: Vec<f32> = speed[..7].iter().map(|&v| v as f32).collect();
+        assert_eq!(&memory.retrieval_input(i)[32..39], &speed7[..], "retrieval input = pooled ++ speed x7 ...");
     }
     let video_rows: Vec<f32> = (0..memory.len()).flat_map(|i| unit(&memory.retrieval_input(i)[..32])).collect();
     for i in [0, 3, CLIPS - 1] {

@@ -15,19 +15,17 @@
 //!   frames x tokens rows);
 //! - `pixel_values` [frames, C, S, S]: the preprocessed input (with `--frames` / `--video`).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{bail, Context, Result};
+use anyhow::Result;
 
+use super::pixel_input::PixelInput;
 use super::video_budget::VideoBudgetArgs;
-use ragdrive_data::frames::load_clip;
-use ragdrive_data::manifest::ClipSource;
 
 use super::WeightsArg;
 use crate::gpu::GpuContext;
-use crate::models::vision::{VisionModel, VisionTower};
-use crate::retrieval::{check_rgb_tower, preprocess_config};
-use crate::weights::{write_f32_tensors, WeightStore};
+use crate::models::vision::VisionModel;
+use crate::weights::write_f32_tensors;
 
 /// Storage format of the weight matrices on the GPU.
 
@@ -51,72 +49,11 @@ pub struct ProbeVisionArgs {
     pub budget: VideoBudgetArgs,
 }
 
-/// Where the video's pixels come from (exactly one).
-#[derive(clap::Args, Debug, Clone, Default)]
-#[group(required = true, multiple = false)]
-pub struct PixelInput {
-    /// safetensors file with f32 `pixel_values` [frames, C, H, W] (normalised).
-    #[arg(long)]
-    pub pixels: Option<PathBuf>,
-    /// A directory of frame images (natural name order), or the frame image files in order.
-    #[arg(long, num_args = 1..)]
-    pub frames: Vec<PathBuf>,
-    /// An MP4 video.
-    #[arg(long)]
-    pub video: Option<PathBuf>,
-}
-
-impl PixelInput {
-    /// The normalised pixels [frames, C, S, S], their frame count, and whether they were
-    /// computed here (and so belong in the output).
-    fn load(&self, tower: &VisionTower) -> Result<(Vec<f32>, usize, bool)> {
-        let cfg = &tower.cfg;
-        let source = match (&self.pixels, self.frames.as_slice(), &self.video) {
-            (Some(path), [], None) => {
-                let (pixels, [frames, channels, height, width]) = read_pixels(path)?;
-                if (channels, height, width) != (cfg.num_channels, cfg.image_size, cfg.image_size) {
-                    bail!(
-                        "{}: frames are {channels} x {height} x {width}, the tower expects {} x {} x {}",
-                        path.display(),
-                        cfg.num_channels,
-                        cfg.image_size,
-                        cfg.image_size
-                    );
-                }
-                return Ok((pixels, frames, false));
-            }
-            (None, [dir], None) if dir.is_dir() => ClipSource::FrameDir(dir.clone()),
-            (None, files, None) if !files.is_empty() => ClipSource::FrameFiles(files.to_vec()),
-            (None, [], Some(video)) => ClipSource::Video { path: video.clone(), start: None, end: None },
-            _ => bail!("give exactly one of --pixels, --frames, --video"),
-        };
-        check_rgb_tower(tower)?;
-        let clip = load_clip(&source, &preprocess_config(tower))?;
-        Ok((clip.normalised(), clip.num_frames(), true))
-    }
-}
-
-/// Reads one video's pixels: (values, frames, channels, height, width).
-fn read_pixels(path: &Path) -> Result<(Vec<f32>, [usize; 4])> {
-    let store = WeightStore::open_files(&[path.to_path_buf()])?;
-    let name = ["pixel_values", "pixel_values_videos"]
-        .into_iter()
-        .find(|n| store.contains(n))
-        .with_context(|| format!("{}: no `pixel_values` tensor", path.display()))?;
-    let shape = store.shape(name).expect("present tensor has a shape");
-    let dims: [usize; 4] = match shape.as_slice() {
-        [f, c, h, w] => [*f, *c, *h, *w],
-        [1, f, c, h, w] => [*f, *c, *h, *w],
-        other => bail!("{}: `{name}` has shape {other:?}; expected [frames, C, H, W] (one video)", path.display()),
-    };
-    Ok((store.f32(name, &shape)?, dims))
-}
-
 pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let model = VisionModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into())?;
     let cfg = &model.tower.cfg;
-    let (pixels, frames, preprocessed) = args.input.load(&model.tower)?;
+    let (pixels, frames, preprocessed) = args.input.load(cfg)?;
     let out = model.tower.forward(&ctx, &pixels, frames)?;
     let mut tensors: Vec<(&str, Vec<usize>, &[f32])> = vec![
         ("hidden", vec![out.frames, out.tokens, out.width], &out.hidden),
