@@ -85,9 +85,33 @@ fn run_config(args: &EvalArgs, scheduler: &Scheduler) -> Value {
     .expect("plain data serialises")
 }
 
+/// Finished clips: each result with its line of `results.jsonl` as written (kept verbatim
+/// when the file is rewritten).
+struct Finished {
+    lines: Vec<String>,
+    results: Vec<Inference>,
+}
+
+impl Finished {
+    fn push(&mut self, result: Inference) -> Result<()> {
+        self.lines.push(serde_json::to_string(&result)?);
+        self.results.push(result);
+        Ok(())
+    }
+
+    fn save(&self, out: &Path) -> Result<()> {
+        let mut text = String::new();
+        for line in &self.lines {
+            text.push_str(line);
+            text.push('\n');
+        }
+        write_atomic(&out.join(RESULTS), text.as_bytes())
+    }
+}
+
 /// The run's directory: creates it with `run.json`, or checks that the stored settings are
 /// these, and loads the finished results.
-fn open_out(out: &Path, config: &Value) -> Result<Vec<Inference>> {
+fn open_out(out: &Path, config: &Value) -> Result<Finished> {
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let run_path = out.join(RUN);
     if run_path.exists() {
@@ -104,25 +128,18 @@ fn open_out(out: &Path, config: &Value) -> Result<Vec<Inference>> {
     } else {
         write_atomic(&run_path, format!("{}\n", serde_json::to_string_pretty(config)?).as_bytes())?;
     }
+    let mut finished = Finished { lines: Vec::new(), results: Vec::new() };
     let path = out.join(RESULTS);
     if !path.exists() {
-        return Ok(Vec::new());
+        return Ok(finished);
     }
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| serde_json::from_str(l).with_context(|| format!("{}:{}: not a result line (delete the file to start over)", path.display(), i + 1)))
-        .collect()
-}
-
-fn save_results(out: &Path, results: &[Inference]) -> Result<()> {
-    let mut text = String::new();
-    for r in results {
-        text.push_str(&serde_json::to_string(r)?);
-        text.push('\n');
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let result = serde_json::from_str(line).with_context(|| format!("{}:{}: not a result line (delete the file to start over)", path.display(), i + 1))?;
+        finished.lines.push(line.to_string());
+        finished.results.push(result);
     }
-    write_atomic(&out.join(RESULTS), text.as_bytes())
+    Ok(finished)
 }
 
 fn caption_file(entries: impl Iterator<Item = (String, String)>) -> Vec<u8> {
@@ -166,8 +183,8 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let opened = args.pipeline.open(&ctx)?;
     let scheduler = args.pipeline.scheduler(&ctx, &opened)?;
-    let mut results = open_out(&args.out, &run_config(args, &scheduler))?;
-    let done: std::collections::HashSet<String> = results.iter().filter_map(|r| r.id.clone()).collect();
+    let mut finished = open_out(&args.out, &run_config(args, &scheduler))?;
+    let done: std::collections::HashSet<String> = finished.results.iter().filter_map(|r| r.id.clone()).collect();
     let todo: Vec<&Clip> = clips.iter().copied().filter(|c| !done.contains(&c.id)).collect();
     if !done.is_empty() {
         eprintln!("{}: resuming, {} of {} clips already done", args.out.display(), clips.len() - todo.len(), clips.len());
@@ -180,12 +197,12 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
     for clip in todo {
         bar.set_message(clip.id.clone());
         let inference = scheduler.infer_clip(clip).with_context(|| format!("clip {:?}", clip.id))?;
-        results.push(inference);
-        save_results(&args.out, &results)?;
+        finished.push(inference)?;
+        finished.save(&args.out)?;
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let by_id: HashMap<&str, &Inference> = results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
+    let by_id: HashMap<&str, &Inference> = finished.results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
     score(&args.out, &clips, &by_id, args.meteor_jar.as_deref())?;
     if let Some(path) = &args.report {
         write_eval_report(path, &opened, &clips, &by_id, &ctx.describe())?;

@@ -20,6 +20,7 @@ use crate::models::multimodal::{check_video_count, positions, segments, Multimod
 use crate::weights::write_f32_tensors;
 
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("video_input").required(true).args(["pixels", "frames", "video"])))]
 pub struct ProbeMllmArgs {
     /// Video-LLaVA model directory (HF `video_llava` or original layout).
     #[arg(long)]

@@ -30,6 +30,7 @@ use crate::weights::write_f32_tensors;
 /// Storage format of the weight matrices on the GPU.
 
 #[derive(clap::Args, Debug, Clone)]
+#[command(group(clap::ArgGroup::new("video_input").required(true).args(["pixels", "frames", "video"])))]
 pub struct ProbeVisionArgs {
     /// Model directory: HF video_llava, original Video-LLaVA, or a LanguageBind / CLIP tower.
     #[arg(long)]

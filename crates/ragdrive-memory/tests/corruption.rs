@@ -113,7 +113,7 @@ fn manifest_damage() {
             err,
             MemoryError::UnsupportedVersion {
                 found: 99,
-                supported: 1,
+                supported: ragdrive_memory::FORMAT_VERSION,
                 ..
             }
         ),
@@ -134,16 +134,16 @@ fn manifest_with_valid_checksum_but_bad_content_is_rejected() {
     let dir = sample(&scratch);
     let body = manifest_body(&dir);
     let escaping = body.replacen("seg-00000001.data", "../../etc/passwd", 1);
-    std::fs::write(dir.join("MANIFEST"), manifest_bytes(1, escaping.as_bytes())).unwrap();
+    std::fs::write(dir.join("MANIFEST"), manifest_bytes(ragdrive_memory::FORMAT_VERSION, escaping.as_bytes())).unwrap();
     let err = open_err(&dir);
     assert!(err.to_string().contains("not a plain file name"), "{err}");
 
     let unknown = body.replacen("\"generation\"", "\"surprise\": 1, \"generation\"", 1);
-    std::fs::write(dir.join("MANIFEST"), manifest_bytes(1, unknown.as_bytes())).unwrap();
+    std::fs::write(dir.join("MANIFEST"), manifest_bytes(ragdrive_memory::FORMAT_VERSION, unknown.as_bytes())).unwrap();
     let err = open_err(&dir);
     assert!(err.to_string().contains("does not parse"), "{err}");
 
-    std::fs::write(dir.join("MANIFEST"), manifest_bytes(1, b"{not json")).unwrap();
+    std::fs::write(dir.join("MANIFEST"), manifest_bytes(ragdrive_memory::FORMAT_VERSION, b"{not json")).unwrap();
     assert!(matches!(open_err(&dir), MemoryError::Corrupt { .. }));
 }
 
