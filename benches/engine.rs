@@ -1,10 +1,12 @@
 //! Engine microbenchmarks (`cargo bench --bench engine [-- FILTER]`): every GPU figure is
 //! printed beside the same work done by a multi-threaded CPU loop in the same run, and the
-//! ratio. Sections: matmul, bandwidth, topk, decode.
+//! ratio. Sections: matmul, bandwidth, topk, decode, attention (per-query vs query-tiled
+//! kernel, same run).
 
 use std::time::Instant;
 
 use ragdrive::gpu::{GpuContext, Recorder, WeightFormat};
+use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul};
 use ragdrive::kernels::matmul::linear;
 use ragdrive::kernels::norm::rms_norm;
@@ -150,6 +152,73 @@ fn bench_decode(ctx: &GpuContext) {
     );
 }
 
+/// Median of `reps` timed runs after one warm-up, but a single run when one run exceeds
+/// `budget_s` (the per-query kernel at 7B shapes takes many seconds on lavapipe).
+fn time_budget(reps: usize, budget_s: f64, mut f: impl FnMut()) -> f64 {
+    let s = Instant::now();
+    f();
+    let first = s.elapsed().as_secs_f64();
+    if first > budget_s {
+        return first;
+    }
+    time(reps, f)
+}
+
+fn bench_attention(ctx: &GpuContext) {
+    println!("\n## attention (GFLOPS: 4 x head_dim per query-key pair seen; per-query = old kernel, tiled = new)");
+    // (name, n_q, n_kv, heads, kv_heads, head_dim, batches, causal pos0)
+    let cases: [(&str, usize, usize, usize, usize, usize, usize, Option<usize>); 8] = [
+        ("tiny prefill 1400", 1400, 1400, 4, 4, 16, 1, Some(0)),
+        ("7B prefill 512", 512, 512, 32, 32, 128, 1, Some(0)),
+        ("tiny chunk 200 after 1200", 200, 1400, 4, 4, 16, 1, Some(1200)),
+        ("tiny decode at 1400", 1, 1400, 4, 4, 16, 1, Some(1399)),
+        ("tiny 2 queries at 1400", 2, 1400, 4, 4, 16, 1, Some(1398)),
+        ("tiny 4 queries at 1400", 4, 1400, 4, 4, 16, 1, Some(1396)),
+        ("CLIP ViT-L 8 frames x 257", 257, 257, 16, 16, 64, 8, None),
+        ("temporal 8 frames x 257", 8, 8, 16, 16, 64, 257, None),
+    ];
+    for (name, n_q, n_kv, heads, kv_heads, d, batches, causal) in cases {
+        let (qw, kw) = (heads * d, kv_heads * d);
+        let q = ctx.upload(&rand_vec(batches * n_q * qw, 7)).unwrap();
+        let k = ctx.upload(&rand_vec(batches * n_kv * kw, 8)).unwrap();
+        let v = ctx.upload(&rand_vec(batches * n_kv * kw, 9)).unwrap();
+        let out = ctx.scratch(batches * n_q * qw).unwrap();
+        let a = Attention {
+            q: Strided { buf: &q, offset: 0, seq_stride: qw, batch_stride: n_q * qw },
+            k: Strided { buf: &k, offset: 0, seq_stride: kw, batch_stride: n_kv * kw },
+            v: Strided { buf: &v, offset: 0, seq_stride: kw, batch_stride: n_kv * kw },
+            out: Strided { buf: &out, offset: 0, seq_stride: qw, batch_stride: n_q * qw },
+            n_q,
+            n_kv,
+            heads,
+            kv_heads,
+            head_dim: d,
+            batches,
+            causal,
+            scale: 1.0 / (d as f32).sqrt(),
+        };
+        let pairs: usize = (0..n_q).map(|t| causal.map_or(n_kv, |p0| (p0 + t + 1).min(n_kv))).sum();
+        let flops = 4.0 * (pairs * d * heads * batches) as f64;
+        let mut secs = Vec::new();
+        for kernel in [AttentionKernel::PerQuery, AttentionKernel::QueryTiled] {
+            secs.push(time_budget(3, 3.0, || {
+                let mut rec = Recorder::new(ctx);
+                attention_with(&mut rec, &a, kernel).unwrap();
+                rec.submit().unwrap();
+                ctx.wait().unwrap();
+            }));
+        }
+        println!(
+            "{name:>28} q{n_q} kv{n_kv} h{heads}x{d} b{batches}: per-query {:8.3} GFLOPS ({:9.2} ms) | tiled {:8.3} GFLOPS ({:9.2} ms) | speed-up {:6.2}",
+            flops / secs[0] / 1e9,
+            secs[0] * 1e3,
+            flops / secs[1] / 1e9,
+            secs[1] * 1e3,
+            secs[0] / secs[1]
+        );
+    }
+}
+
 fn main() {
     let filter: Vec<String> = std::env::args().skip(1).filter(|a| !a.starts_with('-')).collect();
     let run = |name: &str| filter.is_empty() || filter.iter().any(|f| name.contains(f.as_str()));
@@ -166,5 +235,8 @@ fn main() {
     }
     if run("decode") {
         bench_decode(&ctx);
+    }
+    if run("attention") {
+        bench_attention(&ctx);
     }
 }

@@ -1,5 +1,7 @@
 use ragdrive::gpu::Recorder;
-use ragdrive::kernels::attention::{attention, Attention, Strided};
+use ragdrive::kernels::attention::{attention, attention_with, Attention, AttentionKernel, Strided};
+
+const KERNELS: [AttentionKernel; 2] = [AttentionKernel::PerQuery, AttentionKernel::QueryTiled];
 
 use crate::common::*;
 
@@ -71,12 +73,21 @@ fn run_dense(c: &Case, seed: u64) {
         causal: c.causal,
         scale: 1.0 / (d as f32).sqrt(),
     };
+    let want = reference(c, &q, &k, &v);
+    for kernel in KERNELS {
+        ctx.write(&ob, 0, &vec![f32::NAN; q.len()]).unwrap(); // every output must be written
+        let mut rec = Recorder::new(ctx);
+        attention_with(&mut rec, &a, kernel).unwrap();
+        rec.submit().unwrap();
+        let got = ctx.read(&ob, 0, q.len()).unwrap();
+        assert_close(&format!("{kernel:?} attention q{} kv{} h{}/{} d{} b{} causal {:?}", c.n_q, c.n_kv, c.heads, c.kv_heads, d, c.batches, c.causal), &got, &want, 1e-5);
+    }
+    // The shape-chosen kernel writes the same values.
+    ctx.write(&ob, 0, &vec![f32::NAN; q.len()]).unwrap();
     let mut rec = Recorder::new(ctx);
     attention(&mut rec, &a).unwrap();
     rec.submit().unwrap();
-    let got = ctx.read(&ob, 0, q.len()).unwrap();
-    let want = reference(c, &q, &k, &v);
-    assert_close(&format!("attention q{} kv{} h{}/{} d{} b{} causal {:?}", c.n_q, c.n_kv, c.heads, c.kv_heads, d, c.batches, c.causal), &got, &want, 1e-5);
+    assert_close("attention (chosen kernel)", &ctx.read(&ob, 0, q.len()).unwrap(), &want, 1e-5);
 }
 
 #[test]
@@ -96,6 +107,40 @@ fn decode_against_kv_cache() {
 }
 
 #[test]
+fn query_tiles_edges_primes_and_head_dims() {
+    // n_q around and between multiples of the 64-query tile, primes, every head-dim bucket
+    // (16, 32, 64, 128, 256) including padded sizes (10, 80, 200), GQA and batches.
+    let cases = [
+        (2, 2, 2, 1, 16, 1, Some(0)),
+        (13, 13, 3, 3, 16, 2, Some(0)),
+        (63, 63, 4, 2, 16, 1, Some(0)),
+        (64, 64, 4, 4, 32, 1, Some(0)),
+        (65, 65, 2, 2, 24, 1, Some(0)),
+        (131, 131, 4, 1, 80, 1, Some(0)),
+        (67, 67, 2, 2, 64, 3, None),
+        (129, 37, 2, 2, 10, 1, None),
+        (70, 70, 2, 1, 128, 1, Some(0)),
+        (33, 33, 2, 2, 256, 2, Some(0)),
+        (17, 40, 2, 2, 200, 1, None),
+    ];
+    for (i, (n_q, n_kv, heads, kv_heads, d, batches, causal)) in cases.into_iter().enumerate() {
+        run_dense(&Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches, causal }, 500 + i as u64);
+    }
+}
+
+#[test]
+fn causal_chunks_after_a_prefix() {
+    // Multi-token chunks appended after cached positions (pos0 > 0): tiles start mid-block,
+    // and the tile's key range ends before n_kv for all but the last tile.
+    let cases = [(2, 3, 4, 4, 16), (3, 200, 4, 2, 16), (97, 400, 4, 4, 16), (130, 131, 8, 2, 64), (66, 1000, 2, 2, 128), (41, 300, 2, 1, 256)];
+    for (i, (n_q, n_kv, heads, kv_heads, d)) in cases.into_iter().enumerate() {
+        run_dense(&Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches: 1, causal: Some(n_kv - n_q) }, 600 + i as u64);
+    }
+    // pos0 > 0 with keys past the last query's position (n_kv > pos0 + n_q).
+    run_dense(&Case { n_q: 70, n_kv: 200, heads: 2, kv_heads: 2, head_dim: 16, batches: 2, causal: Some(50) }, 610);
+}
+
+#[test]
 fn non_causal_batched() {
     // CLIP self-attention: 8 frames x 257 tokens x 16 heads of 64 (ViT-L/14 shapes), and tiny.
     run_dense(&Case { n_q: 5, n_kv: 5, heads: 4, kv_heads: 4, head_dim: 8, batches: 8, causal: None }, 300);
@@ -106,20 +151,23 @@ fn non_causal_batched() {
 /// each token position, i.e. batch = token (stride D), sequence = frame (stride tokens * D).
 #[test]
 fn temporal_layout_matches_transposed_dense() {
+    // 8 frames (LanguageBind), and more frames than one query tile with a padded head dim.
+    for (i, (frames, tokens, heads, d)) in [(8, 5, 4, 8), (8, 9, 2, 64), (70, 3, 2, 20)].into_iter().enumerate() {
+        temporal_case(frames, tokens, heads, d, 400 + i as u64);
+    }
+}
+
+fn temporal_case(frames: usize, tokens: usize, heads: usize, d: usize, seed: u64) {
     let ctx = ctx();
-    let (frames, tokens, heads, d) = (8, 5, 4, 8);
     let width = heads * d;
-    let mut rng = Rng::new(400);
+    let mut rng = Rng::new(seed);
     let q = rng.vec(frames * tokens * width, 1.0);
     let k = rng.vec(frames * tokens * width, 1.0);
     let v = rng.vec(frames * tokens * width, 1.0);
     let (qb, kb, vb) = (ctx.upload(&q).unwrap(), ctx.upload(&k).unwrap(), ctx.upload(&v).unwrap());
     let ob = ctx.scratch(q.len()).unwrap();
     let s = |buf| Strided { buf, offset: 0, seq_stride: tokens * width, batch_stride: width };
-    let mut rec = Recorder::new(ctx);
-    attention(&mut rec, &Attention { q: s(&qb), k: s(&kb), v: s(&vb), out: s(&ob), n_q: frames, n_kv: frames, heads, kv_heads: heads, head_dim: d, batches: tokens, causal: None, scale: 1.0 / (d as f32).sqrt() }).unwrap();
-    rec.submit().unwrap();
-    let got = ctx.read(&ob, 0, q.len()).unwrap();
+    let a = Attention { q: s(&qb), k: s(&kb), v: s(&vb), out: s(&ob), n_q: frames, n_kv: frames, heads, kv_heads: heads, head_dim: d, batches: tokens, causal: None, scale: 1.0 / (d as f32).sqrt() };
     // transpose to [tokens, frames, width], run the dense reference, transpose back
     let tr = |x: &[f32]| -> Vec<f32> {
         let mut o = vec![0.0; x.len()];
@@ -138,7 +186,14 @@ fn temporal_layout_matches_transposed_dense() {
             want[(f * tokens + t) * width..(f * tokens + t + 1) * width].copy_from_slice(&dense[(t * frames + f) * width..(t * frames + f + 1) * width]);
         }
     }
-    assert_close("temporal attention", &got, &want, 1e-5);
+    for kernel in KERNELS {
+        ctx.write(&ob, 0, &vec![f32::NAN; q.len()]).unwrap(); // every output must be written
+        let mut rec = Recorder::new(ctx);
+        attention_with(&mut rec, &a, kernel).unwrap();
+        rec.submit().unwrap();
+        let got = ctx.read(&ob, 0, q.len()).unwrap();
+        assert_close(&format!("{kernel:?} temporal attention f{frames} t{tokens} h{heads} d{d}"), &got, &want, 1e-5);
+    }
 }
 
 #[test]

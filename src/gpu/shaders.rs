@@ -35,6 +35,12 @@ pub const NORM: ShaderSource = ShaderSource { name: "norm", files: &[wgsl!("redu
 pub const ROPE: ShaderSource = ShaderSource { name: "rope", files: &[wgsl!("rope.wgsl")] };
 pub const IM2COL: ShaderSource = ShaderSource { name: "im2col", files: &[wgsl!("im2col.wgsl")] };
 pub const ATTENTION: ShaderSource = ShaderSource { name: "attention", files: &[wgsl!("reduce.wgsl"), wgsl!("attention.wgsl")] };
+/// Query-tiled attention, one module per head-dim bucket (head_dim padded with zeros to it).
+pub const ATTENTION_TILED_D16: ShaderSource = ShaderSource { name: "attention_tiled_d16", files: &[wgsl!("attention_d16.wgsl"), wgsl!("attention_tiled.wgsl")] };
+pub const ATTENTION_TILED_D32: ShaderSource = ShaderSource { name: "attention_tiled_d32", files: &[wgsl!("attention_d32.wgsl"), wgsl!("attention_tiled.wgsl")] };
+pub const ATTENTION_TILED_D64: ShaderSource = ShaderSource { name: "attention_tiled_d64", files: &[wgsl!("attention_d64.wgsl"), wgsl!("attention_tiled.wgsl")] };
+pub const ATTENTION_TILED_D128: ShaderSource = ShaderSource { name: "attention_tiled_d128", files: &[wgsl!("attention_d128.wgsl"), wgsl!("attention_tiled.wgsl")] };
+pub const ATTENTION_TILED_D256: ShaderSource = ShaderSource { name: "attention_tiled_d256", files: &[wgsl!("attention_d256.wgsl"), wgsl!("attention_tiled.wgsl")] };
 pub const ARGMAX: ShaderSource = ShaderSource { name: "argmax", files: &[wgsl!("argmax.wgsl")] };
 pub const L2NORM: ShaderSource = ShaderSource { name: "l2norm", files: &[wgsl!("reduce.wgsl"), wgsl!("l2norm.wgsl")] };
 pub const GEMM: ShaderSource = ShaderSource { name: "gemm", files: &[wgsl!("gemm.wgsl")] };
@@ -46,7 +52,8 @@ pub const ADAM: ShaderSource = ShaderSource { name: "adam", files: &[wgsl!("adam
 /// Every module the engine compiles (the naga tests validate and translate each one).
 pub const ALL: &[&ShaderSource] = &[
     &MATMUL_F32, &MATMUL_F16, &EMBEDDING_F32, &EMBEDDING_F16, &TOPK_F32, &TOPK_F16,
-    &ELEMENTWISE, &NORM, &ROPE, &IM2COL, &ATTENTION, &ARGMAX,
+    &ELEMENTWISE, &NORM, &ROPE, &IM2COL, &ATTENTION, &ATTENTION_TILED_D16, &ATTENTION_TILED_D32,
+    &ATTENTION_TILED_D64, &ATTENTION_TILED_D128, &ATTENTION_TILED_D256, &ARGMAX,
     &L2NORM, &GEMM, &ELEMENTWISE_GRAD, &COLUMN_SUMS, &TRIPLET, &ADAM,
 ];
 
@@ -90,4 +97,17 @@ pub fn topk(format: WeightFormat) -> &'static ShaderSource {
         WeightFormat::F32 => &TOPK_F32,
         WeightFormat::F16 => &TOPK_F16,
     }
+}
+
+/// The query-tiled attention module for a head dimension (1..=256): the smallest bucket of
+/// 16, 32, 64, 128, 256 that holds it.
+pub fn attention_tiled(head_dim: usize) -> Option<&'static ShaderSource> {
+    Some(match head_dim {
+        1..=16 => &ATTENTION_TILED_D16,
+        17..=32 => &ATTENTION_TILED_D32,
+        33..=64 => &ATTENTION_TILED_D64,
+        65..=128 => &ATTENTION_TILED_D128,
+        129..=256 => &ATTENTION_TILED_D256,
+        _ => return None,
+    })
 }

@@ -1,4 +1,9 @@
 //! Scaled dot-product attention over strided Q/K/V layouts (see shaders/attention.wgsl).
+//!
+//! Two kernels over the same layouts: the per-query kernel (`attention.wgsl`, one workgroup
+//! per query, head and batch, best for decode) and the query-tiled kernel
+//! (`attention_tiled.wgsl`, one workgroup per 64 queries sharing staged K/V blocks, for
+//! prefill, CLIP and temporal attention). [`attention`] chooses by shape.
 
 use anyhow::{bail, Result};
 
@@ -57,11 +62,47 @@ pub struct Attention<'b> {
     pub scale: f32,
 }
 
+/// Queries per workgroup of the query-tiled kernel (TILE in attention_tiled.wgsl).
+const TILE: usize = 64;
+
 fn last_index(s: &Strided, batches: usize, seq: usize, heads: usize, head_dim: usize) -> usize {
     s.offset + (batches - 1) * s.batch_stride + (seq - 1) * s.seq_stride + heads * head_dim
 }
 
+/// Which attention kernel runs a dispatch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AttentionKernel {
+    /// One 64-invocation workgroup per (query, head, batch), keys split over invocations.
+    PerQuery,
+    /// One 64-invocation workgroup per (64 queries, head, batch), one query per invocation.
+    QueryTiled,
+}
+
+/// Below this many queries per sequence the per-query kernel is used (measured on lavapipe
+/// with `cargo bench --bench engine -- attention`: see benches/README.md).
+pub const TILED_MIN_QUERIES: usize = 2;
+
+impl AttentionKernel {
+    /// The kernel for a shape; `RAGDRIVE_ATTENTION=per-query|tiled` overrides it (for
+    /// before/after comparisons of whole runs).
+    pub fn for_shape(n_q: usize) -> Self {
+        static FORCED: std::sync::OnceLock<Option<AttentionKernel>> = std::sync::OnceLock::new();
+        let forced = FORCED.get_or_init(|| match std::env::var("RAGDRIVE_ATTENTION").ok().as_deref() {
+            Some("per-query") => Some(AttentionKernel::PerQuery),
+            Some("tiled") => Some(AttentionKernel::QueryTiled),
+            _ => None,
+        });
+        forced.unwrap_or(if n_q >= TILED_MIN_QUERIES { Self::QueryTiled } else { Self::PerQuery })
+    }
+}
+
+/// Attention with the kernel chosen by shape ([`AttentionKernel::for_shape`]).
 pub fn attention(rec: &mut Recorder, a: &Attention) -> Result<()> {
+    attention_with(rec, a, AttentionKernel::for_shape(a.n_q))
+}
+
+/// Attention with an explicit kernel (tests and benchmarks run both).
+pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel) -> Result<()> {
     if a.head_dim == 0 || a.head_dim > 256 {
         bail!("attention: head_dim {} unsupported (1..=256)", a.head_dim);
     }
@@ -106,7 +147,17 @@ pub fn attention(rec: &mut Recorder, a: &Attention) -> Result<()> {
     if a.k.seq_stride != a.v.seq_stride || a.k.batch_stride != a.v.batch_stride {
         bail!("attention: K and V must share a layout");
     }
-    let items = a.n_q * a.heads * a.batches;
-    rec.dispatch(&shaders::ATTENTION, "attention", &params, &[(1, a.q.buf), (2, a.k.buf), (3, a.v.buf), (4, a.out.buf)], grid(u32_of(items, "items")?));
+    let buffers = [(1, a.q.buf), (2, a.k.buf), (3, a.v.buf), (4, a.out.buf)];
+    match kernel {
+        AttentionKernel::PerQuery => {
+            let items = a.n_q * a.heads * a.batches;
+            rec.dispatch(&shaders::ATTENTION, "attention", &params, &buffers, grid(u32_of(items, "items")?));
+        }
+        AttentionKernel::QueryTiled => {
+            let source = shaders::attention_tiled(a.head_dim).expect("head_dim checked above");
+            let items = a.n_q.div_ceil(TILE) * a.heads * a.batches;
+            rec.dispatch(source, "attention_tiled", &params, &buffers, grid(u32_of(items, "items")?));
+        }
+    }
     Ok(())
 }
