@@ -1,7 +1,8 @@
 //! Engine microbenchmarks (`cargo bench --bench engine [-- FILTER]`): every GPU figure is
 //! printed beside the same work done by a multi-threaded CPU loop in the same run, and the
 //! ratio. Sections: matmul, bandwidth, topk, decode, attention (per-query vs query-tiled
-//! kernel, same run).
+//! kernel, same run; `RAGDRIVE_BENCH_CASES=<substring>` keeps the attention cases whose name
+//! contains it, `RAGDRIVE_BENCH_TILED_ONLY=1` skips the slow per-query kernel, shown as NaN).
 
 use std::time::Instant;
 
@@ -152,14 +153,16 @@ fn bench_decode(ctx: &GpuContext) {
     );
 }
 
-/// Median of `reps` timed runs after one warm-up, but a single run when one run exceeds
-/// `budget_s` (the per-query kernel at 7B shapes takes many seconds on lavapipe).
+/// Median of `reps` timed runs after one warm-up, but a single timed run after the warm-up
+/// when the warm-up exceeds `budget_s` (the per-query kernel at 7B shapes takes many
+/// seconds on lavapipe). The warm-up also compiles the pipeline, which can take seconds.
 fn time_budget(reps: usize, budget_s: f64, mut f: impl FnMut()) -> f64 {
     let s = Instant::now();
     f();
-    let first = s.elapsed().as_secs_f64();
-    if first > budget_s {
-        return first;
+    if s.elapsed().as_secs_f64() > budget_s {
+        let s = Instant::now();
+        f();
+        return s.elapsed().as_secs_f64();
     }
     time(reps, f)
 }
@@ -167,17 +170,23 @@ fn time_budget(reps: usize, budget_s: f64, mut f: impl FnMut()) -> f64 {
 fn bench_attention(ctx: &GpuContext) {
     println!("\n## attention (GFLOPS: 4 x head_dim per query-key pair seen; per-query = old kernel, tiled = new)");
     // (name, n_q, n_kv, heads, kv_heads, head_dim, batches, causal pos0)
-    let cases: [(&str, usize, usize, usize, usize, usize, usize, Option<usize>); 8] = [
+    let cases: [(&str, usize, usize, usize, usize, usize, usize, Option<usize>); 9] = [
         ("tiny prefill 1400", 1400, 1400, 4, 4, 16, 1, Some(0)),
         ("7B prefill 512", 512, 512, 32, 32, 128, 1, Some(0)),
         ("tiny chunk 200 after 1200", 200, 1400, 4, 4, 16, 1, Some(1200)),
         ("tiny decode at 1400", 1, 1400, 4, 4, 16, 1, Some(1399)),
-        ("tiny 2 queries at 1400", 2, 1400, 4, 4, 16, 1, Some(1398)),
         ("tiny 4 queries at 1400", 4, 1400, 4, 4, 16, 1, Some(1396)),
+        ("tiny 8 queries at 1400", 8, 1400, 4, 4, 16, 1, Some(1392)),
+        ("tiny 16 queries at 1400", 16, 1400, 4, 4, 16, 1, Some(1384)),
         ("CLIP ViT-L 8 frames x 257", 257, 257, 16, 16, 64, 8, None),
         ("temporal 8 frames x 257", 8, 8, 16, 16, 64, 257, None),
     ];
+    let only = std::env::var("RAGDRIVE_BENCH_CASES").unwrap_or_default();
+    let tiled_only = std::env::var("RAGDRIVE_BENCH_TILED_ONLY").is_ok();
     for (name, n_q, n_kv, heads, kv_heads, d, batches, causal) in cases {
+        if !name.contains(only.as_str()) {
+            continue;
+        }
         let (qw, kw) = (heads * d, kv_heads * d);
         let q = ctx.upload(&rand_vec(batches * n_q * qw, 7)).unwrap();
         let k = ctx.upload(&rand_vec(batches * n_kv * kw, 8)).unwrap();
@@ -201,6 +210,10 @@ fn bench_attention(ctx: &GpuContext) {
         let flops = 4.0 * (pairs * d * heads * batches) as f64;
         let mut secs = Vec::new();
         for kernel in [AttentionKernel::PerQuery, AttentionKernel::QueryTiled] {
+            if tiled_only && kernel == AttentionKernel::PerQuery {
+                secs.push(f64::NAN);
+                continue;
+            }
             secs.push(time_budget(3, 3.0, || {
                 let mut rec = Recorder::new(ctx);
                 attention_with(&mut rec, &a, kernel).unwrap();

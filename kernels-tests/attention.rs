@@ -108,8 +108,9 @@ fn decode_against_kv_cache() {
 
 #[test]
 fn query_tiles_edges_primes_and_head_dims() {
-    // n_q around and between multiples of the 64-query tile, primes, every head-dim bucket
-    // (16, 32, 64, 128, 256) including padded sizes (10, 80, 200), GQA and batches.
+    // n_q around and between multiples of the 64- and 128-query tiles (one query per
+    // invocation up to 64, two above), primes, every head-dim bucket (16, 32, 64, 128, 256)
+    // including padded sizes (10, 24, 80, 200), GQA and batches.
     let cases = [
         (2, 2, 2, 1, 16, 1, Some(0)),
         (13, 13, 3, 3, 16, 2, Some(0)),
@@ -122,6 +123,11 @@ fn query_tiles_edges_primes_and_head_dims() {
         (70, 70, 2, 1, 128, 1, Some(0)),
         (33, 33, 2, 2, 256, 2, Some(0)),
         (17, 40, 2, 2, 200, 1, None),
+        (200, 200, 4, 2, 16, 1, Some(0)),
+        (300, 300, 2, 2, 32, 2, None),
+        (127, 127, 2, 1, 32, 1, Some(0)),
+        (100, 100, 2, 2, 256, 1, Some(0)),
+        (70, 90, 2, 1, 200, 2, None),
     ];
     for (i, (n_q, n_kv, heads, kv_heads, d, batches, causal)) in cases.into_iter().enumerate() {
         run_dense(&Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches, causal }, 500 + i as u64);

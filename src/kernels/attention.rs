@@ -62,7 +62,8 @@ pub struct Attention<'b> {
     pub scale: f32,
 }
 
-/// Queries per workgroup of the query-tiled kernel (TILE in attention_tiled.wgsl).
+/// Invocations (and queries per workgroup at one query each) of the query-tiled kernel
+/// (TILE in attention_tiled.wgsl).
 const TILE: usize = 64;
 
 fn last_index(s: &Strided, batches: usize, seq: usize, heads: usize, head_dim: usize) -> usize {
@@ -74,13 +75,14 @@ fn last_index(s: &Strided, batches: usize, seq: usize, heads: usize, head_dim: u
 pub enum AttentionKernel {
     /// One 64-invocation workgroup per (query, head, batch), keys split over invocations.
     PerQuery,
-    /// One 64-invocation workgroup per (64 queries, head, batch), one query per invocation.
+    /// One 64-invocation workgroup per (128 queries, head, batch), two queries per
+    /// invocation, or per (64 queries, head, batch) when n_q <= 64.
     QueryTiled,
 }
 
 /// Below this many queries per sequence the per-query kernel is used (measured on lavapipe
 /// with `cargo bench --bench engine -- attention`: see benches/README.md).
-pub const TILED_MIN_QUERIES: usize = 2;
+pub const TILED_MIN_QUERIES: usize = 8;
 
 impl AttentionKernel {
     /// The kernel for a shape; `RAGDRIVE_ATTENTION=per-query|tiled` overrides it (for
@@ -155,8 +157,11 @@ pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel
         }
         AttentionKernel::QueryTiled => {
             let source = shaders::attention_tiled(a.head_dim).expect("head_dim checked above");
-            let items = a.n_q.div_ceil(TILE) * a.heads * a.batches;
-            rec.dispatch(source, "attention_tiled", &params, &buffers, grid(u32_of(items, "items")?));
+            // Two queries per invocation (128-query tiles) once there are more than 64
+            // queries; one per invocation otherwise, so short sequences waste fewer lanes.
+            let (entry, tile) = if a.n_q > TILE { ("attention_tiled_2rows", 2 * TILE) } else { ("attention_tiled", TILE) };
+            let items = a.n_q.div_ceil(tile) * a.heads * a.batches;
+            rec.dispatch(source, entry, &params, &buffers, grid(u32_of(items, "items")?));
         }
     }
     Ok(())
