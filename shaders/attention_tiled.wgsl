@@ -7,13 +7,16 @@
 // owns query t0 + i: its scaled query, running max and sum and the output accumulator stay
 // in registers. `attention_tiled_2rows` (used when n_q > 64) gives each invocation two
 // queries, t0 + i and t0 + 64 + i, of a 128-query tile, so every K/V element read from
-// workgroup memory feeds two queries: on lavapipe 1.6-2.2x faster than one query per
-// invocation at head_dim 16, 32, 64, 128 and 256 (benches/README.md). Each block of keys and values is staged once in workgroup memory and read by
-// the whole tile (every invocation reads the same element at the same time, a broadcast).
-// Within a block, keys go in groups of 8 with one online-softmax rescale per group. Causal
-// tiles stop at the last key their last query sees, so fully masked blocks are never loaded;
-// the diagonal blocks mask per query. No early return and no branch around the loops:
-// workgroups past the grid and queries past n_q compute a clamped copy and store nothing.
+// workgroup memory feeds two queries: on lavapipe 1.6-3x faster than one query per
+// invocation at head_dim 16, 32, 64, 128 and 256 (benches/README.md).
+// Each block of keys and values is staged once in workgroup memory and read by the whole
+// tile (every invocation reads the same element at the same time, a broadcast). Within a
+// block, keys go in groups of 8 (4 in the two-query variant) with one online-softmax rescale
+// per group; scores are kept in base 2 (the query is scaled by scale * log2 e, then exp2).
+// Causal tiles stop at the last key their last query sees, so fully masked blocks are never
+// loaded; the diagonal blocks mask per query. No early return and no branch around the
+// loops: workgroups past the grid and queries past n_q compute a clamped copy and store
+// nothing.
 struct Params {
     n_q: u32,
     n_kv: u32,
