@@ -23,6 +23,7 @@ HELDOUT_CLIPS=8
 HELDOUT_SEED_SUBURB=9001
 HELDOUT_SEED_CITY=9002
 EPOCHS=6
+LR=2e-3
 TRAIN_MINUTES=33   # time budget: the schedule is step-bound unless the shared machine is slower (see train.py)
 
 cd "$REPO"
@@ -38,7 +39,7 @@ for stage in $STAGES; do
     train)
       rm -rf assets/model
       nice -n 10 "$PY" tools/demo_model/train.py --train "$BUILD/train/manifest.jsonl" --out assets/model \
-        --work "$BUILD" --epochs $EPOCHS --max-minutes $TRAIN_MINUTES --threads 2 2>&1 | tee "$BUILD/train.log"
+        --work "$BUILD" --epochs $EPOCHS --lr $LR --max-minutes $TRAIN_MINUTES --threads 2 2>&1 | tee "$BUILD/train.log"
       ;;
     memory)
       "$PY" tools/demo_model/select_memory.py --train "$BUILD/train/manifest.jsonl" --out "$BUILD/train/memory-train.jsonl"
@@ -59,6 +60,8 @@ for stage in $STAGES; do
       nice -n 10 "$PY" tools/demo_model/verify.py --model assets/model --ragdrive "$RAGDRIVE" --work "$BUILD" \
         --train "$BUILD/train/manifest.jsonl" --memory "$BUILD/train/memory-train.jsonl" \
         --clips assets/clips/suburb/manifest.jsonl assets/clips/city-night/manifest.jsonl --tokprobe "$BUILD/tokprobe" 2>&1 | tee "$BUILD/verify.log"
+      mkdir -p tools/demo_model/results
+      cp "$BUILD/verify.json" "$BUILD/train_summary.json" tools/demo_model/results/
       ;;
     *) echo "unknown stage $stage" >&2; exit 2 ;;
   esac
