@@ -41,6 +41,9 @@ pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
         Some(t) => println!("{label:<14} {answer}\n{:<14} {t}", "  truth"),
         None => println!("{label:<14} {answer}"),
     };
+    for turn in inf.turns.iter().filter(|t| t.truncated) {
+        println!("note: the answer to {:?} was cut at {} tokens (raise --max-new-tokens or --context)", turn.question, turn.ids.len() - 1);
+    }
     line("action", &inf.action, &truth.action);
     line("justification", &inf.justification, &truth.justification);
     line("control", &inf.control, &truth.control);

@@ -116,8 +116,11 @@ pub struct Example {
 pub struct Turn {
     pub question: String,
     pub answer: String,
-    /// Generated ids, the closing EOS included when it was produced.
+    /// Generated ids, closed by EOS (appended by the scheduler when the answer was cut).
     pub ids: Vec<u32>,
+    /// The answer reached its token budget (`--max-new-tokens`, or its share of the
+    /// context) before the model ended it.
+    pub truncated: bool,
     /// Positions encoded before this turn's decoding (prompt + earlier turns).
     pub context_before: usize,
     pub prefill_s: f64,
@@ -359,7 +362,8 @@ impl<'a> Scheduler<'a> {
             gpu_lap(self.ctx, &mut timings, |g| &mut g.prefill_s)?;
             let context_before = session.len();
             let t1 = Instant::now();
-            let mut ids = session.generate(self.options.max_new_tokens, &lm.eos_ids, &|_| false, &mut |_| {})?;
+            let budget = turn_budget(self.options.max_new_tokens, self.context, session.len(), &later, t);
+            let mut ids = session.generate(budget, &lm.eos_ids, &|_| false, &mut |_| {})?;
             let decode_s = t1.elapsed().as_secs_f64();
             gpu_lap(self.ctx, &mut timings, |g| &mut g.decode_s)?;
             let ended = ids.last().is_some_and(|i| lm.eos_ids.contains(i));
@@ -380,7 +384,7 @@ impl<'a> Scheduler<'a> {
             if t + 1 < QUESTIONS.len() {
                 history.push(Part::Tokens(later[t].clone()));
             }
-            turns.push(Turn { question: question.to_string(), answer, ids, context_before, prefill_s, decode_s });
+            turns.push(Turn { question: question.to_string(), answer, ids, truncated: !ended, context_before, prefill_s, decode_s });
         }
         timings.decode_tokens_per_s = timings.generated_tokens as f64 / timings.decode_s.max(1e-9);
         timings.total_s = start.elapsed().as_secs_f64();
@@ -402,26 +406,34 @@ impl<'a> Scheduler<'a> {
     }
 
     /// Fails, with the token counts, unless the prompt, the later questions and three
-    /// answers of up to `max_new_tokens` (plus their EOS) fit the context.
+    /// answers of at least one token plus their EOS fit the context.
     fn check_fits(&self, stats: &PromptStats, later: &[Vec<u32>]) -> Result<()> {
         let questions: usize = later.iter().map(Vec::len).sum();
-        let answers = QUESTIONS.len() * (self.options.max_new_tokens + 1);
-        let needed = stats.positions + questions + answers;
+        let needed = stats.positions + questions + 2 * QUESTIONS.len();
         if needed > self.context {
             bail!(
-                "the conversation does not fit the context of {} positions: the first prompt takes {} ({} text tokens + {} videos x {} rows), \
-                 the later questions {questions} tokens and three answers of up to {} tokens {answers}, {needed} in all; \
-                 use fewer examples (--k), a smaller video-token budget (--video-pool, --video-frames), fewer --max-new-tokens, or a larger --context",
+                "the conversation does not fit the context of {} positions: the first prompt takes {} ({} text tokens + {} videos x {} rows) \
+                 and the later questions {questions} tokens, {} with the shortest answers; \
+                 use fewer examples (--k), a smaller video-token budget (--video-pool, --video-frames), or a larger --context",
                 self.context,
                 stats.positions,
                 stats.text_tokens,
                 stats.videos,
                 stats.rows_per_video,
-                self.options.max_new_tokens
+                needed
             );
         }
         Ok(())
     }
+}
+
+/// Most tokens turn `turn` may generate: `max_new`, or its fair share of what the context
+/// has left after the later turns' questions and one EOS per remaining answer.
+fn turn_budget(max_new: usize, context: usize, used: usize, later: &[Vec<u32>], turn: usize) -> usize {
+    let remaining_turns = QUESTIONS.len() - turn;
+    let reserved: usize = later[turn..].iter().map(Vec::len).sum::<usize>() + remaining_turns;
+    let free = context.saturating_sub(used + reserved);
+    max_new.min(free / remaining_turns).max(1)
 }
 
 /// A memory entry's signals as the prompt prints them.

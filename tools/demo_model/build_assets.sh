@@ -2,7 +2,9 @@
 # Regenerates everything under assets/ for `ragdrive demo` from fixed seeds:
 #   assets/clips/{suburb,city-night}/   held-out clips (manifest.jsonl + frames)
 #   assets/model/                       the trained tiny RAG-Driver (original Video-LLaVA layout, f16)
-#   assets/memory-train.jsonl           the training clips the demo memory will hold
+#   assets/memory-train.jsonl           the training clips the demo memory holds
+#   assets/retriever/, assets/memory/   the retriever (`ragdrive retriever train`) and memory (`ragdrive memory build`)
+#   assets/demo.json                    the held-out clip sets `ragdrive demo` runs, with their synth seeds
 # Rendered training data, checkpoints and logs go to $BUILD (default /tmp/demo-build), never
 # into the repository. Usage (from the repository root):
 #   bash tools/demo_model/build_assets.sh            # all stages
@@ -11,9 +13,9 @@ set -euo pipefail
 
 REPO=$(cd "$(dirname "$0")/../.." && pwd)
 BUILD=${BUILD:-/tmp/demo-build}
-RAGDRIVE=${RAGDRIVE:-/tmp/ragdrive-snapshot}   # a built engine binary (`cargo build --release` gives target/release/ragdrive)
+RAGDRIVE=${RAGDRIVE:-$REPO/target/release/ragdrive}   # `cargo build --release` first
 PY=${PY:-/opt/lbenv/bin/python}                # tools/fixtures_vision/setup_env.sh builds it
-STAGES=${STAGES:-"data train memory verify"}
+STAGES=${STAGES:-"data train memory verify retrieval"}
 export XDG_RUNTIME_DIR=${XDG_RUNTIME_DIR:-/tmp}
 
 SIZE=64            # = the tower's image_size: the engine's scale + centre crop is then the identity
@@ -24,7 +26,9 @@ HELDOUT_SEED_SUBURB=9001
 HELDOUT_SEED_CITY=9002
 EPOCHS=6
 LR=2e-3
-TRAIN_MINUTES=33   # time budget: the schedule is step-bound unless the shared machine is slower (see train.py)
+TRAIN_MINUTES=33
+RETRIEVER_DIMS=256,128
+RETRIEVER_EPOCHS=20   # time budget: the schedule is step-bound unless the shared machine is slower (see train.py)
 
 cd "$REPO"
 mkdir -p "$BUILD"
@@ -62,6 +66,28 @@ for stage in $STAGES; do
         --clips assets/clips/suburb/manifest.jsonl assets/clips/city-night/manifest.jsonl --tokprobe "$BUILD/tokprobe" 2>&1 | tee "$BUILD/verify.log"
       mkdir -p tools/demo_model/results
       cp "$BUILD/verify.json" "$BUILD/train_summary.json" tools/demo_model/results/
+      ;;
+    retrieval)
+      # The retriever, trained with the engine on the whole training set (its inputs: the
+      # demo tower's pooled video embedding ++ the 28 signal values), then the memory of the
+      # selected clips embedded with it, and the demo's clip sets.
+      rm -rf assets/retriever assets/memory
+      "$RAGDRIVE" retriever train --data "$BUILD/train/manifest.jsonl" --model assets/model --out assets/retriever \
+        --dims $RETRIEVER_DIMS --epochs $RETRIEVER_EPOCHS --seed 0
+      "$RAGDRIVE" memory build --model assets/model --retriever assets/retriever \
+        --data "$BUILD/train/memory-train.jsonl" --out assets/memory
+      cat > assets/demo.json <<JSON
+{
+  "domains": [
+    {"name": "suburb", "description": "held out, the training domain (sunny suburb, right-hand traffic)",
+     "manifest": "clips/suburb/manifest.jsonl",
+     "synth": {"domain": "suburb", "clips": $HELDOUT_CLIPS, "seed": $HELDOUT_SEED_SUBURB, "size": $SIZE}},
+    {"name": "city-night", "description": "unseen domain, zero-shot (rainy night city, left-hand traffic); the memory holds suburb clips only",
+     "manifest": "clips/city-night/manifest.jsonl",
+     "synth": {"domain": "city-night", "clips": $HELDOUT_CLIPS, "seed": $HELDOUT_SEED_CITY, "size": $SIZE}}
+  ]
+}
+JSON
       ;;
     *) echo "unknown stage $stage" >&2; exit 2 ;;
   esac
