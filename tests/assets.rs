@@ -59,8 +59,10 @@ fn bundled_assets_load_and_fit_together() {
     for clip in &listed {
         assert!(memory.find_id(&clip.id).is_some(), "{} missing from the memory", clip.id);
     }
-    let total: u64 = files(&a).iter().map(|f| std::fs::metadata(a.join(f)).unwrap().len()).sum();
-    assert!(total <= 25 << 20, "assets take {total} bytes, more than 25 MiB");
+    // What the repository carries (the video cache and the writer lock are made at run time).
+    let carried = files(&a).into_iter().filter(|f| !f.starts_with("memory/cache") && !f.ends_with("LOCK"));
+    let total: u64 = carried.map(|f| std::fs::metadata(a.join(f)).unwrap().len()).sum();
+    assert!(total <= 25_000_000, "assets take {total} bytes, more than 25 MB");
 }
 
 #[test]
