@@ -11,7 +11,7 @@
 # Usage: tools/retrieval_experiment.sh [WORKDIR]
 # Environment (defaults in brackets):
 #   MODEL   model or tower directory            [fixtures/languagebind/video-tower]
-#   SIZE    frame size; default: the tower's image_size from MODEL/config.json
+#   SIZE    frame size; default: the tower's image_size from its config.json
 #   CLIPS   clips [300]    SEED  synth seed [1]    KS  values of k ["2 10 32"]
 #   DIMS    retriever widths [256,128]   EPOCHS [10]   BATCH [128]   TRAIN_SEED [0]
 #   RAGDRIVE  the binary [${CARGO_TARGET_DIR:-target}/release/ragdrive, built if missing]
@@ -34,9 +34,13 @@ if [ ! -x "$BIN" ]; then
 fi
 if [ -z "${SIZE:-}" ]; then
   SIZE="$(python3 -c '
-import json, sys
-c = json.load(open(sys.argv[1] + "/config.json"))
-v = c.get("vision_config", c)
+import json, os, sys
+d = sys.argv[1]
+# an original Video-LLaVA directory keeps its tower config in the mm_video_tower directory
+top = json.load(open(os.path.join(d, "config.json")))
+if isinstance(top.get("mm_video_tower"), str) and os.path.isfile(os.path.join(d, top["mm_video_tower"], "config.json")):
+    top = json.load(open(os.path.join(d, top["mm_video_tower"], "config.json")))
+v = top.get("vision_config", top)
 print(v.get("image_size", 224))' "$MODEL")"
 fi
 mkdir -p "$work"
