@@ -1,6 +1,6 @@
 //! `ragdrive data ...` subcommands.
 
-use crate::bddx::{import_bddx, BddxPaths};
+use crate::bddx::{import_bddx, BddxPaths, Media};
 use crate::manifest::{read_manifest, write_manifest_atomic};
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
@@ -23,9 +23,17 @@ pub struct ImportBddxArgs {
     /// Directory of per-video info JSON files ({video}.json).
     #[arg(long)]
     pub info: PathBuf,
-    /// Directory of the videos ({video}.mov or .mp4).
-    #[arg(long)]
-    pub videos: PathBuf,
+    /// Directory of the videos ({video}.mov or .mp4). ragdrive cannot decode H.264: use
+    /// --frames for clips that `infer`, `eval` and `memory build` can read.
+    #[arg(long, required_unless_present = "frames", conflicts_with = "frames")]
+    pub videos: Option<PathBuf>,
+    /// Directory of frames extracted per video, `{DIR}/{video}/` (e.g. `ffmpeg -i
+    /// {video}.mov -vf fps=FPS DIR/{video}/%05d.png`); needs --fps.
+    #[arg(long, requires = "fps")]
+    pub frames: Option<PathBuf>,
+    /// Frame rate the --frames directories were extracted at.
+    #[arg(long, requires = "frames")]
+    pub fps: Option<f64>,
     /// Manifest to write (JSON Lines, written atomically).
     #[arg(long)]
     pub out: PathBuf,
@@ -51,10 +59,16 @@ pub fn run(command: &DataCommand) -> Result<()> {
 
 /// `data import-bddx`: writes the manifest and prints a summary of what was skipped.
 pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
+    let media = match (&args.videos, &args.frames, args.fps) {
+        (_, Some(dir), Some(fps)) if fps.is_finite() && fps > 0.0 => Media::Frames { dir: dir.clone(), fps },
+        (_, Some(_), fps) => bail!("--fps must be a positive number of frames per second, got {fps:?}"),
+        (Some(dir), None, _) => Media::Videos(dir.clone()),
+        (None, None, _) => bail!("give --videos DIR or --frames DIR --fps F"),
+    };
     let paths = BddxPaths {
         csv: args.csv.clone(),
         info_dir: args.info.clone(),
-        video_dir: args.videos.clone(),
+        media,
     };
     let (clips, summary) = import_bddx(&paths)?;
     if clips.is_empty() {

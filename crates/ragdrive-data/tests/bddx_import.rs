@@ -1,7 +1,7 @@
 //! BDD-X import on the small BDD-X-format files of `fixtures/data/bddx/`, with expected
 //! signals computed independently in NumPy by `tools/data/gen_bddx_fixture.py`.
 
-use ragdrive_data::bddx::{import_bddx, BddxPaths};
+use ragdrive_data::bddx::{import_bddx, BddxPaths, Media};
 use ragdrive_data::cli::{run, DataCommand, ImportBddxArgs};
 use ragdrive_data::manifest::{read_manifest, ClipSource};
 use std::path::PathBuf;
@@ -13,7 +13,7 @@ fn paths() -> BddxPaths {
     BddxPaths {
         csv: root.join("annotations.csv"),
         info_dir: root.join("info"),
-        video_dir: root.join("videos"),
+        media: Media::Videos(root.join("videos")),
     }
 }
 
@@ -113,7 +113,9 @@ fn cli_writes_a_manifest_that_reads_back() {
     let command = DataCommand::ImportBddx(ImportBddxArgs {
         csv: p.csv,
         info: p.info_dir,
-        videos: p.video_dir,
+        videos: Some(PathBuf::from(FIXTURE).join("videos")),
+        frames: None,
+        fps: None,
         out: out.clone(),
         verbose: false,
     });
@@ -133,4 +135,34 @@ fn missing_csv_is_an_error_naming_it() {
     p.csv = PathBuf::from(FIXTURE).join("nope.csv");
     let err = format!("{:#}", import_bddx(&p).unwrap_err());
     assert!(err.contains("nope.csv"), "{err}");
+}
+
+/// Frames extracted at 2 fps (200 s of them): each clip lists the frames shown within its [start, end],
+/// with the same signals as the video import; a video without frames is skipped.
+#[test]
+fn frame_directories_give_each_segment_its_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let frames = dir.path().join("frames");
+    let video_dir = frames.join("0001a-turning");
+    std::fs::create_dir_all(&video_dir).unwrap();
+    for i in 1..=400 {
+        std::fs::write(video_dir.join(format!("{i:05}.png")), b"").unwrap();
+    }
+    let mut p = paths();
+    p.media = Media::Frames { dir: frames.clone(), fps: 2.0 };
+    let (clips, summary) = import_bddx(&p).unwrap();
+    let (from_videos, _) = import_bddx(&paths()).unwrap();
+    assert_eq!(clips.len(), from_videos.len());
+    for (clip, video_clip) in clips.iter().zip(&from_videos) {
+        assert_eq!(clip.id, video_clip.id);
+        assert_eq!(clip.signals, video_clip.signals);
+        let ClipSource::Video { start: Some(start), end: Some(end), .. } = video_clip.source else { panic!("video source") };
+        let ClipSource::FrameFiles(files) = &clip.source else { panic!("frame files expected, got {:?}", clip.source) };
+        // Frame i (file i + 1) is shown at i / 2 s.
+        let first = (start * 2.0).ceil() as usize;
+        let last = ((end * 2.0).floor() as usize).min(399);
+        let want: Vec<PathBuf> = (first..=last).map(|i| video_dir.join(format!("{:05}.png", i + 1))).collect();
+        assert_eq!(files, &want, "{}", clip.id);
+    }
+    assert_eq!(summary.skipped.get("missing video file"), None);
 }

@@ -17,6 +17,7 @@
 use super::annotations::{read_annotations, Segment, VideoAnnotation};
 use super::numeric::{interp, linspace, wrap_degrees};
 use super::track::{read_track, Track};
+use crate::frames::listing::list_frame_dir;
 use crate::manifest::{Clip, ClipSource};
 use crate::signals::{Signals, SERIES_LEN};
 use anyhow::Result;
@@ -34,7 +35,19 @@ const VIDEO_EXTENSIONS: [&str; 3] = ["mov", "mp4", "MOV"];
 pub struct BddxPaths {
     pub csv: PathBuf,
     pub info_dir: PathBuf,
-    pub video_dir: PathBuf,
+    pub media: Media,
+}
+
+/// Where each video's pictures are.
+#[derive(Debug, Clone)]
+pub enum Media {
+    /// `{video}.mov` / `.mp4` files (clips cut by time; ragdrive cannot decode H.264 itself).
+    Videos(PathBuf),
+    /// Frames extracted beforehand at `fps` frames per second, one directory per video
+    /// (`{dir}/{video}/`, natural name order, frame i shown at i / fps seconds, as
+    /// `ffmpeg -i {video}.mov -vf fps={fps} {dir}/{video}/%05d.png` writes them). A clip
+    /// lists the frames of its `[start, end]`.
+    Frames { dir: PathBuf, fps: f64 },
 }
 
 /// What an import produced and skipped.
@@ -56,7 +69,7 @@ impl ImportSummary {
 }
 
 /// Reads the BDD-X annotation CSV and info files and returns the clips (video paths as
-/// found in `video_dir`) with the import summary. Only an unreadable CSV is an error.
+/// as found in the media directory, or frame lists) with the import summary. Only an unreadable CSV is an error.
 pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
     let (videos, csv_skips) = read_annotations(&paths.csv)?;
     let mut summary = ImportSummary {
@@ -105,17 +118,27 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
                 continue;
             }
         };
-        let Some(video_path) = find_video(&paths.video_dir, video) else {
-            summary.skip(
-                "missing video file",
-                format!(
-                    "line {}: no {}.{{mov,mp4}} in {}",
-                    video.line,
-                    video.video_name,
-                    paths.video_dir.display()
-                ),
-            );
-            continue;
+        let media = match &paths.media {
+            Media::Videos(dir) => match find_video(dir, video) {
+                Some(path) => VideoMedia::File(path),
+                None => {
+                    summary.skip(
+                        "missing video file",
+                        format!("line {}: no {}.{{mov,mp4}} in {}", video.line, video.video_name, dir.display()),
+                    );
+                    continue;
+                }
+            },
+            Media::Frames { dir, fps } => match list_frame_dir(&dir.join(&video.video_name)) {
+                Ok(frames) if !frames.is_empty() => VideoMedia::Frames { frames, fps: *fps },
+                _ => {
+                    summary.skip(
+                        "missing frame directory",
+                        format!("line {}: no frames in {}", video.line, dir.join(&video.video_name).display()),
+                    );
+                    continue;
+                }
+            },
         };
         for segment in &video.segments {
             let detail = || {
@@ -143,7 +166,10 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
                     segment.end
                 ));
             }
-            clips.push(clip_for_segment(video, segment, &track, &video_path));
+            match clip_for_segment(video, segment, &track, &media) {
+                Some(clip) => clips.push(clip),
+                None => summary.skip("segment outside the extracted frames", format!("{}: {} - {} s", detail(), segment.start, segment.end)),
+            }
         }
     }
     summary.clips = clips.len();
@@ -162,24 +188,43 @@ fn find_video(dir: &Path, video: &VideoAnnotation) -> Option<PathBuf> {
         .find(|p| p.is_file())
 }
 
+/// One video's pictures, found.
+enum VideoMedia {
+    File(PathBuf),
+    Frames { frames: Vec<PathBuf>, fps: f64 },
+}
+
+/// The clip of one segment; `None` when no extracted frame falls in it.
 fn clip_for_segment(
     video: &VideoAnnotation,
     segment: &Segment,
     track: &Track,
-    video_path: &Path,
-) -> Clip {
-    Clip {
-        id: format!("{}_{}", video.video_name, segment.number),
-        source: ClipSource::Video {
-            path: video_path.to_path_buf(),
+    media: &VideoMedia,
+) -> Option<Clip> {
+    let source = match media {
+        VideoMedia::File(path) => ClipSource::Video {
+            path: path.clone(),
             start: Some(segment.start),
             end: Some(segment.end),
         },
+        VideoMedia::Frames { frames, fps } => {
+            // Frame i is shown at i / fps: the clip takes those with start <= i / fps <= end.
+            let first = (segment.start * fps).ceil().max(0.0) as usize;
+            let last = ((segment.end * fps).floor() as usize).min(frames.len().saturating_sub(1));
+            if first > last || first >= frames.len() {
+                return None;
+            }
+            ClipSource::FrameFiles(frames[first..=last].to_vec())
+        }
+    };
+    Some(Clip {
+        id: format!("{}_{}", video.video_name, segment.number),
+        source,
         signals: segment_signals(track, segment.start, segment.end),
         action: Some(segment.action.clone()),
         justification: Some(segment.justification.clone()),
         kind: None,
-    }
+    })
 }
 
 /// The 8-value series of `[start, end]` (see the module documentation).

@@ -7,4 +7,4 @@ pub mod import;
 mod numeric;
 pub mod track;
 
-pub use import::{import_bddx, segment_signals, BddxPaths, ImportSummary};
+pub use import::{import_bddx, segment_signals, BddxPaths, ImportSummary, Media};
