@@ -139,7 +139,7 @@ impl fmt::Display for RetrievalKey {
 /// Scales each row of `rows` ([n, dim]) to unit L2 norm (in f64); a zero or non-finite
 /// row is an error naming `what` and the row.
 pub fn normalise_rows(rows: &mut [f32], dim: usize, what: &str) -> Result<()> {
-    if dim == 0 || rows.len() % dim != 0 {
+    if dim == 0 || !rows.len().is_multiple_of(dim) {
         bail!("{what}: {} values are not whole rows of {dim}", rows.len());
     }
     for (r, row) in rows.chunks_exact_mut(dim).enumerate() {
@@ -216,7 +216,7 @@ impl MemoryIndex {
     /// An index over given unit rows [n, dim] (e.g. from [`key_rows`]); `input_dim` is the
     /// width of the retrieval inputs [`MemoryIndex::query_keys`] accepts.
     pub fn from_rows(ctx: &GpuContext, key: RetrievalKey, rows: &[f32], dim: usize, input_dim: usize) -> Result<Self> {
-        if dim == 0 || rows.is_empty() || rows.len() % dim != 0 {
+        if dim == 0 || rows.is_empty() || !rows.len().is_multiple_of(dim) {
             bail!("memory index: {} values are not whole rows of {dim}", rows.len());
         }
         let len = rows.len() / dim;
@@ -247,7 +247,7 @@ impl MemoryIndex {
     /// memory's widths), the normalised video parts for a video index (`retriever`
     /// unused).
     pub fn query_keys(&self, ctx: &GpuContext, retriever: Option<&Retriever>, inputs: &[f32]) -> Result<Vec<f32>> {
-        if inputs.is_empty() || inputs.len() % self.input_dim != 0 {
+        if inputs.is_empty() || !inputs.len().is_multiple_of(self.input_dim) {
             bail!("retrieval inputs of {} values are not whole rows of the memory's {}", inputs.len(), self.input_dim);
         }
         let n = inputs.len() / self.input_dim;

@@ -78,11 +78,16 @@ fn assets_dir(flag: Option<&Path>) -> Result<PathBuf> {
 /// errors of one clip set, one line each (METEOR needs Java and is left to `ragdrive eval`).
 fn summary(clips: &[Clip], results: &HashMap<&str, &Inference>) -> Result<String> {
     let mut out = String::new();
-    for (name, pred, truth) in [
-        ("action", (|r: &Inference| r.action.clone()) as fn(&Inference) -> String, (|c: &Clip| c.action.clone().unwrap_or_default()) as fn(&Clip) -> String),
-        ("justification", |r| r.justification.clone(), |c| c.justification.clone().unwrap_or_default()),
-    ] {
-        let segments: Vec<CaptionSegment> = clips.iter().map(|c| CaptionSegment { hypothesis: pred(results[c.id.as_str()]), references: vec![truth(c)] }).collect();
+    type Answer = (&'static str, fn(&Inference) -> &str, fn(&Clip) -> Option<&str>);
+    let answers: [Answer; 2] = [
+        ("action", |r| &r.action, |c| c.action.as_deref()),
+        ("justification", |r| &r.justification, |c| c.justification.as_deref()),
+    ];
+    for (name, answer, truth) in answers {
+        let segments: Vec<CaptionSegment> = clips
+            .iter()
+            .map(|c| CaptionSegment { hypothesis: answer(results[c.id.as_str()]).to_string(), references: vec![truth(c).unwrap_or_default().to_string()] })
+            .collect();
         let s = score_captions(&segments, None)?;
         out.push_str(&format!("  {name:<14} BLEU-4 {:>5.1}  ROUGE-L {:>5.1}  CIDEr {:>6.1}  (x100)\n", s.bleu[3] * 100.0, s.rouge_l * 100.0, s.cider * 100.0));
     }

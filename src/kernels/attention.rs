@@ -108,7 +108,7 @@ pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel
     if a.head_dim == 0 || a.head_dim > 256 {
         bail!("attention: head_dim {} unsupported (1..=256)", a.head_dim);
     }
-    if a.kv_heads == 0 || a.heads % a.kv_heads != 0 {
+    if a.kv_heads == 0 || !a.heads.is_multiple_of(a.kv_heads) {
         bail!("attention: {} heads are not a multiple of {} kv heads", a.heads, a.kv_heads);
     }
     if a.n_q == 0 || a.n_kv == 0 || a.batches == 0 {

@@ -123,7 +123,7 @@ pub fn add_inplace(rec: &mut Recorder, n: usize, a: Span, out: Span) -> Result<(
 
 /// out[i] += a[i % width] for n values: broadcasts a block of `width` values over repeats.
 pub fn add_broadcast_inplace(rec: &mut Recorder, n: usize, width: usize, a: Span, out: Span) -> Result<()> {
-    if width == 0 || n % width != 0 {
+    if width == 0 || !n.is_multiple_of(width) {
         bail!("broadcast add: {n} values are not whole rows of {width}");
     }
     run(rec, "add_rows_inplace", n, a, None, out, 0.0, width)

@@ -46,7 +46,7 @@ impl PatchGeometry {
 
 /// pixels [frames, C, H, W] -> patches [frames * gh * gw, C * P * P].
 pub fn im2col(rec: &mut Recorder, g: PatchGeometry, pixels: &GpuBuffer, patches: &GpuBuffer) -> Result<()> {
-    if g.patch == 0 || g.height % g.patch != 0 || g.width % g.patch != 0 {
+    if g.patch == 0 || !g.height.is_multiple_of(g.patch) || !g.width.is_multiple_of(g.patch) {
         bail!("image {}x{} is not a whole number of {}-pixel patches", g.height, g.width, g.patch);
     }
     if pixels.len < g.frames * g.channels * g.height * g.width {

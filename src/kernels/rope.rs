@@ -49,7 +49,7 @@ pub fn rope_angles(head_dim: usize, theta: f64, max_positions: usize) -> (Vec<f3
 
 impl RopeTable {
     pub fn new(ctx: &GpuContext, head_dim: usize, theta: f64, max_positions: usize) -> Result<Self> {
-        if head_dim % 2 != 0 || head_dim == 0 {
+        if !head_dim.is_multiple_of(2) || head_dim == 0 {
             bail!("RoPE needs an even head_dim, got {head_dim}");
         }
         let (cos, sin) = rope_angles(head_dim, theta, max_positions);

@@ -43,7 +43,7 @@ pub struct Hit {
 /// `exclude[q]` lists row indices that query q must not return (e.g. its own entry).
 pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &[Vec<usize>]) -> Result<Vec<Vec<Hit>>> {
     let dim = db.cols;
-    if queries.len() % dim != 0 || queries.is_empty() {
+    if !queries.len().is_multiple_of(dim) || queries.is_empty() {
         bail!("top-k: queries of {} values are not whole rows of {dim}", queries.len());
     }
     let n_queries = queries.len() / dim;
