@@ -157,7 +157,7 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
     println!("\n=== summary\n{summaries}");
     let by_id: HashMap<&str, &Inference> = all_results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
     let clip_refs: Vec<&Clip> = all_clips.iter().collect();
-    write_eval_report(&args.report, &opened, &clip_refs, &by_id, &format!("{} | {}", ctx.describe(), summaries.replace('\n', " ")))?;
+    write_eval_report(&args.report, "ragdrive demo: RA-ICL on the bundled tiny RAG-Driver", &opened, &clip_refs, &by_id, &format!("{} | {}", ctx.describe(), summaries.replace('\n', " ")))?;
     println!("wrote {} ({} clips) in {:.1} s", args.report.display(), all_clips.len(), start.elapsed().as_secs_f64());
     Ok(())
 }

@@ -205,7 +205,7 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
     let by_id: HashMap<&str, &Inference> = finished.results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
     score(&args.out, &clips, &by_id, args.meteor_jar.as_deref())?;
     if let Some(path) = &args.report {
-        write_eval_report(path, &opened, &clips, &by_id, &ctx.describe())?;
+        write_eval_report(path, "ragdrive eval", &opened, &clips, &by_id, &ctx.describe())?;
         eprintln!("wrote {}", path.display());
     }
     eprintln!("wrote predictions, references and metrics.json to {}", args.out.display());
@@ -213,7 +213,7 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
 }
 
 /// The report of every clip (frames reloaded from the clips' sources and the memory).
-pub fn write_eval_report(path: &Path, opened: &super::ra_icl::Opened, clips: &[&Clip], results: &HashMap<&str, &Inference>, summary: &str) -> Result<()> {
+pub fn write_eval_report(path: &Path, title: &str, opened: &super::ra_icl::Opened, clips: &[&Clip], results: &HashMap<&str, &Inference>, summary: &str) -> Result<()> {
     let mut frames = Vec::new();
     for clip in clips {
         let query = Query::from_clip(&opened.model, clip)?;
@@ -238,5 +238,5 @@ pub fn write_eval_report(path: &Path, opened: &super::ra_icl::Opened, clips: &[&
             }
         })
         .collect();
-    write_report(path, "ragdrive eval", summary, &items)
+    write_report(path, title, summary, &items)
 }
