@@ -8,36 +8,8 @@
 // Grouped-query heads: query head h reads kv head h / (heads / kv_heads).
 // Causal: query t (absolute position pos0 + t) sees keys 0 ..= pos0 + t.
 // Keys are processed in blocks of 256 with an online softmax (running max and sum);
-// the workgroup reductions come from reduce.wgsl, composed in front.
-struct Params {
-    n_q: u32,
-    n_kv: u32,
-    heads: u32,
-    kv_heads: u32,
-    head_dim: u32,
-    batches: u32,
-    causal: u32,
-    pos0: u32,
-    q_offset: u32,
-    k_offset: u32,
-    v_offset: u32,
-    o_offset: u32,
-    q_seq_stride: u32,
-    q_batch_stride: u32,
-    kv_seq_stride: u32,
-    kv_batch_stride: u32,
-    o_seq_stride: u32,
-    o_batch_stride: u32,
-    scale: f32,
-    _pad0: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> q: array<f32>;
-@group(0) @binding(2) var<storage, read> k: array<f32>;
-@group(0) @binding(3) var<storage, read> v: array<f32>;
-@group(0) @binding(4) var<storage, read_write> o: array<f32>;
-
+// the workgroup reductions come from reduce.wgsl and Params and the bindings from
+// attention_params.wgsl, both composed in front.
 const BLOCK: u32 = 256u;
 const MAX_DIMS_PER_THREAD: u32 = 4u; // head_dim <= 256
 const NEG: f32 = -3.0e38;

@@ -1,7 +1,8 @@
 // Query-tiled scaled dot-product attention, for n_q > 1 (prefill, CLIP, temporal attention).
-// Same Params, bindings and strided layouts as attention.wgsl (see there); composed after a
-// head-dim file that sets MAX_D (head_dim padded with zeros up to it), D4 = MAX_D / 4 and
-// BLOCK_KEYS (keys per staged block, 2048 / MAX_D so one K and one V block fill 8 KiB each).
+// Params and bindings come from attention_params.wgsl, the strided layouts are those of
+// attention.wgsl (see there). Composed after a head-dim file that sets MAX_D (head_dim
+// padded with zeros up to it), D4 = MAX_D / 4 and BLOCK_KEYS (keys per staged block,
+// 2048 / MAX_D so one K and one V block fill 8 KiB each).
 //
 // One workgroup of TILE = 64 invocations per (tile of 64 queries, head, batch). Invocation i
 // owns query t0 + i: its scaled query, running max and sum and the output accumulator stay
@@ -17,34 +18,6 @@
 // loaded; the diagonal blocks mask per query. No early return and no branch around the
 // loops: workgroups past the grid and queries past n_q compute a clamped copy and store
 // nothing.
-struct Params {
-    n_q: u32,
-    n_kv: u32,
-    heads: u32,
-    kv_heads: u32,
-    head_dim: u32,
-    batches: u32,
-    causal: u32,
-    pos0: u32,
-    q_offset: u32,
-    k_offset: u32,
-    v_offset: u32,
-    o_offset: u32,
-    q_seq_stride: u32,
-    q_batch_stride: u32,
-    kv_seq_stride: u32,
-    kv_batch_stride: u32,
-    o_seq_stride: u32,
-    o_batch_stride: u32,
-    scale: f32,
-    _pad0: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(1) var<storage, read> q: array<f32>;
-@group(0) @binding(2) var<storage, read> k: array<f32>;
-@group(0) @binding(3) var<storage, read> v: array<f32>;
-@group(0) @binding(4) var<storage, read_write> o: array<f32>;
 
 const TILE: u32 = 64u;
 const QT: u32 = 128u; // queries per workgroup of attention_tiled_2rows
