@@ -3,7 +3,7 @@
 //! the GPU.
 //!
 //! The data path of one query:
-//! 1. [`preprocess_config`] of the model's tower -> `ragdrive_data::frames::load_clip`;
+//! 1. the tower's `VisionConfig::preprocess` -> `ragdrive_data::frames::load_clip`;
 //! 2. [`pooled_embeddings`] (the tower's `pooled` output: `post_layernorm` of each frame's
 //!    CLS after the last layer, averaged over the clip's frames; several clips per forward);
 //! 3. [`retrieval_input`]: pooled video embedding ++ the 28 signal values (speed x7,
@@ -31,7 +31,7 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
-use ragdrive_data::frames::{PreprocessConfig, PreprocessedClip};
+use ragdrive_data::frames::PreprocessedClip;
 use ragdrive_data::signals::{Signals, KEY_LEN};
 use ragdrive_memory::search::Hit;
 use ragdrive_memory::Memory;
@@ -50,11 +50,6 @@ const QUERIES_PER_CALL: usize = 65535;
 
 /// Most clips [`pooled_embeddings`] puts into one tower forward by default.
 pub const DEFAULT_CLIPS_PER_FORWARD: usize = 8;
-
-/// The frame preprocessing the tower expects (`VisionConfig::preprocess`).
-pub fn preprocess_config(tower: &VisionTower) -> PreprocessConfig {
-    tower.cfg.preprocess()
-}
 
 /// Errors unless the tower takes RGB frames (what the preprocessing produces).
 pub fn check_rgb_tower(tower: &VisionTower) -> Result<()> {

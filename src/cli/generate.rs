@@ -7,12 +7,12 @@ use anyhow::Result;
 use clap::Args;
 use serde::Serialize;
 
-use super::pixel_input::PixelInput;
+use super::pixel_input::{one_video_prompt, PixelInput};
 use super::video_budget::VideoBudgetArgs;
 use super::{ids_from_args, WeightsArg};
 use crate::gpu::GpuContext;
 use crate::models::llama::{choose_format, LanguageModel, Sampling, Session};
-use crate::models::multimodal::{check_video_count, positions, segments, MultimodalModel, Part, VideoRows};
+use crate::models::multimodal::{positions, segments, MultimodalModel, Part, VideoRows};
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
@@ -87,17 +87,8 @@ fn prepare(args: &GenerateArgs, ctx: &GpuContext) -> Result<Prepared> {
         return Ok(Prepared { lm, parts: vec![Part::Tokens(ids)], videos: Vec::new(), rows_per_video: 0 });
     }
     let model = MultimodalModel::open(ctx, &args.model, args.video_tower.as_deref(), format, args.budget.budget())?;
-    let parts = match &args.prompt {
-        Some(text) => model.text_parts(text, true)?,
-        None => model.id_parts(&ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?)?,
-    };
-    check_video_count(&parts, 1).map_err(|e| e.context("put `<video>` in --prompt where the video goes"))?;
-    let (pixels, frames, _) = args.video.load(&model.vision.tower.cfg)?;
-    if frames != model.frames_per_video() {
-        anyhow::bail!("the video has {frames} frames; this model takes {} per video", model.frames_per_video());
-    }
-    let encoded = model.encode_videos(ctx, &pixels, 1)?;
-    let videos = vec![model.upload_rows(ctx, &encoded.projected)?];
+    let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
+    let (parts, videos) = one_video_prompt(ctx, &model, args.prompt.as_deref(), ids, &args.video)?;
     let rows_per_video = model.rows_per_video();
     Ok(Prepared { lm: model.lm, parts, videos, rows_per_video })
 }

@@ -3,7 +3,7 @@
 //!
 //! - `build --model DIR --retriever DIR --data MANIFEST.jsonl --out MEM`: every clip of the
 //!   manifest (each needs `action` and `justification`; a clip without is an error naming
-//!   its line) is preprocessed for the model's tower ([`crate::retrieval::preprocess_config`]),
+//!   its line) is preprocessed for the model's tower (`VisionConfig::preprocess`),
 //!   encoded by the tower (several clips per forward, `--clips-per-forward`), turned into
 //!   its retrieval input (pooled video ++ 28 signal values) and embedded by the retriever;
 //!   the entries (with their preprocessed u8 frames) are streamed into one atomic commit.
@@ -44,7 +44,7 @@ use crate::gpu::GpuContext;
 use crate::models::retriever::Retriever;
 use crate::models::vision::VisionModel;
 use crate::retrieval::{
-    clips_per_forward, key_rows, memory_signals, model_fingerprint, pooled_embeddings, preprocess_config,
+    clips_per_forward, key_rows, memory_signals, model_fingerprint, pooled_embeddings,
     retrieval_input, retriever_fingerprint, MemoryIndex, RetrievalKey, SIGNAL_KEY_LEN,
 };
 
@@ -243,7 +243,7 @@ impl ClipEncoder {
     pub fn open(ctx: &GpuContext, model_dir: &Path, args: &EncoderArgs) -> Result<Self> {
         let model = VisionModel::open(ctx, model_dir, args.video_tower.as_deref(), args.weights.into())
             .with_context(|| format!("opening model {}", model_dir.display()))?;
-        let preprocess = preprocess_config(&model.tower);
+        let preprocess = model.tower.cfg.preprocess();
         let per_forward = clips_per_forward(ctx, &model.tower, args.clips_per_forward);
         Ok(Self { model, model_dir: model_dir.to_path_buf(), preprocess, per_forward })
     }
@@ -258,8 +258,7 @@ impl ClipEncoder {
     }
 
     pub fn geometry(&self) -> FrameGeometry {
-        let s = self.preprocess.size as u32;
-        FrameGeometry { t: self.preprocess.num_frames as u32, h: s, w: s }
+        frame_geometry(&self.preprocess)
     }
 
     /// Preprocesses `clips` (in parallel on the CPU; `name(i)` names clip i in errors).
@@ -451,19 +450,40 @@ pub fn run_build(cmd: &BuildCmd, adapter: Option<&str>) -> Result<()> {
     Ok(())
 }
 
-/// The model (and tower) directory: the flag, else the memory's sources.json.
-fn resolve_model(memory: &Memory, flag: Option<&Path>, encoder: &EncoderArgs) -> Result<(PathBuf, EncoderArgs)> {
-    let mut enc = encoder.clone();
-    if let Some(dir) = flag {
-        return Ok((dir.to_path_buf(), enc));
+/// The model directory and tower directory a command on the memory in `memory_dir` uses:
+/// `model` (with `video_tower` as given), else the memory's sources.json (its tower unless
+/// `video_tower` names one).
+pub fn resolve_model_dirs(memory_dir: &Path, model: Option<&Path>, video_tower: Option<&Path>) -> Result<(PathBuf, Option<PathBuf>)> {
+    if let Some(dir) = model {
+        return Ok((dir.to_path_buf(), video_tower.map(Path::to_path_buf)));
     }
-    let sources = Sources::read(memory.dir())?.with_context(|| {
-        format!("{} has no {SOURCES_FILE} naming its model; pass --model DIR", memory.dir().display())
-    })?;
-    if enc.video_tower.is_none() {
-        enc.video_tower = sources.video_tower;
+    let sources = Sources::read(memory_dir)?
+        .with_context(|| format!("{} has no {SOURCES_FILE} naming its model; pass --model DIR", memory_dir.display()))?;
+    Ok((sources.model, video_tower.map(Path::to_path_buf).or(sources.video_tower)))
+}
+
+/// Fails unless a model with `fingerprint` that preprocesses clips to `frames` is the one
+/// `memory` was built with: entries of another tower are not comparable with its queries.
+pub fn check_built_with(memory: &Memory, model_dir: &Path, fingerprint: &str, frames: FrameGeometry) -> Result<()> {
+    let header = memory.header();
+    if fingerprint != header.model_fingerprint {
+        bail!(
+            "model {} has fingerprint {fingerprint}, but memory {} was built with model {}; its entries are not comparable (build a new memory)",
+            model_dir.display(),
+            memory.dir().display(),
+            header.model_fingerprint
+        );
     }
-    Ok((sources.model, enc))
+    if frames != header.frames {
+        bail!("model {} preprocesses to {frames:?}, the memory stores {:?}", model_dir.display(), header.frames);
+    }
+    Ok(())
+}
+
+/// The frames of one clip as a memory stores them after `preprocess`.
+pub fn frame_geometry(preprocess: &PreprocessConfig) -> FrameGeometry {
+    let s = preprocess.size as u32;
+    FrameGeometry { t: preprocess.num_frames as u32, h: s, w: s }
 }
 
 fn resolve_retriever(memory: &Memory, flag: Option<&Path>) -> Result<PathBuf> {
@@ -477,21 +497,9 @@ fn resolve_retriever(memory: &Memory, flag: Option<&Path>) -> Result<PathBuf> {
 
 /// Opens the encoder for `memory`, checking it is the model the memory was built with.
 fn memory_encoder(ctx: &GpuContext, memory: &Memory, flag: Option<&Path>, encoder: &EncoderArgs) -> Result<ClipEncoder> {
-    let (dir, enc) = resolve_model(memory, flag, encoder)?;
-    let encoder = ClipEncoder::open(ctx, &dir, &enc)?;
-    let header = memory.header();
-    let fp = encoder.fingerprint()?;
-    if fp != header.model_fingerprint {
-        bail!(
-            "model {} has fingerprint {fp}, but memory {} was built with model {}; its entries are not comparable (build a new memory)",
-            dir.display(),
-            memory.dir().display(),
-            header.model_fingerprint
-        );
-    }
-    if encoder.geometry() != header.frames {
-        bail!("model {} preprocesses to {:?}, the memory stores {:?}", dir.display(), encoder.geometry(), header.frames);
-    }
+    let (dir, video_tower) = resolve_model_dirs(memory.dir(), flag, encoder.video_tower.as_deref())?;
+    let encoder = ClipEncoder::open(ctx, &dir, &EncoderArgs { video_tower, ..encoder.clone() })?;
+    check_built_with(memory, &dir, &encoder.fingerprint()?, encoder.geometry())?;
     Ok(encoder)
 }
 

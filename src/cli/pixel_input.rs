@@ -7,6 +7,8 @@ use anyhow::{bail, Context, Result};
 use ragdrive_data::frames::load_clip;
 use ragdrive_data::manifest::ClipSource;
 
+use crate::gpu::GpuContext;
+use crate::models::multimodal::{check_video_count, MultimodalModel, Part, VideoRows};
 use crate::models::vision::VisionConfig;
 use crate::weights::WeightStore;
 
@@ -77,3 +79,26 @@ fn read_pixels(path: &Path) -> Result<(Vec<f32>, [usize; 4])> {
     Ok((store.f32(name, &shape)?, dims))
 }
 
+
+/// A prompt with one video (`probe mllm`, `generate`): its parts, from `prompt` text with a
+/// `<video>` marker or else from `ids` with a run of `video_token_index`, and the video's
+/// projected rows on the GPU.
+pub fn one_video_prompt(
+    ctx: &GpuContext,
+    model: &MultimodalModel,
+    prompt: Option<&str>,
+    ids: impl FnOnce() -> Result<Vec<u32>>,
+    video: &PixelInput,
+) -> Result<(Vec<Part>, Vec<VideoRows>)> {
+    let parts = match prompt {
+        Some(text) => model.text_parts(text, true)?,
+        None => model.id_parts(&ids()?)?,
+    };
+    check_video_count(&parts, 1).context("put `<video>` in --prompt (or a run of video_token_index in --ids) where the video goes")?;
+    let (pixels, frames, _) = video.load(&model.vision.tower.cfg)?;
+    if frames != model.frames_per_video() {
+        bail!("the video has {frames} frames; this model takes {} per video", model.frames_per_video());
+    }
+    let encoded = model.encode_videos(ctx, &pixels, 1)?;
+    Ok((parts, vec![model.upload_rows(ctx, &encoded.projected)?]))
+}

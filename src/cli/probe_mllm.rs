@@ -11,12 +11,12 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
-use super::pixel_input::PixelInput;
+use super::pixel_input::{one_video_prompt, PixelInput};
 use super::video_budget::VideoBudgetArgs;
 use super::{ids_from_args, WeightsArg};
 use crate::gpu::GpuContext;
 use crate::models::llama::{Sampling, Session};
-use crate::models::multimodal::{check_video_count, positions, segments, MultimodalModel, Part};
+use crate::models::multimodal::{positions, segments, MultimodalModel};
 use crate::weights::write_f32_tensors;
 
 #[derive(Debug, Args)]
@@ -52,17 +52,8 @@ pub struct ProbeMllmArgs {
 pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let model = MultimodalModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into(), args.budget.budget())?;
-    let parts: Vec<Part> = match &args.prompt {
-        Some(text) => model.text_parts(text, true)?,
-        None => model.id_parts(&ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?)?,
-    };
-    check_video_count(&parts, 1)?;
-    let (pixels, frames, _) = args.input.load(&model.vision.tower.cfg)?;
-    if frames != model.frames_per_video() {
-        anyhow::bail!("the video has {frames} frames; this model takes {} per video", model.frames_per_video());
-    }
-    let encoded = model.encode_videos(&ctx, &pixels, 1)?;
-    let videos = [model.upload_rows(&ctx, &encoded.projected)?];
+    let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
+    let (parts, videos) = one_video_prompt(&ctx, &model, args.prompt.as_deref(), ids, &args.input)?;
     let n = positions(&parts, model.rows_per_video());
     let mut session = Session::new(&ctx, &model.lm.model, n, Sampling::default())?;
     session.prefill(&segments(&parts, &videos)?)?;

@@ -1,13 +1,13 @@
 //! What `ragdrive prompt`, `infer`, `eval` and `demo` share: the model, memory and retrieval
 //! flags, and opening all of it into a [`Scheduler`].
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use ragdrive_memory::Memory;
 
-use super::memory::{memory_retriever, Sources};
+use super::memory::{check_built_with, frame_geometry, memory_retriever, resolve_model_dirs};
 use super::video_budget::VideoBudgetArgs;
 use super::WeightsArg;
 use crate::gpu::GpuContext;
@@ -78,21 +78,16 @@ impl PipelineArgs {
             (Some(dir), _) => Some(Memory::open(dir)?),
             (None, _) => bail!("retrieval needs --memory MEM (or pass --no-retrieval for the base model)"),
         };
-        let sources = match &self.memory {
-            Some(dir) => Sources::read(dir)?,
-            None => None,
+        let (model_dir, video_tower) = match (&self.memory, &self.model) {
+            (Some(dir), _) => resolve_model_dirs(dir, self.model.as_deref(), self.video_tower.as_deref())?,
+            (None, Some(dir)) => (dir.clone(), self.video_tower.clone()),
+            (None, None) => bail!("give --model DIR (or --memory MEM, whose sources.json names its model)"),
         };
-        let model_dir = match (&self.model, &sources) {
-            (Some(dir), _) => dir.clone(),
-            (None, Some(s)) => s.model.clone(),
-            (None, None) => bail!("give --model DIR (no memory with a sources.json names one)"),
-        };
-        let video_tower = self.video_tower.clone().or_else(|| sources.as_ref().filter(|_| self.model.is_none()).and_then(|s| s.video_tower.clone()));
         let format = choose_format(ctx, self.weights.map(Into::into));
         eprintln!("{}; weights {format:?}", ctx.describe());
         let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), format, self.budget.budget()).with_context(|| format!("opening model {}", model_dir.display()))?;
         if let Some(memory) = &memory {
-            check_memory_model(&model, memory, &model_dir)?;
+            check_built_with(memory, &model_dir, &model.fingerprint, frame_geometry(&model.preprocess()))?;
         }
         Ok(Opened { model, memory })
     }
@@ -114,23 +109,3 @@ impl PipelineArgs {
     }
 }
 
-/// A memory's keys come from one tower: querying it with another would compare
-/// incomparable vectors, so that is an error rather than a silently poor retrieval.
-fn check_memory_model(model: &MultimodalModel, memory: &Memory, dir: &Path) -> Result<()> {
-    let header = memory.header();
-    if model.fingerprint != header.model_fingerprint {
-        bail!(
-            "model {} has fingerprint {}, but memory {} was built with model {}; its entries are not comparable (build a memory with this model)",
-            dir.display(),
-            model.fingerprint,
-            memory.dir().display(),
-            header.model_fingerprint
-        );
-    }
-    let pre = model.preprocess();
-    let f = header.frames;
-    if (f.t as usize, f.h as usize, f.w as usize) != (pre.num_frames, pre.size, pre.size) {
-        bail!("memory {} stores {} frames of {}x{}, the model takes {} of {}x{}", memory.dir().display(), f.t, f.h, f.w, pre.num_frames, pre.size, pre.size);
-    }
-    Ok(())
-}
