@@ -25,7 +25,7 @@ use super::memory::ManifestClips;
 use super::ra_icl::PipelineArgs;
 use crate::gpu::GpuContext;
 use crate::io::write_atomic;
-use crate::pipeline::report::{write_report, Filmstrip, GroundTruth, ReportItem};
+use crate::pipeline::report::{example_frames, write_report, GroundTruth, ReportItem};
 use crate::pipeline::{Inference, Query, Scheduler};
 
 #[derive(Args, Debug)]
@@ -217,25 +217,15 @@ pub fn write_eval_report(path: &Path, title: &str, opened: &super::ra_icl::Opene
     let mut frames = Vec::new();
     for clip in clips {
         let query = Query::from_clip(&opened.model, clip)?;
-        let inf = results[clip.id.as_str()];
-        let examples: Vec<Vec<u8>> = match &opened.memory {
-            Some(m) => inf.examples.iter().map(|e| m.frames(e.index).map(|f| f.data)).collect::<Result<_, _>>()?,
-            None => Vec::new(),
-        };
+        let examples = example_frames(opened.memory.as_ref(), results[clip.id.as_str()])?;
         frames.push((query, examples));
     }
     let items: Vec<ReportItem> = clips
         .iter()
         .zip(&frames)
         .map(|(clip, (query, examples))| {
-            let (count, size) = (query.frames.num_frames(), query.frames.size());
-            ReportItem {
-                title: clip.id.clone(),
-                query: Filmstrip { frames: query.frames.frames_u8(), count, size },
-                examples: examples.iter().map(|f| Filmstrip { frames: f, count, size }).collect(),
-                inference: results[clip.id.as_str()],
-                truth: GroundTruth { action: clip.action.clone(), justification: clip.justification.clone(), control: Some(control_answer(&clip.signals)) },
-            }
+            let truth = GroundTruth { action: clip.action.clone(), justification: clip.justification.clone(), control: Some(control_answer(&clip.signals)) };
+            ReportItem::new(clip.id.clone(), query, examples, results[clip.id.as_str()], truth)
         })
         .collect();
     write_report(path, title, summary, &items)

@@ -10,7 +10,7 @@ use ragdrive_data::prompt::control_answer;
 use super::query_input::QueryArgs;
 use super::ra_icl::PipelineArgs;
 use crate::gpu::GpuContext;
-use crate::pipeline::report::{write_report, Filmstrip, GroundTruth, ReportItem};
+use crate::pipeline::report::{example_frames, write_report, GroundTruth, ReportItem};
 use crate::pipeline::{Inference, Query};
 
 #[derive(Args, Debug)]
@@ -69,12 +69,8 @@ pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let opened = args.pipeline.open(&ctx)?;
     let scheduler = args.pipeline.scheduler(&ctx, &opened)?;
-    let start = std::time::Instant::now();
     let q = Query::from_clip(&opened.model, &query.clip)?;
-    let preprocess_s = start.elapsed().as_secs_f64();
-    let mut inference = scheduler.infer(&q)?;
-    inference.timings.preprocess_s = preprocess_s;
-    inference.timings.total_s += preprocess_s;
+    let inference = scheduler.infer(&q)?;
     let truth = GroundTruth {
         action: query.clip.action.clone(),
         justification: query.clip.justification.clone(),
@@ -86,18 +82,8 @@ pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
         print_inference(&inference, &truth);
     }
     if let Some(path) = &args.report {
-        let size = q.frames.size();
-        let example_frames: Vec<Vec<u8>> = match &opened.memory {
-            Some(memory) => inference.examples.iter().map(|e| memory.frames(e.index).map(|f| f.data)).collect::<Result<_, _>>()?,
-            None => Vec::new(),
-        };
-        let item = ReportItem {
-            title: format!("query {}", query.clip.id),
-            query: Filmstrip { frames: q.frames.frames_u8(), count: q.frames.num_frames(), size },
-            examples: example_frames.iter().map(|f| Filmstrip { frames: f, count: q.frames.num_frames(), size }).collect(),
-            inference: &inference,
-            truth,
-        };
+        let examples = example_frames(opened.memory.as_ref(), &inference)?;
+        let item = ReportItem::new(format!("query {}", query.clip.id), &q, &examples, &inference, truth);
         write_report(path, "ragdrive infer", &ctx.describe(), &[item])?;
         eprintln!("wrote {}", path.display());
     }

@@ -9,7 +9,9 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use base64::Engine as _;
 
-use super::scheduler::Inference;
+use ragdrive_memory::Memory;
+
+use super::scheduler::{Inference, Query};
 use crate::io::write_atomic;
 
 /// `[T, S, S, 3]` RGB frames of one clip.
@@ -34,6 +36,29 @@ pub struct ReportItem<'a> {
     pub examples: Vec<Filmstrip<'a>>,
     pub inference: &'a Inference,
     pub truth: GroundTruth,
+}
+
+impl<'a> ReportItem<'a> {
+    /// The item of one query; `examples` are its examples' frames ([`example_frames`]),
+    /// which have the query's geometry.
+    pub fn new(title: String, query: &'a Query, examples: &'a [Vec<u8>], inference: &'a Inference, truth: GroundTruth) -> Self {
+        let (count, size) = (query.frames.num_frames(), query.frames.size());
+        ReportItem {
+            title,
+            query: Filmstrip { frames: query.frames.frames_u8(), count, size },
+            examples: examples.iter().map(|f| Filmstrip { frames: f, count, size }).collect(),
+            inference,
+            truth,
+        }
+    }
+}
+
+/// The stored frames of an inference's examples (none without a memory).
+pub fn example_frames(memory: Option<&Memory>, inference: &Inference) -> Result<Vec<Vec<u8>>> {
+    let Some(memory) = memory else {
+        return Ok(Vec::new());
+    };
+    inference.examples.iter().map(|e| Ok(memory.frames(e.index)?.data)).collect()
 }
 
 /// Frames side by side as one PNG data URI, each at most 128 px (nearest-neighbour).

@@ -86,13 +86,16 @@ pub struct Query {
     pub id: Option<String>,
     pub frames: PreprocessedClip,
     pub signals: Signals,
+    /// Seconds reading and preprocessing the frames took (the inference's first stage).
+    pub load_s: f64,
 }
 
 impl Query {
     /// Loads a manifest clip's frames with the model's preprocessing.
     pub fn from_clip(model: &MultimodalModel, clip: &Clip) -> Result<Self> {
+        let start = Instant::now();
         let frames = load_clip(&clip.source, &model.preprocess()).with_context(|| format!("clip {:?}", clip.id))?;
-        Ok(Self { id: Some(clip.id.clone()), frames, signals: clip.signals.clone() })
+        Ok(Self { id: Some(clip.id.clone()), frames, signals: clip.signals.clone(), load_s: start.elapsed().as_secs_f64() })
     }
 }
 
@@ -317,17 +320,13 @@ impl<'a> Scheduler<'a> {
 
     /// Runs one manifest clip end to end (its frames loaded and preprocessed here).
     pub fn infer_clip(&self, clip: &Clip) -> Result<Inference> {
-        let start = Instant::now();
-        let query = Query::from_clip(self.model, clip)?;
-        let mut timings = Timings { preprocess_s: start.elapsed().as_secs_f64(), ..Default::default() };
-        let prepared = self.prepare(&query, &mut timings)?;
-        self.converse(query.id.clone(), prepared, timings, start)
+        self.infer(&Query::from_clip(self.model, clip)?)
     }
 
-    /// Runs one query end to end.
+    /// Runs one query end to end; its loading time counts as the first stage.
     pub fn infer(&self, query: &Query) -> Result<Inference> {
         let start = Instant::now();
-        let mut timings = Timings::default();
+        let mut timings = Timings { preprocess_s: query.load_s, ..Default::default() };
         let prepared = self.prepare(query, &mut timings)?;
         self.converse(query.id.clone(), prepared, timings, start)
     }
@@ -387,7 +386,7 @@ impl<'a> Scheduler<'a> {
             turns.push(Turn { question: question.to_string(), answer, ids, truncated: !ended, context_before, prefill_s, decode_s });
         }
         timings.decode_tokens_per_s = timings.generated_tokens as f64 / timings.decode_s.max(1e-9);
-        timings.total_s = start.elapsed().as_secs_f64();
+        timings.total_s = timings.preprocess_s + start.elapsed().as_secs_f64();
         let control = turns[2].answer.clone();
         let parsed = ragdrive_metrics::signal::parse_signal(&control);
         Ok(Inference {
