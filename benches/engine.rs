@@ -45,7 +45,13 @@ fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
 
 fn bench_matmul(ctx: &GpuContext) {
     println!("\n## matmul  Y = X W^T  (GFLOPS; CPU = {} threads, f32 weights)", cpu::threads());
-    let cases = [("tiny prefill", 40, 60, 60), ("tiny decode", 1, 400, 60), ("7B decode q/k/v/o", 1, 4096, 4096), ("7B decode MLP up", 1, 11008, 4096), ("7B prefill q/k/v/o", 512, 4096, 4096)];
+    let cases = [
+        ("tiny prefill", 40, 60, 60),
+        ("tiny decode", 1, 400, 60),
+        ("7B decode q/k/v/o", 1, 4096, 4096),
+        ("7B decode MLP up", 1, 11008, 4096),
+        ("7B prefill q/k/v/o", 512, 4096, 4096),
+    ];
     for (name, m, n, k) in cases {
         let x = rand_vec(m * k, 1);
         let w = rand_vec(n * k, 2);
@@ -85,9 +91,30 @@ fn bench_bandwidth(ctx: &GpuContext) {
     let gamma = ctx.upload(&vec![1.0f32; 4096]).unwrap();
     type Kernel<'a> = Box<dyn Fn(&mut Recorder) + 'a>;
     let kernels: Vec<(&str, f64, Kernel, Box<dyn Fn()>)> = vec![
-        ("add", 12.0, Box::new(|r: &mut Recorder| add(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()), Box::new(|| { std::hint::black_box(cpu::add(&a, &b)); })),
-        ("silu_mul", 12.0, Box::new(|r: &mut Recorder| silu_mul(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()), Box::new(|| { std::hint::black_box(cpu::silu_mul(&a, &b)); })),
-        ("rms_norm 4096", 8.0, Box::new(|r: &mut Recorder| rms_norm(r, Rows::dense(&ab, rows, 4096), 4096, &gamma, 1e-5, &out).unwrap()), Box::new(|| { std::hint::black_box(cpu::rms_norm(&a, 4096)); })),
+        (
+            "add",
+            12.0,
+            Box::new(|r: &mut Recorder| add(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()),
+            Box::new(|| {
+                std::hint::black_box(cpu::add(&a, &b));
+            }),
+        ),
+        (
+            "silu_mul",
+            12.0,
+            Box::new(|r: &mut Recorder| silu_mul(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()),
+            Box::new(|| {
+                std::hint::black_box(cpu::silu_mul(&a, &b));
+            }),
+        ),
+        (
+            "rms_norm 4096",
+            8.0,
+            Box::new(|r: &mut Recorder| rms_norm(r, Rows::dense(&ab, rows, 4096), 4096, &gamma, 1e-5, &out).unwrap()),
+            Box::new(|| {
+                std::hint::black_box(cpu::rms_norm(&a, 4096));
+            }),
+        ),
     ];
     for (name, bytes_per, gpu, cpu_f) in kernels {
         let bytes = bytes_per * n as f64;
@@ -98,7 +125,12 @@ fn bench_bandwidth(ctx: &GpuContext) {
             ctx.wait().unwrap();
         });
         let c = time(5, || cpu_f());
-        println!("{name:>14} {n} values: GPU {:7.2} GB/s | CPU {:7.2} GB/s | ratio {:5.2}", bytes / g / 1e9, bytes / c / 1e9, c / g);
+        println!(
+            "{name:>14} {n} values: GPU {:7.2} GB/s | CPU {:7.2} GB/s | ratio {:5.2}",
+            bytes / g / 1e9,
+            bytes / c / 1e9,
+            c / g
+        );
     }
 }
 

@@ -62,7 +62,24 @@ pub fn seven_b_layer_decode_seconds(ctx: &GpuContext) -> f64 {
         let kv = Strided { buf: &cache, offset: 0, seq_stride: h, batch_stride: 0 };
         let q = Strided { buf: &x, offset: 0, seq_stride: h, batch_stride: 0 };
         let o = Strided { buf: &y, offset: 0, seq_stride: h, batch_stride: 0 };
-        attention(&mut rec, &Attention { q, k: kv, v: kv, out: o, n_q: 1, n_kv: 512, heads: 32, kv_heads: 32, head_dim: 128, batches: 1, causal: Some(511), scale: 0.088 }).unwrap();
+        attention(
+            &mut rec,
+            &Attention {
+                q,
+                k: kv,
+                v: kv,
+                out: o,
+                n_q: 1,
+                n_kv: 512,
+                heads: 32,
+                kv_heads: 32,
+                head_dim: 128,
+                batches: 1,
+                causal: Some(511),
+                scale: 0.088,
+            },
+        )
+        .unwrap();
         for w in &mlp {
             linear(&mut rec, Rows::dense(&x, 1, h), w, None, Rows::dense(&y, 1, i)).unwrap();
         }

@@ -80,7 +80,15 @@ fn run_dense(c: &Case, seed: u64) {
         attention_with(&mut rec, &a, kernel).unwrap();
         rec.submit().unwrap();
         let got = ctx.read(&ob, 0, q.len()).unwrap();
-        assert_close(&format!("{kernel:?} attention q{} kv{} h{}/{} d{} b{} causal {:?}", c.n_q, c.n_kv, c.heads, c.kv_heads, d, c.batches, c.causal), &got, &want, 1e-5);
+        assert_close(
+            &format!(
+                "{kernel:?} attention q{} kv{} h{}/{} d{} b{} causal {:?}",
+                c.n_q, c.n_kv, c.heads, c.kv_heads, d, c.batches, c.causal
+            ),
+            &got,
+            &want,
+            1e-5,
+        );
     }
     // The shape-chosen kernel writes the same values.
     ctx.write(&ob, 0, &vec![f32::NAN; q.len()]).unwrap();
@@ -92,7 +100,9 @@ fn run_dense(c: &Case, seed: u64) {
 
 #[test]
 fn causal_prefill_gqa_and_odd_sizes() {
-    for (i, (n, heads, kv_heads, d)) in [(1, 1, 1, 1), (7, 6, 2, 10), (33, 4, 4, 16), (300, 8, 2, 64), (513, 2, 1, 128)].into_iter().enumerate() {
+    for (i, (n, heads, kv_heads, d)) in
+        [(1, 1, 1, 1), (7, 6, 2, 10), (33, 4, 4, 16), (300, 8, 2, 64), (513, 2, 1, 128)].into_iter().enumerate()
+    {
         run_dense(&Case { n_q: n, n_kv: n, heads, kv_heads, head_dim: d, batches: 1, causal: Some(0) }, 100 + i as u64);
     }
 }
@@ -101,8 +111,13 @@ fn causal_prefill_gqa_and_odd_sizes() {
 fn decode_against_kv_cache() {
     // One new token at position p attends to p + 1 cached keys; also a multi-token chunk
     // appended after a prefix (the second and third RA-ICL turns).
-    for (i, (n_q, n_kv, heads, kv_heads, d)) in [(1, 1, 4, 2, 8), (1, 257, 32, 32, 128), (1, 1000, 8, 2, 64), (5, 300, 6, 3, 10)].into_iter().enumerate() {
-        run_dense(&Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches: 1, causal: Some(n_kv - n_q) }, 200 + i as u64);
+    for (i, (n_q, n_kv, heads, kv_heads, d)) in
+        [(1, 1, 4, 2, 8), (1, 257, 32, 32, 128), (1, 1000, 8, 2, 64), (5, 300, 6, 3, 10)].into_iter().enumerate()
+    {
+        run_dense(
+            &Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches: 1, causal: Some(n_kv - n_q) },
+            200 + i as u64,
+        );
     }
 }
 
@@ -138,9 +153,19 @@ fn query_tiles_edges_primes_and_head_dims() {
 fn causal_chunks_after_a_prefix() {
     // Multi-token chunks appended after cached positions (pos0 > 0): tiles start mid-block,
     // and the tile's key range ends before n_kv for all but the last tile.
-    let cases = [(2, 3, 4, 4, 16), (3, 200, 4, 2, 16), (97, 400, 4, 4, 16), (130, 131, 8, 2, 64), (66, 1000, 2, 2, 128), (41, 300, 2, 1, 256)];
+    let cases = [
+        (2, 3, 4, 4, 16),
+        (3, 200, 4, 2, 16),
+        (97, 400, 4, 4, 16),
+        (130, 131, 8, 2, 64),
+        (66, 1000, 2, 2, 128),
+        (41, 300, 2, 1, 256),
+    ];
     for (i, (n_q, n_kv, heads, kv_heads, d)) in cases.into_iter().enumerate() {
-        run_dense(&Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches: 1, causal: Some(n_kv - n_q) }, 600 + i as u64);
+        run_dense(
+            &Case { n_q, n_kv, heads, kv_heads, head_dim: d, batches: 1, causal: Some(n_kv - n_q) },
+            600 + i as u64,
+        );
     }
     // pos0 > 0 with keys past the last query's position (n_kv > pos0 + n_q).
     run_dense(&Case { n_q: 70, n_kv: 200, heads: 2, kv_heads: 2, head_dim: 16, batches: 2, causal: Some(50) }, 610);
@@ -173,13 +198,27 @@ fn temporal_case(frames: usize, tokens: usize, heads: usize, d: usize, seed: u64
     let (qb, kb, vb) = (ctx.upload(&q).unwrap(), ctx.upload(&k).unwrap(), ctx.upload(&v).unwrap());
     let ob = ctx.scratch(q.len()).unwrap();
     let s = |buf| Strided { buf, offset: 0, seq_stride: tokens * width, batch_stride: width };
-    let a = Attention { q: s(&qb), k: s(&kb), v: s(&vb), out: s(&ob), n_q: frames, n_kv: frames, heads, kv_heads: heads, head_dim: d, batches: tokens, causal: None, scale: 1.0 / (d as f32).sqrt() };
+    let a = Attention {
+        q: s(&qb),
+        k: s(&kb),
+        v: s(&vb),
+        out: s(&ob),
+        n_q: frames,
+        n_kv: frames,
+        heads,
+        kv_heads: heads,
+        head_dim: d,
+        batches: tokens,
+        causal: None,
+        scale: 1.0 / (d as f32).sqrt(),
+    };
     // transpose to [tokens, frames, width], run the dense reference, transpose back
     let tr = |x: &[f32]| -> Vec<f32> {
         let mut o = vec![0.0; x.len()];
         for f in 0..frames {
             for t in 0..tokens {
-                o[(t * frames + f) * width..(t * frames + f + 1) * width].copy_from_slice(&x[(f * tokens + t) * width..(f * tokens + t + 1) * width]);
+                o[(t * frames + f) * width..(t * frames + f + 1) * width]
+                    .copy_from_slice(&x[(f * tokens + t) * width..(f * tokens + t + 1) * width]);
             }
         }
         o
@@ -189,7 +228,8 @@ fn temporal_case(frames: usize, tokens: usize, heads: usize, d: usize, seed: u64
     let mut want = vec![0.0; q.len()];
     for t in 0..tokens {
         for f in 0..frames {
-            want[(f * tokens + t) * width..(f * tokens + t + 1) * width].copy_from_slice(&dense[(t * frames + f) * width..(t * frames + f + 1) * width]);
+            want[(f * tokens + t) * width..(f * tokens + t + 1) * width]
+                .copy_from_slice(&dense[(t * frames + f) * width..(t * frames + f + 1) * width]);
         }
     }
     for kernel in KERNELS {
@@ -207,7 +247,20 @@ fn bad_shapes_are_errors() {
     let ctx = ctx();
     let b = ctx.zeros(64).unwrap();
     let s = Strided { buf: &b, offset: 0, seq_stride: 8, batch_stride: 64 };
-    let mut a = Attention { q: s, k: s, v: s, out: s, n_q: 2, n_kv: 1, heads: 2, kv_heads: 2, head_dim: 4, batches: 1, causal: Some(0), scale: 1.0 };
+    let mut a = Attention {
+        q: s,
+        k: s,
+        v: s,
+        out: s,
+        n_q: 2,
+        n_kv: 1,
+        heads: 2,
+        kv_heads: 2,
+        head_dim: 4,
+        batches: 1,
+        causal: Some(0),
+        scale: 1.0,
+    };
     let mut rec = Recorder::new(ctx);
     assert!(attention(&mut rec, &a).is_err(), "more queries than keys under a causal mask");
     a.n_kv = 2;

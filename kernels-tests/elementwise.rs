@@ -20,7 +20,10 @@ fn activations_match_reference() {
         let mut a = rng.vec(n, 6.0);
         a[0] = -9.0; // deep negative tail
         let ab = ctx.upload(&a).unwrap();
-        for (act, f) in [(Activation::Gelu, gelu as fn(f32) -> f32), (Activation::QuickGelu, |x: f32| (x as f64 / (1.0 + (-1.702 * x as f64).exp())) as f32)] {
+        for (act, f) in [
+            (Activation::Gelu, gelu as fn(f32) -> f32),
+            (Activation::QuickGelu, |x: f32| (x as f64 / (1.0 + (-1.702 * x as f64).exp())) as f32),
+        ] {
             let out = ctx.scratch(n + 3).unwrap();
             run(|r| unary(r, act, n, Span::of(&ab), Span::at(&out, 3)).unwrap());
             let got = ctx.read(&out, 3, n).unwrap();
@@ -42,7 +45,12 @@ fn binary_ops_match_reference() {
         let out = ctx.scratch(n).unwrap();
         // views with offsets: a[2..]
         run(|r| silu_mul(r, n, Span::at(&ab, 2), Span::of(&bb), Span::of(&out)).unwrap());
-        let want: Vec<f32> = (0..n).map(|i| { let g = a[i + 2] as f64; (g / (1.0 + (-g).exp()) * b[i] as f64) as f32 }).collect();
+        let want: Vec<f32> = (0..n)
+            .map(|i| {
+                let g = a[i + 2] as f64;
+                (g / (1.0 + (-g).exp()) * b[i] as f64) as f32
+            })
+            .collect();
         assert_close(&format!("silu_mul n={n}"), &ctx.read(&out, 0, n).unwrap(), &want, 1e-6);
 
         run(|r| add(r, n, Span::at(&ab, 2), Span::of(&bb), Span::of(&out)).unwrap());
@@ -73,5 +81,8 @@ fn broadcast_add() {
     let want: Vec<f32> = (0..rows * width).map(|i| base[i] + row[i % width]).collect();
     assert_close("broadcast add", &ctx.read(&out, 0, rows * width).unwrap(), &want, 0.0);
     let mut rec = Recorder::new(ctx);
-    assert!(add_broadcast_inplace(&mut rec, 10, 3, Span::of(&rb), Span::of(&out)).is_err(), "partial rows are an error");
+    assert!(
+        add_broadcast_inplace(&mut rec, 10, 3, Span::of(&rb), Span::of(&out)).is_err(),
+        "partial rows are an error"
+    );
 }

@@ -8,7 +8,9 @@ use crate::common::*;
 fn embedding_gather_f32_f16_split() {
     let ctx = ctx();
     let mut rng = Rng::new(40);
-    for (vocab, width, chunk_bytes) in [(1, 1, u64::MAX), (300, 61, u64::MAX), (300, 61, 31 * 4 * 7), (1000, 64, 64 * 4 * 128)] {
+    for (vocab, width, chunk_bytes) in
+        [(1, 1, u64::MAX), (300, 61, u64::MAX), (300, 61, 31 * 4 * 7), (1000, 64, 64 * 4 * 128)]
+    {
         let table = rng.vec(vocab * width, 1.0);
         let ids: Vec<u32> = (0..37).map(|_| rng.below(vocab) as u32).collect();
         for format in [WeightFormat::F32, WeightFormat::F16] {
@@ -19,8 +21,14 @@ fn embedding_gather_f32_f16_split() {
             let mut rec = Recorder::new(ctx);
             embedding(&mut rec, &idb, 0, ids.len(), &m, &out).unwrap();
             rec.submit().unwrap();
-            let want: Vec<f32> = ids.iter().flat_map(|&i| stored[i as usize * width..(i as usize + 1) * width].to_vec()).collect();
-            assert_close(&format!("embedding {vocab}x{width} {format:?} chunks={}", m.chunks.len()), &ctx.read(&out, 0, want.len()).unwrap(), &want, 0.0);
+            let want: Vec<f32> =
+                ids.iter().flat_map(|&i| stored[i as usize * width..(i as usize + 1) * width].to_vec()).collect();
+            assert_close(
+                &format!("embedding {vocab}x{width} {format:?} chunks={}", m.chunks.len()),
+                &ctx.read(&out, 0, want.len()).unwrap(),
+                &want,
+                0.0,
+            );
         }
     }
 }
@@ -42,6 +50,7 @@ fn embedding_7b_table_is_split() {
     let mut rec = Recorder::new(ctx);
     embedding(&mut rec, &idb, 0, ids.len(), &m, &out).unwrap();
     rec.submit().unwrap();
-    let want: Vec<f32> = ids.iter().flat_map(|&i| round_f16(&table[i as usize * width..(i as usize + 1) * width])).collect();
+    let want: Vec<f32> =
+        ids.iter().flat_map(|&i| round_f16(&table[i as usize * width..(i as usize + 1) * width])).collect();
     assert_close("7B embedding", &ctx.read(&out, 0, want.len()).unwrap(), &want, 0.0);
 }

@@ -5,7 +5,17 @@ use ragdrive::kernels::{Matrix, Rows};
 use crate::common::*;
 
 /// Runs one matmul on the GPU and returns Y.
-fn gpu_linear(family: KernelFamily, format: WeightFormat, x: &[f32], w: &[f32], b: Option<&[f32]>, m: usize, n: usize, k: usize, chunk_bytes: u64) -> Vec<f32> {
+fn gpu_linear(
+    family: KernelFamily,
+    format: WeightFormat,
+    x: &[f32],
+    w: &[f32],
+    b: Option<&[f32]>,
+    m: usize,
+    n: usize,
+    k: usize,
+    chunk_bytes: u64,
+) -> Vec<f32> {
     let ctx = ctx();
     let wm = Matrix::upload_split(ctx, w, n, k, format, chunk_bytes).unwrap();
     let xb = ctx.upload(x).unwrap();
@@ -23,7 +33,18 @@ const FAMILIES: [KernelFamily; 2] = [KernelFamily::RegisterBlocked, KernelFamily
 /// both weight formats, both kernel families, and both the M = 1 and general paths.
 #[test]
 fn matmul_awkward_shapes_all_variants() {
-    let shapes = [(1, 1, 1), (1, 7, 13), (2, 3, 5), (3, 5, 2), (1, 97, 131), (37, 41, 53), (64, 64, 64), (65, 97, 31), (33, 130, 67), (129, 5, 257)];
+    let shapes = [
+        (1, 1, 1),
+        (1, 7, 13),
+        (2, 3, 5),
+        (3, 5, 2),
+        (1, 97, 131),
+        (37, 41, 53),
+        (64, 64, 64),
+        (65, 97, 31),
+        (33, 130, 67),
+        (129, 5, 257),
+    ];
     let mut rng = Rng::new(1);
     for &(m, n, k) in &shapes {
         let x = rng.vec(m * k, 1.0);
@@ -35,7 +56,12 @@ fn matmul_awkward_shapes_all_variants() {
                 let want = linear(&x, &w_stored, bias, m, n, k);
                 for family in FAMILIES {
                     let got = gpu_linear(family, format, &x, &w, bias, m, n, k, u64::MAX);
-                    assert_close(&format!("matmul {m}x{n}x{k} {format:?} {family:?} bias={}", bias.is_some()), &got, &want, 1e-5);
+                    assert_close(
+                        &format!("matmul {m}x{n}x{k} {format:?} {family:?} bias={}", bias.is_some()),
+                        &got,
+                        &want,
+                        1e-5,
+                    );
                 }
             }
         }
@@ -57,7 +83,12 @@ fn matmul_split_weights() {
             for rows_m in [1, m] {
                 // ~10 rows per chunk: 21 chunks
                 let got = gpu_linear(family, format, &x[..rows_m * k], &w, Some(&b), rows_m, n, k, 10 * 40 * 4);
-                assert_close(&format!("split matmul {format:?} {family:?} m={rows_m}"), &got, &want[..rows_m * n], 1e-5);
+                assert_close(
+                    &format!("split matmul {format:?} {family:?} m={rows_m}"),
+                    &got,
+                    &want[..rows_m * n],
+                    1e-5,
+                );
             }
         }
     }
@@ -82,7 +113,12 @@ fn matmul_f16_against_f32_weights() {
 fn matmul_7b_shapes() {
     let mut rng = Rng::new(4);
     let ctx = ctx();
-    let cases = [(1, 4096, 4096, WeightFormat::F16), (4, 11008, 4096, WeightFormat::F16), (1, 4096, 11008, WeightFormat::F32), (1, 32000, 4096, WeightFormat::F16)];
+    let cases = [
+        (1, 4096, 4096, WeightFormat::F16),
+        (4, 11008, 4096, WeightFormat::F16),
+        (1, 4096, 11008, WeightFormat::F32),
+        (1, 32000, 4096, WeightFormat::F16),
+    ];
     for (m, n, k, format) in cases {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 0.05);

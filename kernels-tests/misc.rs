@@ -13,7 +13,9 @@ use crate::common::*;
 fn rope_matches_rotate_half_reference() {
     let ctx = ctx();
     let mut rng = Rng::new(30);
-    for (rows, heads, head_dim, pos0, theta) in [(1, 1, 2, 0, 10000.0), (7, 3, 10, 5, 10000.0), (5, 4, 16, 100, 500000.0), (3, 32, 128, 4000, 10000.0)] {
+    for (rows, heads, head_dim, pos0, theta) in
+        [(1, 1, 2, 0, 10000.0), (7, 3, 10, 5, 10000.0), (5, 4, 16, 100, 500000.0), (3, 32, 128, 4000, 10000.0)]
+    {
         let stride = heads * head_dim + 6; // e.g. a fused row with K after Q
         let x = rng.vec(rows * stride + 2, 1.0);
         let table = RopeTable::new(ctx, head_dim, theta, 4096).unwrap();
@@ -82,7 +84,8 @@ fn patch_embedding_equals_conv2d() {
                         for c in 0..channels {
                             for py in 0..patch {
                                 for px in 0..patch {
-                                    let pix = pixels[((f * channels + c) * size + gy * patch + py) * size + gx * patch + px];
+                                    let pix =
+                                        pixels[((f * channels + c) * size + gy * patch + py) * size + gx * patch + px];
                                     let wv = weight[((d * channels + c) * patch + py) * patch + px];
                                     s += pix as f64 * wv as f64;
                                 }

@@ -35,7 +35,8 @@ fn every_shader_translates_to_spirv_msl_hlsl() {
         spv::write_vec(&module, &info, &spv::Options::default(), None)
             .unwrap_or_else(|e| panic!("{}: SPIR-V: {e}", src.name));
         for ep in &module.entry_points {
-            let pipeline = msl::PipelineOptions { entry_point: Some((ep.stage, ep.name.clone())), ..Default::default() };
+            let pipeline =
+                msl::PipelineOptions { entry_point: Some((ep.stage, ep.name.clone())), ..Default::default() };
             msl::write_string(&module, &info, &msl::Options::default(), &pipeline)
                 .unwrap_or_else(|e| panic!("{} / {}: MSL: {e}", src.name, ep.name));
         }

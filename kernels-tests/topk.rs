@@ -25,7 +25,12 @@ fn check(db: &[f32], q: &[f32], dim: usize, k: usize, got: &[usize], excluded: &
     let score_of = |i: usize| scored.iter().find(|s| s.1 == i).map(|s| s.0).unwrap();
     for (r, (g, w)) in got.iter().zip(&want).enumerate() {
         if g != w {
-            assert!((score_of(*g) - score_of(*w)).abs() <= tie, "{what}: rank {r} got {g} want {w} (scores {} vs {})", score_of(*g), score_of(*w));
+            assert!(
+                (score_of(*g) - score_of(*w)).abs() <= tie,
+                "{what}: rank {r} got {g} want {w} (scores {} vs {})",
+                score_of(*g),
+                score_of(*w)
+            );
         }
     }
 }
@@ -48,7 +53,16 @@ fn topk_exact_against_f64_brute_force() {
             let hits = topk(ctx, &m, &q, k, &[]).unwrap();
             for (qi, h) in hits.iter().enumerate() {
                 let idx: Vec<usize> = h.iter().map(|x| x.index).collect();
-                check(&db, &q[qi * dim..(qi + 1) * dim], dim, k, &idx, &[], 1e-6, &format!("topk n={n} d={dim} q={qi}"));
+                check(
+                    &db,
+                    &q[qi * dim..(qi + 1) * dim],
+                    dim,
+                    k,
+                    &idx,
+                    &[],
+                    1e-6,
+                    &format!("topk n={n} d={dim} q={qi}"),
+                );
             }
         }
     }
@@ -65,14 +79,24 @@ fn topk_large_split_f16_exclusions() {
     normalise(&mut q, dim);
     // make query 0 equal to row 77 and exclude it: the self-match must not be returned
     q[..dim].copy_from_slice(&db[77 * dim..78 * dim]);
-    for (format, chunk) in [(WeightFormat::F32, u64::MAX), (WeightFormat::F32, 40 << 20), (WeightFormat::F16, 16 << 20)] {
+    for (format, chunk) in [(WeightFormat::F32, u64::MAX), (WeightFormat::F32, 40 << 20), (WeightFormat::F16, 16 << 20)]
+    {
         let m = Matrix::upload_split(ctx, &db, n, dim, format, chunk).unwrap();
         let stored = if format == WeightFormat::F16 { round_f16(&db) } else { db.clone() };
         let hits = topk(ctx, &m, &q, 4, &[vec![77], vec![]]).unwrap();
         for (qi, h) in hits.iter().enumerate() {
             let idx: Vec<usize> = h.iter().map(|x| x.index).collect();
             let excl = if qi == 0 { vec![77] } else { vec![] };
-            check(&stored, &q[qi * dim..(qi + 1) * dim], dim, 4, &idx, &excl, 1e-6, &format!("topk 100k {format:?} chunks={} q={qi}", m.chunks.len()));
+            check(
+                &stored,
+                &q[qi * dim..(qi + 1) * dim],
+                dim,
+                4,
+                &idx,
+                &excl,
+                1e-6,
+                &format!("topk 100k {format:?} chunks={} q={qi}", m.chunks.len()),
+            );
         }
     }
 }

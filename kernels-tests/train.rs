@@ -13,7 +13,15 @@ use ragdrive::kernels::{Rows, Span};
 use crate::common::*;
 
 /// c [m, n] = a(i, t) b(t, j) in f64, with the same strided addressing as the kernel.
-fn gemm_ref(m: usize, n: usize, k: usize, a: &[f32], (ao, ar, ac): (usize, usize, usize), b: &[f32], (bo, br, bc): (usize, usize, usize)) -> Vec<f32> {
+fn gemm_ref(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    (ao, ar, ac): (usize, usize, usize),
+    b: &[f32],
+    (bo, br, bc): (usize, usize, usize),
+) -> Vec<f32> {
     let mut c = vec![0.0f32; m * n];
     for i in 0..m {
         for j in 0..n {
@@ -37,8 +45,10 @@ fn gemm_matches_reference_for_plain_and_transposed_operands() {
             let a = rng.vec(3 + a_rows * a_stride, 1.0);
             let b = rng.vec(1 + b_rows * b_stride, 1.0);
             let (ab, bb) = (ctx.upload(&a).unwrap(), ctx.upload(&b).unwrap());
-            let av = if transpose_a { MatView::transposed(&ab, 3, a_stride) } else { MatView::row_major(&ab, 3, a_stride) };
-            let bv = if transpose_b { MatView::transposed(&bb, 1, b_stride) } else { MatView::row_major(&bb, 1, b_stride) };
+            let av =
+                if transpose_a { MatView::transposed(&ab, 3, a_stride) } else { MatView::row_major(&ab, 3, a_stride) };
+            let bv =
+                if transpose_b { MatView::transposed(&bb, 1, b_stride) } else { MatView::row_major(&bb, 1, b_stride) };
             let c_stride = n + 3;
             let c = ctx.zeros(2 + m * c_stride).unwrap();
             let mut rec = Recorder::new(ctx);
@@ -58,7 +68,9 @@ fn gemm_rejects_views_past_the_buffer() {
     let a = ctx.zeros(6).unwrap();
     let c = ctx.zeros(4).unwrap();
     let mut rec = Recorder::new(ctx);
-    let err = gemm(&mut rec, 2, 2, 4, MatView::row_major(&a, 0, 4), MatView::row_major(&a, 0, 2), Rows::dense(&c, 2, 2)).unwrap_err();
+    let err =
+        gemm(&mut rec, 2, 2, 4, MatView::row_major(&a, 0, 4), MatView::row_major(&a, 0, 2), Rows::dense(&c, 2, 2))
+            .unwrap_err();
     assert!(err.to_string().contains("left operand"), "{err}");
 }
 
@@ -99,11 +111,18 @@ fn column_sums_match_reference() {
         column_sums(&mut rec, &abuf, None, rows, width, &plain).unwrap();
         column_sums(&mut rec, &abuf, Some(&bbuf), rows, width, &product).unwrap();
         rec.submit().unwrap();
-        let want_plain: Vec<f32> = (0..width).map(|c| (0..rows).map(|r| a[r * width + c] as f64).sum::<f64>() as f32).collect();
-        let want_product: Vec<f32> =
-            (0..width).map(|c| (0..rows).map(|r| a[r * width + c] as f64 * b[r * width + c] as f64).sum::<f64>() as f32).collect();
+        let want_plain: Vec<f32> =
+            (0..width).map(|c| (0..rows).map(|r| a[r * width + c] as f64).sum::<f64>() as f32).collect();
+        let want_product: Vec<f32> = (0..width)
+            .map(|c| (0..rows).map(|r| a[r * width + c] as f64 * b[r * width + c] as f64).sum::<f64>() as f32)
+            .collect();
         assert_close(&format!("column sums {rows}x{width}"), &ctx.read(&plain, 0, width).unwrap(), &want_plain, 1e-5);
-        assert_close(&format!("column product sums {rows}x{width}"), &ctx.read(&product, 0, width).unwrap(), &want_product, 1e-5);
+        assert_close(
+            &format!("column product sums {rows}x{width}"),
+            &ctx.read(&product, 0, width).unwrap(),
+            &want_product,
+            1e-5,
+        );
     }
 }
 
@@ -161,7 +180,9 @@ fn triplet_margin_matches_reference() {
         let (mut want_loss, mut want_grad) = (vec![0.0f32; triplets], vec![0.0f32; e.len()]);
         let at = |block: usize, i: usize, c: usize| (block * triplets + i) * width + c;
         for i in 0..triplets {
-            let diff = |block: usize| -> Vec<f64> { (0..width).map(|c| e[at(0, i, c)] as f64 - e[at(block, i, c)] as f64 + DISTANCE_EPS as f64).collect() };
+            let diff = |block: usize| -> Vec<f64> {
+                (0..width).map(|c| e[at(0, i, c)] as f64 - e[at(block, i, c)] as f64 + DISTANCE_EPS as f64).collect()
+            };
             let (dp, dn) = (diff(1), diff(2));
             let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
             let (np, nn) = (norm(&dp), norm(&dn));
@@ -179,10 +200,23 @@ fn triplet_margin_matches_reference() {
                 inactive += 1;
             }
         }
-        assert_close(&format!("triplet loss {triplets}x{width}"), &ctx.read(&loss, 0, triplets).unwrap(), &want_loss, 1e-5);
-        assert_close(&format!("triplet grad {triplets}x{width}"), &ctx.read(&grad, 0, e.len()).unwrap(), &want_grad, 1e-5);
+        assert_close(
+            &format!("triplet loss {triplets}x{width}"),
+            &ctx.read(&loss, 0, triplets).unwrap(),
+            &want_loss,
+            1e-5,
+        );
+        assert_close(
+            &format!("triplet grad {triplets}x{width}"),
+            &ctx.read(&grad, 0, e.len()).unwrap(),
+            &want_grad,
+            1e-5,
+        );
     }
-    assert!(active > 0 && inactive > 0, "both branches of the hinge are exercised ({active} active, {inactive} inactive)");
+    assert!(
+        active > 0 && inactive > 0,
+        "both branches of the hinge are exercised ({active} active, {inactive} inactive)"
+    );
 }
 
 #[test]

@@ -5,7 +5,9 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{adapters, demo, eval, generate, infer, prompt, probe_lm, probe_mllm, probe_topk, probe_vision, retriever};
+use ragdrive::cli::{
+    adapters, demo, eval, generate, infer, probe_lm, probe_mllm, probe_topk, probe_vision, prompt, retriever,
+};
 
 #[derive(Parser)]
 #[command(name = "ragdrive", version, about = "GPU-first RAG-Driver inference on wgpu")]

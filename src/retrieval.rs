@@ -70,7 +70,12 @@ pub fn retrieval_input(pooled: &[f32], signals: &Signals) -> Vec<f32> {
 
 /// A manifest's signals in the memory's storage type (all 8 values of each series).
 pub fn memory_signals(signals: &Signals) -> ragdrive_memory::Signals {
-    ragdrive_memory::Signals { speed: signals.speed, curvature: signals.curvature, acceleration: signals.acceleration, course: signals.course }
+    ragdrive_memory::Signals {
+        speed: signals.speed,
+        curvature: signals.curvature,
+        acceleration: signals.acceleration,
+        course: signals.course,
+    }
 }
 
 /// Clips one tower forward takes: `limit` (default [`DEFAULT_CLIPS_PER_FORWARD`]), fewer
@@ -87,7 +92,12 @@ pub fn clips_per_forward(ctx: &GpuContext, tower: &VisionTower, limit: Option<us
 
 /// Pooled video embeddings [clips.len(), width] of preprocessed clips (all with the
 /// tower's frame count), `per_forward` clips per tower forward.
-pub fn pooled_embeddings(ctx: &GpuContext, tower: &VisionTower, clips: &[&PreprocessedClip], per_forward: usize) -> Result<Vec<f32>> {
+pub fn pooled_embeddings(
+    ctx: &GpuContext,
+    tower: &VisionTower,
+    clips: &[&PreprocessedClip],
+    per_forward: usize,
+) -> Result<Vec<f32>> {
     check_rgb_tower(tower)?;
     let width = tower.cfg.hidden_size;
     let mut out = Vec::with_capacity(clips.len() * width);
@@ -277,7 +287,11 @@ impl MemoryIndex {
     /// hits when the index has fewer entries left.
     pub fn search(&self, ctx: &GpuContext, queries: &[f32], k: usize, exclude: &[usize]) -> Result<Vec<Hit>> {
         if queries.len() != self.dim {
-            bail!("search takes one query of {} values, got {} (use search_batch for several)", self.dim, queries.len());
+            bail!(
+                "search takes one query of {} values, got {} (use search_batch for several)",
+                self.dim,
+                queries.len()
+            );
         }
         let excl = if exclude.is_empty() { Vec::new() } else { vec![exclude.to_vec()] };
         Ok(self.search_batch(ctx, queries, k, &excl)?.pop().expect("one query, one list"))
@@ -285,7 +299,13 @@ impl MemoryIndex {
 
     /// [`MemoryIndex::search`] for several queries ([q, dim]); `exclude` is empty or one
     /// list per query.
-    pub fn search_batch(&self, ctx: &GpuContext, queries: &[f32], k: usize, exclude: &[Vec<usize>]) -> Result<Vec<Vec<Hit>>> {
+    pub fn search_batch(
+        &self,
+        ctx: &GpuContext,
+        queries: &[f32],
+        k: usize,
+        exclude: &[Vec<usize>],
+    ) -> Result<Vec<Vec<Hit>>> {
         if k == 0 || k > MAX_K {
             bail!("k must be in 1..={MAX_K}, got {k}");
         }

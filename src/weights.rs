@@ -42,8 +42,10 @@ impl WeightStore {
     pub fn open_dir(dir: &Path) -> Result<Self> {
         let index_path = dir.join("model.safetensors.index.json");
         let files: Vec<PathBuf> = if index_path.exists() {
-            let text = std::fs::read_to_string(&index_path).with_context(|| format!("reading {}", index_path.display()))?;
-            let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", index_path.display()))?;
+            let text =
+                std::fs::read_to_string(&index_path).with_context(|| format!("reading {}", index_path.display()))?;
+            let json: serde_json::Value =
+                serde_json::from_str(&text).with_context(|| format!("parsing {}", index_path.display()))?;
             let map = json
                 .get("weight_map")
                 .and_then(|m| m.as_object())
@@ -99,7 +101,8 @@ impl WeightStore {
 
     /// The stored metadata and bytes of a tensor, with the file it lives in.
     fn raw(&self, name: &str) -> Result<(&safetensors::tensor::TensorInfo, &[u8], &Path)> {
-        let shard_index = *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
+        let shard_index =
+            *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
         let shard = &self.shards[shard_index];
         let info = shard.metadata.info(name).expect("indexed tensor has info");
         let (start, end) = info.data_offsets;
@@ -125,7 +128,9 @@ impl WeightStore {
         let (info, bytes, _) = self.raw(name)?;
         let values = match info.dtype {
             Dtype::I64 => bytes.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
-            Dtype::I32 => bytes.chunks_exact(4).map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")) as i64).collect(),
+            Dtype::I32 => {
+                bytes.chunks_exact(4).map(|b| i32::from_le_bytes(b.try_into().expect("4 bytes")) as i64).collect()
+            }
             other => bail!("tensor `{name}` has dtype {other:?}; expected I64 or I32"),
         };
         Ok((values, info.shape.clone()))

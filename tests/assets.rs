@@ -44,7 +44,8 @@ fn files(dir: &Path) -> Vec<PathBuf> {
 #[test]
 fn bundled_assets_load_and_fit_together() {
     let a = assets();
-    let model = MultimodalModel::open(ctx(), &a.join("model"), None, WeightFormat::F16, VideoTokenBudget::default()).unwrap();
+    let model =
+        MultimodalModel::open(ctx(), &a.join("model"), None, WeightFormat::F16, VideoTokenBudget::default()).unwrap();
     let memory = Memory::open(a.join("memory")).unwrap();
     memory.verify(None).unwrap();
     let header = memory.header();
@@ -70,7 +71,11 @@ fn held_out_clips_are_regenerated_by_their_seeds() {
     let config = demo_config();
     for domain in config["domains"].as_array().unwrap() {
         let synth = &domain["synth"];
-        let out = std::env::temp_dir().join(format!("ragdrive-assets-{}-{}", domain["name"].as_str().unwrap(), std::process::id()));
+        let out = std::env::temp_dir().join(format!(
+            "ragdrive-assets-{}-{}",
+            domain["name"].as_str().unwrap(),
+            std::process::id()
+        ));
         let _ = std::fs::remove_dir_all(&out);
         ragdrive_synth::synth(&ragdrive_synth::SynthOptions {
             out: out.clone(),
@@ -84,7 +89,11 @@ fn held_out_clips_are_regenerated_by_their_seeds() {
         let bundled_dir = bundled.parent().unwrap();
         assert_eq!(files(&out), files(bundled_dir), "{}", domain["name"]);
         for f in files(&out) {
-            assert!(std::fs::read(out.join(&f)).unwrap() == std::fs::read(bundled_dir.join(&f)).unwrap(), "{} differs", f.display());
+            assert!(
+                std::fs::read(out.join(&f)).unwrap() == std::fs::read(bundled_dir.join(&f)).unwrap(),
+                "{} differs",
+                f.display()
+            );
         }
         std::fs::remove_dir_all(&out).unwrap();
     }
@@ -93,7 +102,10 @@ fn held_out_clips_are_regenerated_by_their_seeds() {
 #[test]
 fn demo_runs_on_the_bundled_assets() {
     let report = std::env::temp_dir().join(format!("ragdrive-demo-{}.html", std::process::id()));
-    let out = Command::new(env!("CARGO_BIN_EXE_ragdrive")).args(["demo", "--clips", "1", "--max-new-tokens", "24", "--report", report.to_str().unwrap()]).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_ragdrive"))
+        .args(["demo", "--clips", "1", "--max-new-tokens", "24", "--report", report.to_str().unwrap()])
+        .output()
+        .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{}\n{}", stdout, String::from_utf8_lossy(&out.stderr));
     for domain in demo_config()["domains"].as_array().unwrap() {

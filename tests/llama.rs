@@ -10,7 +10,6 @@ use ragdrive::gpu::WeightFormat;
 use ragdrive::models::llama::{LanguageModel, Sampling, Segment, Session};
 use ragdrive::weights::WeightStore;
 
-
 fn fixture(name: &str) -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/llama")).join(name)
 }
@@ -112,13 +111,16 @@ fn kv_cache_decode_equals_full_sequence() {
 fn tokenizer_matches_hf_probes() {
     let dir = fixture("f32-gqa");
     let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32).unwrap();
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap()).unwrap();
     let probes = json["tokenizer"]["probes"].as_array().expect("tokenizer.probes in reference.json");
     assert!(!probes.is_empty());
     for p in probes {
         let text = p["text"].as_str().unwrap();
-        let with_bos: Vec<u32> = p["ids_with_bos"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect();
-        let without: Vec<u32> = p["ids_without_bos"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect();
+        let with_bos: Vec<u32> =
+            p["ids_with_bos"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect();
+        let without: Vec<u32> =
+            p["ids_without_bos"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap() as u32).collect();
         assert_eq!(lm.encode(text, true).unwrap(), with_bos, "tokenizing {text:?}");
         assert_eq!(lm.encode(text, false).unwrap(), without, "tokenizing {text:?} without BOS");
         assert_eq!(lm.decode(&with_bos).unwrap(), p["decode_skip_special"].as_str().unwrap(), "decoding {text:?}");

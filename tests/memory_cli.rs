@@ -28,11 +28,7 @@ fn run(args: &[&str]) -> Output {
 /// Runs and requires success; returns stdout.
 fn ok(args: &[&str]) -> String {
     let out = run(args);
-    assert!(
-        out.status.success(),
-        "ragdrive {args:?} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "ragdrive {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
     String::from_utf8(out.stdout).unwrap()
 }
 
@@ -67,15 +63,52 @@ fn setup() -> &'static Setup {
     SETUP.get_or_init(|| {
         let root = temp("setup");
         let data = root.join("data");
-        ok(&["data", "synth", "--out", s(&data), "--clips", &CLIPS.to_string(), "--domain", "suburb", "--size", "28", "--seed", "3"]);
+        ok(&[
+            "data",
+            "synth",
+            "--out",
+            s(&data),
+            "--clips",
+            &CLIPS.to_string(),
+            "--domain",
+            "suburb",
+            "--size",
+            "28",
+            "--seed",
+            "3",
+        ]);
         let manifest = data.join("manifest.jsonl");
         let retriever = root.join("r0");
         ok(&[
-            "retriever", "train", "--data", s(&manifest), "--model", TOWER, "--epochs", "0", "--dims", "24,16", "--holdout", "0",
-            "--quiet", "--out", s(&retriever),
+            "retriever",
+            "train",
+            "--data",
+            s(&manifest),
+            "--model",
+            TOWER,
+            "--epochs",
+            "0",
+            "--dims",
+            "24,16",
+            "--holdout",
+            "0",
+            "--quiet",
+            "--out",
+            s(&retriever),
         ]);
         let memory = root.join("mem");
-        ok(&["memory", "build", "--model", TOWER, "--retriever", s(&retriever), "--data", s(&manifest), "--out", s(&memory)]);
+        ok(&[
+            "memory",
+            "build",
+            "--model",
+            TOWER,
+            "--retriever",
+            s(&retriever),
+            "--data",
+            s(&manifest),
+            "--out",
+            s(&memory),
+        ]);
         Setup { data, manifest, retriever, memory }
     })
 }
@@ -107,7 +140,13 @@ fn hits(json: &str) -> Vec<(usize, String, f32)> {
     v.as_array()
         .unwrap()
         .iter()
-        .map(|h| (h["index"].as_u64().unwrap() as usize, h["id"].as_str().unwrap().to_owned(), h["score"].as_f64().unwrap() as f32))
+        .map(|h| {
+            (
+                h["index"].as_u64().unwrap() as usize,
+                h["id"].as_str().unwrap().to_owned(),
+                h["score"].as_f64().unwrap() as f32,
+            )
+        })
         .collect()
 }
 
@@ -131,7 +170,8 @@ fn unit(v: &[f32]) -> Vec<f32> {
 #[test]
 fn build_info_and_search_by_id_agree_with_cpu_brute_force() {
     let st = setup();
-    let info: Value = serde_json::from_str(&ok(&["memory", "info", "--memory", s(&st.memory), "--json", "--verify"])).unwrap();
+    let info: Value =
+        serde_json::from_str(&ok(&["memory", "info", "--memory", s(&st.memory), "--json", "--verify"])).unwrap();
     assert_eq!(info["entries"], CLIPS);
     assert_eq!(info["header"]["embedding_dim"], 16);
     assert_eq!(info["header"]["retrieval_input_dim"], 32 + 28);
@@ -146,7 +186,8 @@ fn build_info_and_search_by_id_agree_with_cpu_brute_force() {
         let record = memory.record(i);
         assert_eq!(record.id, clip["id"].as_str().unwrap(), "entries keep manifest order");
         assert_eq!(record.action, clip["action"].as_str().unwrap());
-        let speed: Vec<f64> = clip["signals"]["speed"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        let speed: Vec<f64> =
+            clip["signals"]["speed"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
         assert_eq!(&record.signals.speed[..], &speed[..]);
         let speed7: Vec<f32> = speed[..7].iter().map(|&v| v as f32).collect();
         assert_eq!(&memory.retrieval_input(i)[32..39], &speed7[..], "retrieval input = pooled ++ speed x7 ...");
@@ -158,7 +199,19 @@ fn build_info_and_search_by_id_agree_with_cpu_brute_force() {
         let want = top_k(memory.embeddings(), 16, memory.embedding(i), 4, Some(i));
         assert!(got.iter().all(|h| h.0 != i), "the query's own entry is excluded");
         assert_same_hits(&got, &want);
-        let got = hits(&ok(&["memory", "search", "--memory", s(&st.memory), "--id", id, "-k", "3", "--key", "video", "--json"]));
+        let got = hits(&ok(&[
+            "memory",
+            "search",
+            "--memory",
+            s(&st.memory),
+            "--id",
+            id,
+            "-k",
+            "3",
+            "--key",
+            "video",
+            "--json",
+        ]));
         let want = top_k(&video_rows, 32, &video_rows[i * 32..(i + 1) * 32], 3, Some(i));
         assert_same_hits(&got, &want);
     }
@@ -172,15 +225,42 @@ fn search_by_clip_finds_the_clip_itself_first() {
     std::fs::write(&clip_file, &lines[5]).unwrap();
     let id: Value = serde_json::from_str(&lines[5]).unwrap();
     for key in ["hybrid", "video"] {
-        let got = hits(&ok(&["memory", "search", "--memory", s(&st.memory), "--clip", s(&clip_file), "--key", key, "--json"]));
+        let got = hits(&ok(&[
+            "memory",
+            "search",
+            "--memory",
+            s(&st.memory),
+            "--clip",
+            s(&clip_file),
+            "--key",
+            key,
+            "--json",
+        ]));
         assert_eq!(got.len(), 2);
         assert_eq!(got[0].1, id["id"].as_str().unwrap(), "{key}: {got:?}");
         assert!((got[0].2 - 1.0).abs() < 1e-4, "{key}: score {}", got[0].2);
     }
     // Flags override sources.json and must match the header's fingerprints.
     let other = temp("other-retriever");
-    ok(&["retriever", "train", "--memory", s(&st.memory), "--epochs", "0", "--dims", "24,16", "--holdout", "0", "--seed", "9", "--quiet", "--out", s(&other)]);
-    let err = fails(&["memory", "search", "--memory", s(&st.memory), "--clip", s(&clip_file), "--retriever", s(&other)]);
+    ok(&[
+        "retriever",
+        "train",
+        "--memory",
+        s(&st.memory),
+        "--epochs",
+        "0",
+        "--dims",
+        "24,16",
+        "--holdout",
+        "0",
+        "--seed",
+        "9",
+        "--quiet",
+        "--out",
+        s(&other),
+    ]);
+    let err =
+        fails(&["memory", "search", "--memory", s(&st.memory), "--clip", s(&clip_file), "--retriever", s(&other)]);
     assert!(err.contains("fingerprint") && err.contains("reembed"), "{err}");
 }
 
@@ -205,7 +285,8 @@ fn add_refuses_duplicates_unless_replace() {
     for i in 0..CLIPS {
         let id = &full.record(i).id;
         let j = memory.find_id(id).unwrap();
-        let worst = full.embedding(i).iter().zip(memory.embedding(j)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let worst =
+            full.embedding(i).iter().zip(memory.embedding(j)).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "{id}: embeddings differ by {worst}");
         assert_eq!(full.frames(i).unwrap(), memory.frames(j).unwrap());
     }
@@ -220,7 +301,18 @@ fn manifest_clip_without_action_is_an_error_naming_the_line() {
     lines[2] = serde_json::to_string(&clip).unwrap();
     let bad = write_manifest("no-action.jsonl", &lines[..4]);
     let out = temp("no-action").join("mem");
-    let err = fails(&["memory", "build", "--model", TOWER, "--retriever", s(&st.retriever), "--data", s(&bad), "--out", s(&out)]);
+    let err = fails(&[
+        "memory",
+        "build",
+        "--model",
+        TOWER,
+        "--retriever",
+        s(&st.retriever),
+        "--data",
+        s(&bad),
+        "--out",
+        s(&out),
+    ]);
     assert!(err.contains("no-action.jsonl:3") && err.contains("action"), "{err}");
     assert!(!out.exists(), "a failed build leaves no memory behind");
     let err = fails(&["retriever", "train", "--data", s(&bad), "--model", TOWER, "--epochs", "0", "--out", s(&out)]);
@@ -233,7 +325,21 @@ fn untrained_baseline_training_reembed_and_neighbours() {
     let dir = temp("train");
     // --epochs 0 from the memory's stored inputs = the weights --data computed.
     let again = dir.join("r0-again");
-    ok(&["retriever", "train", "--memory", s(&st.memory), "--epochs", "0", "--dims", "24,16", "--holdout", "0", "--quiet", "--out", s(&again)]);
+    ok(&[
+        "retriever",
+        "train",
+        "--memory",
+        s(&st.memory),
+        "--epochs",
+        "0",
+        "--dims",
+        "24,16",
+        "--holdout",
+        "0",
+        "--quiet",
+        "--out",
+        s(&again),
+    ]);
     assert_eq!(
         std::fs::read(st.retriever.join("retriever.safetensors")).unwrap(),
         std::fs::read(again.join("retriever.safetensors")).unwrap(),
@@ -243,8 +349,22 @@ fn untrained_baseline_training_reembed_and_neighbours() {
     copy_dir(&st.memory, &mem);
     let trained = dir.join("r1");
     ok(&[
-        "retriever", "train", "--memory", s(&mem), "--epochs", "2", "--batch", "4", "--dims", "24,16", "--holdout", "0", "--quiet", "--reembed",
-        "--out", s(&trained),
+        "retriever",
+        "train",
+        "--memory",
+        s(&mem),
+        "--epochs",
+        "2",
+        "--batch",
+        "4",
+        "--dims",
+        "24,16",
+        "--holdout",
+        "0",
+        "--quiet",
+        "--reembed",
+        "--out",
+        s(&trained),
     ]);
     let memory = Memory::open(&mem).unwrap();
     let before = Memory::open(&st.memory).unwrap();
@@ -261,18 +381,24 @@ fn untrained_baseline_training_reembed_and_neighbours() {
     assert_eq!(got[0].0, 1);
     assert!((got[0].2 - 1.0).abs() < 1e-4);
 
-    let report: Value = serde_json::from_str(&ok(&["memory", "neighbours", "--memory", s(&mem), "--data", s(&st.manifest), "--json"])).unwrap();
+    let report: Value =
+        serde_json::from_str(&ok(&["memory", "neighbours", "--memory", s(&mem), "--data", s(&st.manifest), "--json"]))
+            .unwrap();
     assert_eq!(report["entries"], CLIPS);
     assert_eq!(report["neighbours"], 2 * CLIPS);
     // Recount from the hits of search --id.
-    let kinds: Vec<String> = manifest_lines().iter().map(|l| serde_json::from_str::<Value>(l).unwrap()["kind"].as_str().unwrap().to_owned()).collect();
+    let kinds: Vec<String> = manifest_lines()
+        .iter()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap()["kind"].as_str().unwrap().to_owned())
+        .collect();
     let mut same = 0;
     for i in 0..CLIPS {
         let want = top_k(memory.embeddings(), 16, memory.embedding(i), 2, Some(i));
         same += want.iter().filter(|h| kinds[h.index] == kinds[i]).count();
     }
     assert_eq!(report["same_kind"], same);
-    let per_kind_queries: u64 = report["per_kind"].as_object().unwrap().values().map(|v| v["queries"].as_u64().unwrap()).sum();
+    let per_kind_queries: u64 =
+        report["per_kind"].as_object().unwrap().values().map(|v| v["queries"].as_u64().unwrap()).sum();
     assert_eq!(per_kind_queries, CLIPS as u64);
     let text = ok(&["memory", "neighbours", "--memory", s(&mem), "--key", "video"]);
     assert!(text.contains("same-kind fraction") && text.contains("video key"), "{text}");

@@ -72,7 +72,10 @@ fn original_layout_splits_prompt_text_at_the_video_marker() {
     let model = open("original");
     let pieces = WeightStore::open_files(&[fixture("original").join("reference.safetensors")]).unwrap();
     let parts = model.text_parts(PROMPT, true).unwrap();
-    assert_eq!(parts, vec![Part::Tokens(ints(&pieces, "piece0_ids")), Part::Video(0), Part::Tokens(ints(&pieces, "piece1_ids"))]);
+    assert_eq!(
+        parts,
+        vec![Part::Tokens(ints(&pieces, "piece0_ids")), Part::Video(0), Part::Tokens(ints(&pieces, "piece1_ids"))]
+    );
     let r = reference();
     let (logits, greedy) = run(&model, &parts);
     let diff = rel_diff(&logits, &r.f32("logits", &[78, 402]).unwrap());
@@ -89,7 +92,15 @@ struct Cli {
 fn probe(extra: &[&str]) -> anyhow::Result<PathBuf> {
     let out = std::env::temp_dir().join(format!("ragdrive-mllm-{}-{}.safetensors", std::process::id(), extra.len()));
     let pixels = fixture("hf").join("reference.safetensors");
-    let mut argv = vec!["probe-mllm", "--model", fixture("hf").to_str().unwrap().to_owned().leak(), "--pixels", pixels.to_str().unwrap().to_owned().leak(), "--out", out.to_str().unwrap().to_owned().leak()];
+    let mut argv = vec![
+        "probe-mllm",
+        "--model",
+        fixture("hf").to_str().unwrap().to_owned().leak(),
+        "--pixels",
+        pixels.to_str().unwrap().to_owned().leak(),
+        "--out",
+        out.to_str().unwrap().to_owned().leak(),
+    ];
     argv.extend_from_slice(extra);
     let cli = Cli::try_parse_from(argv)?;
     probe_mllm::run(&cli.args, None)?;

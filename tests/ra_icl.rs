@@ -47,14 +47,42 @@ fn setup() -> &'static Setup {
         let model = dir.join("model");
         copy_dir(&Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/video_llava/original"), &model);
         let config = std::fs::read_to_string(model.join("config.json")).unwrap();
-        std::fs::write(model.join("config.json"), config.replace("\"max_position_embeddings\": 256", "\"max_position_embeddings\": 2048")).unwrap();
+        std::fs::write(
+            model.join("config.json"),
+            config.replace("\"max_position_embeddings\": 256", "\"max_position_embeddings\": 2048"),
+        )
+        .unwrap();
         let data = dir.join("data");
         ok(&["data", "synth", "--out", s(&data), "--clips", "6", "--domain", "suburb", "--seed", "5", "--size", "28"]);
         let manifest = data.join("manifest.jsonl");
         let retriever = dir.join("retriever");
-        ok(&["retriever", "train", "--data", s(&manifest), "--model", s(&model), "--out", s(&retriever), "--epochs", "0", "--dims", "16"]);
+        ok(&[
+            "retriever",
+            "train",
+            "--data",
+            s(&manifest),
+            "--model",
+            s(&model),
+            "--out",
+            s(&retriever),
+            "--epochs",
+            "0",
+            "--dims",
+            "16",
+        ]);
         let memory = dir.join("memory");
-        ok(&["memory", "build", "--model", s(&model), "--retriever", s(&retriever), "--data", s(&manifest), "--out", s(&memory)]);
+        ok(&[
+            "memory",
+            "build",
+            "--model",
+            s(&model),
+            "--retriever",
+            s(&retriever),
+            "--data",
+            s(&manifest),
+            "--out",
+            s(&memory),
+        ]);
         let query = data.join("query.json");
         std::fs::write(&query, std::fs::read_to_string(&manifest).unwrap().lines().nth(2).unwrap()).unwrap();
         Setup { dir, memory, data: manifest, query }
@@ -110,12 +138,16 @@ fn clip_by_id(id: &str) -> Value {
 #[test]
 fn prompt_text_is_ragdrives_format() {
     let st = setup();
-    let out: Value = serde_json::from_str(&ok(&["prompt", "--memory", s(&st.memory), "--clip", s(&st.query), "--json"])).unwrap();
+    let out: Value =
+        serde_json::from_str(&ok(&["prompt", "--memory", s(&st.memory), "--clip", s(&st.query), "--json"])).unwrap();
     let query: Value = serde_json::from_str(&std::fs::read_to_string(&st.query).unwrap()).unwrap();
-    let examples: Vec<String> = out["examples"].as_array().unwrap().iter().map(|e| e[0].as_str().unwrap().to_string()).collect();
+    let examples: Vec<String> =
+        out["examples"].as_array().unwrap().iter().map(|e| e[0].as_str().unwrap().to_string()).collect();
     assert_eq!(examples.len(), 2);
     assert!(!examples.contains(&query["id"].as_str().unwrap().to_string()), "the query retrieved itself");
-    let mut icl = String::from("Here are also some historical driving experience and corresponding question answering for your reference:");
+    let mut icl = String::from(
+        "Here are also some historical driving experience and corresponding question answering for your reference:",
+    );
     for (i, id) in examples.iter().enumerate() {
         let ex = clip_by_id(id);
         icl.push_str(&format!(
@@ -142,13 +174,29 @@ fn prompt_text_is_ragdrives_format() {
 
 fn turn_ids(json: &str) -> Vec<Vec<u64>> {
     let v: Value = serde_json::from_str(json).unwrap();
-    v["turns"].as_array().unwrap().iter().map(|t| t["ids"].as_array().unwrap().iter().map(|i| i.as_u64().unwrap()).collect()).collect()
+    v["turns"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t["ids"].as_array().unwrap().iter().map(|i| i.as_u64().unwrap()).collect())
+        .collect()
 }
 
 #[test]
 fn three_turns_on_the_kv_cache_equal_recomputing_each_turn() {
     let st = setup();
-    let base = ["infer", "--memory", s(&st.memory), "--clip", s(&st.query), "--max-new-tokens", "6", "--weights", "f32", "--json"];
+    let base = [
+        "infer",
+        "--memory",
+        s(&st.memory),
+        "--clip",
+        s(&st.query),
+        "--max-new-tokens",
+        "6",
+        "--weights",
+        "f32",
+        "--json",
+    ];
     let cached = ok(&[&base[..], &["--turns", "kv-cache"]].concat());
     let recomputed = ok(&[&base[..], &["--turns", "recompute"]].concat());
     let (a, b) = (turn_ids(&cached), turn_ids(&recomputed));
@@ -159,14 +207,32 @@ fn three_turns_on_the_kv_cache_equal_recomputing_each_turn() {
     assert_eq!(v["examples"].as_array().unwrap().len(), 2);
     // The second turn starts after the first prompt, its answer and the next question.
     let turns = v["turns"].as_array().unwrap();
-    assert!(turns[1]["context_before"].as_u64().unwrap() > turns[0]["context_before"].as_u64().unwrap() + a[0].len() as u64);
+    assert!(
+        turns[1]["context_before"].as_u64().unwrap() > turns[0]["context_before"].as_u64().unwrap() + a[0].len() as u64
+    );
 }
 
 #[test]
 fn eval_resumes_without_recomputing_finished_clips() {
     let st = setup();
     let out = st.dir.join("eval");
-    let args = |limit: &'static str| vec!["eval", "--memory", s(&st.memory), "--data", s(&st.data), "--out", s(&out), "--max-new-tokens", "4", "--k", "1", "--limit", limit];
+    let args = |limit: &'static str| {
+        vec![
+            "eval",
+            "--memory",
+            s(&st.memory),
+            "--data",
+            s(&st.data),
+            "--out",
+            s(&out),
+            "--max-new-tokens",
+            "4",
+            "--k",
+            "1",
+            "--limit",
+            limit,
+        ]
+    };
     ok(&args("2"));
     let first = std::fs::read_to_string(out.join("results.jsonl")).unwrap();
     assert_eq!(first.lines().count(), 2);
@@ -178,14 +244,29 @@ fn eval_resumes_without_recomputing_finished_clips() {
     // The finished clips' lines (with their timings) are kept byte for byte.
     assert!(second.starts_with(&first));
     for name in ["action", "justification", "control_signal"] {
-        let pred: Value = serde_json::from_str(&std::fs::read_to_string(out.join(format!("pred_{name}.json"))).unwrap()).unwrap();
+        let pred: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join(format!("pred_{name}.json"))).unwrap()).unwrap();
         assert_eq!(pred.as_array().unwrap().len(), 3);
         assert!(out.join(format!("ref_{name}.json")).exists());
     }
     let metrics: Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert!(metrics["action"]["CIDEr"].is_number() && metrics["control_signal"]["n"] == 3);
     // Other settings in the same directory are refused, not mixed in.
-    let err = fails(&["eval", "--memory", s(&st.memory), "--data", s(&st.data), "--out", s(&out), "--max-new-tokens", "5", "--k", "1", "--limit", "3"]);
+    let err = fails(&[
+        "eval",
+        "--memory",
+        s(&st.memory),
+        "--data",
+        s(&st.data),
+        "--out",
+        s(&out),
+        "--max-new-tokens",
+        "5",
+        "--k",
+        "1",
+        "--limit",
+        "3",
+    ]);
     assert!(err.contains("holds results of other settings"), "{err}");
 }
 
@@ -193,14 +274,28 @@ fn eval_resumes_without_recomputing_finished_clips() {
 fn a_prompt_longer_than_the_context_is_an_error_with_token_counts() {
     let st = setup();
     let err = fails(&["infer", "--memory", s(&st.memory), "--clip", s(&st.query), "--context", "600"]);
-    assert!(err.contains("does not fit the context of 600 positions") && err.contains("text tokens + 3 videos x 8 rows"), "{err}");
+    assert!(
+        err.contains("does not fit the context of 600 positions") && err.contains("text tokens + 3 videos x 8 rows"),
+        "{err}"
+    );
 }
 
 #[test]
 fn no_retrieval_needs_no_memory() {
     let st = setup();
     let model = st.dir.join("model");
-    let out: Value = serde_json::from_str(&ok(&["infer", "--model", s(&model), "--no-retrieval", "--clip", s(&st.query), "--max-new-tokens", "3", "--json"])).unwrap();
+    let out: Value = serde_json::from_str(&ok(&[
+        "infer",
+        "--model",
+        s(&model),
+        "--no-retrieval",
+        "--clip",
+        s(&st.query),
+        "--max-new-tokens",
+        "3",
+        "--json",
+    ]))
+    .unwrap();
     assert!(out["examples"].as_array().unwrap().is_empty());
     assert_eq!(out["prompt"]["videos"], 1);
 }

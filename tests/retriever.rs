@@ -12,7 +12,6 @@ use ragdrive::models::retriever::train::network::{LossOn, Objective, TrainableRe
 use ragdrive::models::retriever::{param_specs, Retriever, RetrieverConfig, RetrieverParams};
 use ragdrive::weights::{write_f32_tensors, WeightStore};
 
-
 fn fixture(name: &str) -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/retriever")).join(name)
 }
@@ -91,7 +90,9 @@ fn check_two_steps(file: &str, loss_on: LossOn) {
     let adam = Adam::default();
     let mut net = TrainableRetriever::new(ctx, &initial, Objective { margin: 1.0, loss_on }, adam).unwrap();
     let last_bias = format!("layers.{}.bias", config.dims.len() - 1);
-    for (step, (loss_key, grad_prefix, updated_prefix)) in [("loss", "grad.", "updated."), ("loss2", "grad2.", "updated2.")].into_iter().enumerate() {
+    for (step, (loss_key, grad_prefix, updated_prefix)) in
+        [("loss", "grad.", "updated."), ("loss2", "grad2.", "updated2.")].into_iter().enumerate()
+    {
         let loss = net.step(&batch).unwrap();
         let want_loss = tensor(&reference, loss_key)[0] as f64;
         let rel = (loss - want_loss).abs() / want_loss.abs();
@@ -101,11 +102,23 @@ fn check_two_steps(file: &str, loss_on: LossOn) {
         // Raw variant: the gradient of the last bias is 0 up to f32 noise of the summed
         // output gradients; each Adam step moves it by up to lr either way.
         let (grad_tol, update_tol) = match loss_on {
-            LossOn::Raw => (Some((last_bias.as_str(), 1e-6)), Some((last_bias.as_str(), 2.0 * adam.lr * (step + 1) as f64))),
+            LossOn::Raw => {
+                (Some((last_bias.as_str(), 1e-6)), Some((last_bias.as_str(), 2.0 * adam.lr * (step + 1) as f64)))
+            }
             LossOn::Normalised => (None, None),
         };
-        let grad_rel = compare_params(&format!("{file} step {} grad", step + 1), &grads, &fixture_params(&reference, &config, grad_prefix), grad_tol);
-        let param_rel = compare_params(&format!("{file} step {} updated", step + 1), &params, &fixture_params(&reference, &config, updated_prefix), update_tol);
+        let grad_rel = compare_params(
+            &format!("{file} step {} grad", step + 1),
+            &grads,
+            &fixture_params(&reference, &config, grad_prefix),
+            grad_tol,
+        );
+        let param_rel = compare_params(
+            &format!("{file} step {} updated", step + 1),
+            &params,
+            &fixture_params(&reference, &config, updated_prefix),
+            update_tol,
+        );
         eprintln!(
             "{file} step {}: loss {loss:.7} (PyTorch {want_loss:.7}), relative errors: loss {rel:.2e}, gradients {grad_rel:.2e}, updated weights {param_rel:.2e}",
             step + 1
@@ -140,7 +153,8 @@ fn rewrite_weights(dir: &Path, edit: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f
     let mut tensors: Vec<(String, Vec<usize>, Vec<f32>)> =
         param_specs(&params.config).into_iter().zip(params.values).map(|(s, v)| (s.name, s.shape, v)).collect();
     edit(&mut tensors);
-    let views: Vec<(&str, Vec<usize>, &[f32])> = tensors.iter().map(|(n, s, v)| (n.as_str(), s.clone(), v.as_slice())).collect();
+    let views: Vec<(&str, Vec<usize>, &[f32])> =
+        tensors.iter().map(|(n, s, v)| (n.as_str(), s.clone(), v.as_slice())).collect();
     write_f32_tensors(&dir.join("retriever.safetensors"), &views).unwrap();
 }
 
@@ -180,7 +194,10 @@ fn unexpected_tensor_is_named() {
 fn bad_configs_are_errors_naming_the_file() {
     let cases = [
         ("{\"video_dim\": 16, \"signal_dim\": 28, \"dims\": [24, 20, 12]", "parsing"),
-        ("{\"video_dim\": 16, \"signal_dim\": 28, \"dims\": [24, 20, 12], \"layer_nrom\": true}", "unknown field `layer_nrom`"),
+        (
+            "{\"video_dim\": 16, \"signal_dim\": 28, \"dims\": [24, 20, 12], \"layer_nrom\": true}",
+            "unknown field `layer_nrom`",
+        ),
         ("{\"video_dim\": 16, \"signal_dim\": 28, \"dims\": []}", "at least one layer"),
         ("{\"video_dim\": 16, \"signal_dim\": 28, \"dims\": [24, 20, 12], \"activation\": \"relu\"}", "\"relu\""),
     ];

@@ -17,7 +17,6 @@ use ragdrive::cli::probe_topk::{self, probe, ProbeTopkArgs};
 use ragdrive::cli::retriever::{self as retriever_cli, RetrieverCommand};
 use ragdrive::cli::WeightsArg;
 
-
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ragdrive-retriever-cli-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -46,7 +45,16 @@ fn embed_command_writes_the_reference_embedding() {
     let dir = temp("embed");
     let out = dir.join("emb.safetensors");
     let input = fixture("tiny").join("reference.safetensors");
-    run_cli(&["embed", "--retriever", fixture("tiny").to_str().unwrap(), "--input", input.to_str().unwrap(), "--out", out.to_str().unwrap()]).unwrap();
+    run_cli(&[
+        "embed",
+        "--retriever",
+        fixture("tiny").to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ])
+    .unwrap();
     let got = WeightStore::open_files(&[out]).unwrap().f32("embedding", &[37, 12]).unwrap();
     let want = WeightStore::open_files(&[input]).unwrap().f32("embedding", &[37, 12]).unwrap();
     let worst = got.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
@@ -58,8 +66,16 @@ fn embed_command_rejects_wrong_width() {
     let dir = temp("embed-width");
     let input = dir.join("in.safetensors");
     write_f32_tensors(&input, &[("input", vec![2, 40], &[0.5; 80])]).unwrap();
-    let err = run_cli(&["embed", "--retriever", fixture("tiny").to_str().unwrap(), "--input", input.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()])
-        .unwrap_err();
+    let err = run_cli(&[
+        "embed",
+        "--retriever",
+        fixture("tiny").to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ])
+    .unwrap_err();
     assert!(format!("{err:#}").contains("40 columns"), "{err:#}");
 }
 
@@ -78,7 +94,8 @@ fn cpu_topk(db: &[f32], queries: &[f32], dim: usize, k: usize) -> Vec<Vec<usize>
         .chunks(dim)
         .map(|q| {
             let q = unit(q);
-            let mut scored: Vec<(f64, usize)> = rows.iter().enumerate().map(|(i, r)| (r.iter().zip(&q).map(|(a, b)| a * b).sum(), i)).collect();
+            let mut scored: Vec<(f64, usize)> =
+                rows.iter().enumerate().map(|(i, r)| (r.iter().zip(&q).map(|(a, b)| a * b).sum(), i)).collect();
             scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
             scored[..k].iter().map(|s| s.1).collect()
         })
@@ -112,11 +129,22 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
         }
     }
     let out = dir.join("hits.json");
-    probe_topk::run(&ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage: WeightsArg::F32, out: Some(out.clone()) }, None).unwrap();
+    probe_topk::run(
+        &ProbeTopkArgs {
+            db: db_path.clone(),
+            queries: q_path.clone(),
+            k,
+            storage: WeightsArg::F32,
+            out: Some(out.clone()),
+        },
+        None,
+    )
+    .unwrap();
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(json["index"].as_array().unwrap().len(), q);
     assert_eq!(json["score"][0].as_array().unwrap().len(), k);
-    let err = probe(ctx(), &ProbeTopkArgs { db: db_path, queries: q_path, k: 33, storage: WeightsArg::F32, out: None }).unwrap_err();
+    let err = probe(ctx(), &ProbeTopkArgs { db: db_path, queries: q_path, k: 33, storage: WeightsArg::F32, out: None })
+        .unwrap_err();
     assert!(err.to_string().contains("-k must be in 1..=32"), "{err}");
 }
 
@@ -127,7 +155,11 @@ fn probe_topk_names_a_zero_row() {
     let mut db = vec![1.0f32; 12];
     db[4..8].fill(0.0);
     write_f32_tensors(&db_path, &[("db", vec![3, 4], &db)]).unwrap();
-    let err = probe(ctx(), &ProbeTopkArgs { db: db_path.clone(), queries: db_path, k: 1, storage: WeightsArg::F32, out: None }).unwrap_err();
+    let err = probe(
+        ctx(),
+        &ProbeTopkArgs { db: db_path.clone(), queries: db_path, k: 1, storage: WeightsArg::F32, out: None },
+    )
+    .unwrap_err();
     assert!(err.to_string().contains("row 1 of `db`"), "{err}");
 }
 
@@ -135,8 +167,21 @@ fn probe_topk_names_a_zero_row() {
 /// input row carries its text's class plus noise, so that training can learn something.
 /// Returns [n, 40] input rows and (action, justification) per row.
 fn training_samples() -> (Vec<f32>, Vec<(String, String)>) {
-    let actions = ["the car stops", "the car turns left", "the car accelerates", "the car slows down", "the car merges right", "the car drives forward"];
-    let reasons = ["because the light is red", "because traffic is moving", "because a pedestrian crosses", "because the lane ends", "because the road is clear"];
+    let actions = [
+        "the car stops",
+        "the car turns left",
+        "the car accelerates",
+        "the car slows down",
+        "the car merges right",
+        "the car drives forward",
+    ];
+    let reasons = [
+        "because the light is red",
+        "because traffic is moving",
+        "because a pedestrian crosses",
+        "because the lane ends",
+        "because the road is clear",
+    ];
     let mut rng = SplitMix64::new(3);
     let (mut inputs, mut texts) = (Vec::new(), Vec::new());
     for copy in 0..4 {
@@ -159,7 +204,8 @@ const VIDEO_DIM: usize = 12;
 /// [`training_samples`] as an inputs file and a texts file.
 fn write_training_set(dir: &Path) -> (PathBuf, PathBuf) {
     let (inputs, texts) = training_samples();
-    let json: Vec<serde_json::Value> = texts.iter().map(|(a, j)| serde_json::json!({"action": a, "justification": j})).collect();
+    let json: Vec<serde_json::Value> =
+        texts.iter().map(|(a, j)| serde_json::json!({"action": a, "justification": j})).collect();
     let (inputs_path, texts_path) = (dir.join("inputs.safetensors"), dir.join("texts.json"));
     write_f32_tensors(&inputs_path, &[("input", vec![texts.len(), VIDEO_DIM + 28], &inputs)]).unwrap();
     std::fs::write(&texts_path, serde_json::to_string(&json).unwrap()).unwrap();
@@ -205,7 +251,15 @@ fn train_from_memory_equals_train_from_files() {
     let memory = write_training_memory(&dir);
     let common = ["--epochs", "1", "--batch", "32", "--dims", "8", "--seed", "2", "--quiet"];
     let (from_files, from_memory) = (dir.join("files"), dir.join("memory"));
-    let mut args = vec!["train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", from_files.to_str().unwrap()];
+    let mut args = vec![
+        "train",
+        "--inputs",
+        inputs.to_str().unwrap(),
+        "--texts",
+        texts.to_str().unwrap(),
+        "--out",
+        from_files.to_str().unwrap(),
+    ];
     args.extend(common);
     run_cli(&args).unwrap();
     let mut args = vec!["train", "--memory", memory.to_str().unwrap(), "--out", from_memory.to_str().unwrap()];
@@ -222,8 +276,22 @@ fn train_command_is_deterministic_and_saves_a_loadable_retriever() {
     for run in ["a", "b"] {
         let out = dir.join(run);
         run_cli(&[
-            "train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", out.to_str().unwrap(),
-            "--epochs", "2", "--batch", "16", "--dims", "16,8", "--seed", "11", "--quiet",
+            "train",
+            "--inputs",
+            inputs.to_str().unwrap(),
+            "--texts",
+            texts.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--epochs",
+            "2",
+            "--batch",
+            "16",
+            "--dims",
+            "16,8",
+            "--seed",
+            "11",
+            "--quiet",
         ])
         .unwrap();
         saved.push(std::fs::read(out.join("retriever.safetensors")).unwrap());
@@ -240,11 +308,16 @@ fn training_lowers_the_held_out_loss() {
     let dir = temp("train-loss");
     let (inputs, texts) = write_training_set(&dir);
     let set = TrainingSet::from_files(&inputs, &texts).unwrap();
-    let options = TrainOptions { epochs: 15, batch: 16, dims: vec![32, 16], holdout: 0.3, seed: 5, ..TrainOptions::default() };
+    let options =
+        TrainOptions { epochs: 15, batch: 16, dims: vec![32, 16], holdout: 0.3, seed: 5, ..TrainOptions::default() };
     let outcome = train(ctx(), &set, &options, false).unwrap();
     let first = outcome.epochs.first().unwrap().held_out_loss.unwrap();
     let last = outcome.epochs.last().unwrap().held_out_loss.unwrap();
-    eprintln!("held-out loss {first:.4} -> {last:.4}; train loss {:.4} -> {:.4}", outcome.epochs[0].train_loss, outcome.epochs.last().unwrap().train_loss);
+    eprintln!(
+        "held-out loss {first:.4} -> {last:.4}; train loss {:.4} -> {:.4}",
+        outcome.epochs[0].train_loss,
+        outcome.epochs.last().unwrap().train_loss
+    );
     assert!(last < first, "held-out loss did not fall: {first} -> {last}");
 }
 
@@ -256,6 +329,15 @@ fn train_command_needs_a_model_for_data_and_names_bad_texts() {
     assert!(format!("{err:#}").contains("--model"), "{err:#}");
     let (inputs, texts) = write_training_set(&dir);
     std::fs::write(&texts, r#"[{"action": "stop", "justificaton": "red"}]"#).unwrap();
-    let err = run_cli(&["train", "--inputs", inputs.to_str().unwrap(), "--texts", texts.to_str().unwrap(), "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
+    let err = run_cli(&[
+        "train",
+        "--inputs",
+        inputs.to_str().unwrap(),
+        "--texts",
+        texts.to_str().unwrap(),
+        "--out",
+        dir.join("o").to_str().unwrap(),
+    ])
+    .unwrap_err();
     assert!(format!("{err:#}").contains("texts.json"), "{err:#}");
 }

@@ -15,7 +15,6 @@ use ragdrive::weights::{write_f32_tensors, WeightStore};
 
 const F32_TOLERANCE: f32 = 1e-4;
 
-
 fn fixture(rel: &str) -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures")).join(rel)
 }
@@ -30,9 +29,20 @@ fn reference(dir: &str, name: &str, shape: &[usize]) -> Vec<f32> {
 fn assert_close(what: &str, got: &[f32], want: &[f32], rel: f32) {
     assert_eq!(got.len(), want.len(), "{what}: length");
     let scale = want.iter().fold(0.0f32, |m, x| m.max(x.abs()));
-    let (at, worst) = got.iter().zip(want).map(|(g, w)| (g - w).abs()).enumerate().fold((0, 0.0f32), |b, (i, d)| if d > b.1 || d.is_nan() { (i, d) } else { b });
+    let (at, worst) = got.iter().zip(want).map(|(g, w)| (g - w).abs()).enumerate().fold((0, 0.0f32), |b, (i, d)| {
+        if d > b.1 || d.is_nan() {
+            (i, d)
+        } else {
+            b
+        }
+    });
     eprintln!("{what}: max |diff| {worst:.3e}, max |ref| {scale:.3e}, ratio {:.3e}", worst / scale);
-    assert!(worst <= rel * scale, "{what}: max |diff| {worst:e} at {at} (got {}, want {}) exceeds {rel:e} x {scale:e}", got[at], want[at]);
+    assert!(
+        worst <= rel * scale,
+        "{what}: max |diff| {worst:e} at {at} (got {}, want {}) exceeds {rel:e} x {scale:e}",
+        got[at],
+        want[at]
+    );
 }
 
 fn open(dir: &str) -> VisionModel {
@@ -49,9 +59,19 @@ fn languagebind_tower_matches_reference() {
     let pixels = reference(LB, "pixel_values", &[8, 3, 28, 28]);
     let out = model.tower.forward(ctx(), &pixels, 8).expect("forward");
     assert_eq!((out.frames, out.tokens, out.width, out.clips), (8, 5, 32, 1));
-    assert_close("languagebind hidden_layer_m2", &out.hidden, &reference(LB, "hidden_layer_m2", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close(
+        "languagebind hidden_layer_m2",
+        &out.hidden,
+        &reference(LB, "hidden_layer_m2", &[8, 5, 32]),
+        F32_TOLERANCE,
+    );
     assert_close("languagebind pooled", &out.pooled, &reference(LB, "pooled", &[32]), F32_TOLERANCE);
-    assert_close("languagebind pooled_per_frame", &out.pooled_frames, &reference(LB, "pooled_per_frame", &[8, 32]), F32_TOLERANCE);
+    assert_close(
+        "languagebind pooled_per_frame",
+        &out.pooled_frames,
+        &reference(LB, "pooled_per_frame", &[8, 32]),
+        F32_TOLERANCE,
+    );
 }
 
 #[test]
@@ -59,7 +79,12 @@ fn languagebind_two_clips_stay_apart() {
     let model = open(LB);
     let pixels = reference(LB, "batch2.pixel_values", &[16, 3, 28, 28]);
     let out = model.tower.forward_clips(ctx(), &pixels, 2, 8).expect("forward");
-    assert_close("languagebind batch2.hidden_layer_m2", &out.hidden, &reference(LB, "batch2.hidden_layer_m2", &[16, 5, 32]), F32_TOLERANCE);
+    assert_close(
+        "languagebind batch2.hidden_layer_m2",
+        &out.hidden,
+        &reference(LB, "batch2.hidden_layer_m2", &[16, 5, 32]),
+        F32_TOLERANCE,
+    );
     assert_close("languagebind batch2.pooled", &out.pooled, &reference(LB, "batch2.pooled", &[2, 32]), F32_TOLERANCE);
 }
 
@@ -70,7 +95,12 @@ fn languagebind_feature_layer_selects_hidden_state() {
     let store = WeightStore::open_dir(&fixture(LB)).expect("weights");
     let tower = VisionTower::load(ctx(), &store, "vision_model.", cfg, WeightFormat::F32).expect("load");
     let out = tower.forward(ctx(), &reference(LB, "pixel_values", &[8, 3, 28, 28]), 8).expect("forward");
-    assert_close("languagebind last_hidden (layer -1)", &out.hidden, &reference(LB, "last_hidden", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close(
+        "languagebind last_hidden (layer -1)",
+        &out.hidden,
+        &reference(LB, "last_hidden", &[8, 5, 32]),
+        F32_TOLERANCE,
+    );
 }
 
 #[test]
@@ -128,7 +158,11 @@ fn f16_weights_stay_close() {
 
 /// A copy of the LanguageBind fixture in a fresh temp dir with `edit` applied to its
 /// tensors and `config_edit` to its config text.
-fn edited_tower(name: &str, edit: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f32>)>), config_edit: impl Fn(String) -> String) -> PathBuf {
+fn edited_tower(
+    name: &str,
+    edit: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f32>)>),
+    config_edit: impl Fn(String) -> String,
+) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ragdrive-vision-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("temp dir");
     let store = WeightStore::open_dir(&fixture(LB)).expect("fixture");
@@ -143,7 +177,8 @@ fn edited_tower(name: &str, edit: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f32>
         })
         .collect();
     edit(&mut tensors);
-    let views: Vec<(&str, Vec<usize>, &[f32])> = tensors.iter().map(|(n, s, d)| (n.as_str(), s.clone(), d.as_slice())).collect();
+    let views: Vec<(&str, Vec<usize>, &[f32])> =
+        tensors.iter().map(|(n, s, d)| (n.as_str(), s.clone(), d.as_slice())).collect();
     write_f32_tensors(&dir.join("model.safetensors"), &views).expect("write weights");
     let config = std::fs::read_to_string(fixture(LB).join("config.json")).expect("config");
     std::fs::write(dir.join("config.json"), config_edit(config)).expect("write config");
@@ -181,7 +216,16 @@ fn misshaped_tensor_is_named() {
 
 #[test]
 fn unsupported_activation_names_the_field() {
-    let dir = edited_tower("act", |_| {}, |c| c.replace("\"hidden_act\": \"gelu\",\n    \"hidden_size\": 32", "\"hidden_act\": \"relu\",\n    \"hidden_size\": 32"));
+    let dir = edited_tower(
+        "act",
+        |_| {},
+        |c| {
+            c.replace(
+                "\"hidden_act\": \"gelu\",\n    \"hidden_size\": 32",
+                "\"hidden_act\": \"relu\",\n    \"hidden_size\": 32",
+            )
+        },
+    );
     let err = open_error(&dir);
     assert!(err.contains("vision_config.hidden_act") && err.contains("relu"), "{err}");
 }
@@ -248,8 +292,8 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
 fn probe_vision_cli_writes_reference_outputs() {
     use ragdrive::cli::pixel_input::PixelInput;
     use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
-    use ragdrive::cli::WeightsArg;
     use ragdrive::cli::video_budget::VideoBudgetArgs;
+    use ragdrive::cli::WeightsArg;
     let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-probe.safetensors", std::process::id()));
     let args = ProbeVisionArgs {
         model: fixture(HF),
@@ -261,11 +305,24 @@ fn probe_vision_cli_writes_reference_outputs() {
     };
     run(&args, None).expect("probe runs");
     let written = WeightStore::open_files(std::slice::from_ref(&out)).expect("output opens");
-    assert_close("probe hidden", &written.f32("hidden", &[8, 5, 32]).expect("hidden"), &reference(HF, "video_hidden", &[8, 5, 32]), F32_TOLERANCE);
-    assert_close("probe projected", &written.f32("projected", &[40, 64]).expect("projected"), &reference(HF, "projected", &[40, 64]), F32_TOLERANCE);
+    assert_close(
+        "probe hidden",
+        &written.f32("hidden", &[8, 5, 32]).expect("hidden"),
+        &reference(HF, "video_hidden", &[8, 5, 32]),
+        F32_TOLERANCE,
+    );
+    assert_close(
+        "probe projected",
+        &written.f32("projected", &[40, 64]).expect("projected"),
+        &reference(HF, "projected", &[40, 64]),
+        F32_TOLERANCE,
+    );
     assert_eq!(written.shape("pooled"), Some(vec![32]));
     // The default budget: CLS dropped, the 2 x 2 grid pooled to one row per frame.
-    let args = ProbeVisionArgs { budget: VideoBudgetArgs { video_cls: ClsPolicy::Drop, video_pool: 2, video_frames: None }, ..args };
+    let args = ProbeVisionArgs {
+        budget: VideoBudgetArgs { video_cls: ClsPolicy::Drop, video_pool: 2, video_frames: None },
+        ..args
+    };
     run(&args, None).expect("probe runs");
     assert_eq!(WeightStore::open_files(&[out.clone()]).expect("output").shape("projected"), Some(vec![8, 64]));
     let _ = std::fs::remove_file(&out);
@@ -275,8 +332,8 @@ fn probe_vision_cli_writes_reference_outputs() {
 fn probe_vision_preprocesses_a_frame_directory() {
     use ragdrive::cli::pixel_input::PixelInput;
     use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
-    use ragdrive::cli::WeightsArg;
     use ragdrive::cli::video_budget::VideoBudgetArgs;
+    use ragdrive::cli::WeightsArg;
     use ragdrive_data::frames::{load_clip, PreprocessConfig};
     use ragdrive_data::manifest::ClipSource;
     let frames = fixture("data/preprocess/portrait_300x500");
@@ -310,12 +367,32 @@ fn probe_vision_flags_parse() {
         probe: ProbeVisionArgs,
     }
     Cli::command().debug_assert();
-    let cli = Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p.safetensors", "--out", "o.safetensors"]).expect("minimal flags");
+    let cli = Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p.safetensors", "--out", "o.safetensors"])
+        .expect("minimal flags");
     let budget = cli.probe.budget.budget();
     assert_eq!(budget, VideoTokenBudget::default());
-    let cli = Cli::try_parse_from(["probe", "--model", "m", "--frames", "a.png", "b.png", "--out", "o", "--video-cls", "keep", "--video-pool", "1", "--weights", "f16"]).expect("frames");
+    let cli = Cli::try_parse_from([
+        "probe",
+        "--model",
+        "m",
+        "--frames",
+        "a.png",
+        "b.png",
+        "--out",
+        "o",
+        "--video-cls",
+        "keep",
+        "--video-pool",
+        "1",
+        "--weights",
+        "f16",
+    ])
+    .expect("frames");
     assert_eq!(cli.probe.input.frames.len(), 2);
     assert_eq!(cli.probe.budget.budget(), VideoTokenBudget::upstream());
     assert!(Cli::try_parse_from(["probe", "--model", "m", "--out", "o"]).is_err(), "an input is required");
-    assert!(Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p", "--video", "v.mp4", "--out", "o"]).is_err(), "one input only");
+    assert!(
+        Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p", "--video", "v.mp4", "--out", "o"]).is_err(),
+        "one input only"
+    );
 }

@@ -67,11 +67,12 @@ fn assets_dir(flag: Option<&Path>) -> Result<PathBuf> {
         return Ok(dir.to_path_buf());
     }
     let candidates = [Path::new(env!("CARGO_MANIFEST_DIR")).join("assets"), PathBuf::from("assets")];
-    candidates
-        .iter()
-        .find(|d| d.join("demo.json").is_file())
-        .cloned()
-        .with_context(|| format!("no bundled assets found (looked for demo.json in {}); pass --assets DIR", candidates.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")))
+    candidates.iter().find(|d| d.join("demo.json").is_file()).cloned().with_context(|| {
+        format!(
+            "no bundled assets found (looked for demo.json in {}); pass --assets DIR",
+            candidates.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ")
+        )
+    })
 }
 
 /// BLEU-4, ROUGE-L and CIDEr of the action and justification answers and the control
@@ -86,12 +87,23 @@ fn summary(clips: &[Clip], results: &HashMap<&str, &Inference>) -> Result<String
     for (name, answer, truth) in answers {
         let segments: Vec<CaptionSegment> = clips
             .iter()
-            .map(|c| CaptionSegment { hypothesis: answer(results[c.id.as_str()]).to_string(), references: vec![truth(c).unwrap_or_default().to_string()] })
+            .map(|c| CaptionSegment {
+                hypothesis: answer(results[c.id.as_str()]).to_string(),
+                references: vec![truth(c).unwrap_or_default().to_string()],
+            })
             .collect();
         let s = score_captions(&segments, None)?;
-        out.push_str(&format!("  {name:<14} BLEU-4 {:>5.1}  ROUGE-L {:>5.1}  CIDEr {:>6.1}  (x100)\n", s.bleu[3] * 100.0, s.rouge_l * 100.0, s.cider * 100.0));
+        out.push_str(&format!(
+            "  {name:<14} BLEU-4 {:>5.1}  ROUGE-L {:>5.1}  CIDEr {:>6.1}  (x100)\n",
+            s.bleu[3] * 100.0,
+            s.rouge_l * 100.0,
+            s.cider * 100.0
+        ));
     }
-    let triples: Vec<(String, String, String)> = clips.iter().map(|c| (c.id.clone(), results[c.id.as_str()].control.clone(), control_answer(&c.signals))).collect();
+    let triples: Vec<(String, String, String)> = clips
+        .iter()
+        .map(|c| (c.id.clone(), results[c.id.as_str()].control.clone(), control_answer(&c.signals)))
+        .collect();
     let s = score_signals(&triples)?;
     let rmse = |r: Option<f64>| r.map_or("n/a".to_string(), |v| format!("{v:.2}"));
     out.push_str(&format!(
@@ -109,8 +121,10 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
     let start = Instant::now();
     let assets = assets_dir(args.assets.as_deref())?;
     let config_path = assets.join("demo.json");
-    let config: DemoConfig = serde_json::from_str(&std::fs::read_to_string(&config_path).with_context(|| format!("reading {}", config_path.display()))?)
-        .with_context(|| format!("parsing {}", config_path.display()))?;
+    let config: DemoConfig = serde_json::from_str(
+        &std::fs::read_to_string(&config_path).with_context(|| format!("reading {}", config_path.display()))?,
+    )
+    .with_context(|| format!("parsing {}", config_path.display()))?;
     if config.domains.is_empty() {
         bail!("{}: no clip sets", config_path.display());
     }
@@ -144,20 +158,33 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
         for clip in &clips {
             println!("\n--- {}", clip.id);
             let inference = scheduler.infer_clip(clip).with_context(|| format!("clip {:?}", clip.id))?;
-            let truth = GroundTruth { action: clip.action.clone(), justification: clip.justification.clone(), control: Some(control_answer(&clip.signals)) };
+            let truth = GroundTruth {
+                action: clip.action.clone(),
+                justification: clip.justification.clone(),
+                control: Some(control_answer(&clip.signals)),
+            };
             print_inference(&inference, &truth);
             results.push(inference);
         }
-        let by_id: HashMap<&str, &Inference> = results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
+        let by_id: HashMap<&str, &Inference> =
+            results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
         let text = summary(&clips, &by_id)?;
         summaries.push_str(&format!("{} ({}):\n{text}", domain.name, domain.description));
         all_clips.extend(clips);
         all_results.extend(results);
     }
     println!("\n=== summary\n{summaries}");
-    let by_id: HashMap<&str, &Inference> = all_results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
+    let by_id: HashMap<&str, &Inference> =
+        all_results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
     let clip_refs: Vec<&Clip> = all_clips.iter().collect();
-    write_eval_report(&args.report, "ragdrive demo: RA-ICL on the bundled tiny RAG-Driver", &opened, &clip_refs, &by_id, &format!("{} | {}", ctx.describe(), summaries.replace('\n', " ")))?;
+    write_eval_report(
+        &args.report,
+        "ragdrive demo: RA-ICL on the bundled tiny RAG-Driver",
+        &opened,
+        &clip_refs,
+        &by_id,
+        &format!("{} | {}", ctx.describe(), summaries.replace('\n', " ")),
+    )?;
     println!("wrote {} ({} clips) in {:.1} s", args.report.display(), all_clips.len(), start.elapsed().as_secs_f64());
     Ok(())
 }

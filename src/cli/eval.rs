@@ -135,7 +135,9 @@ fn open_out(out: &Path, config: &Value) -> Result<Finished> {
     }
     let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-        let result = serde_json::from_str(line).with_context(|| format!("{}:{}: not a result line (delete the file to start over)", path.display(), i + 1))?;
+        let result = serde_json::from_str(line).with_context(|| {
+            format!("{}:{}: not a result line (delete the file to start over)", path.display(), i + 1)
+        })?;
         finished.lines.push(line.to_string());
         finished.results.push(result);
     }
@@ -161,7 +163,10 @@ fn score(out: &Path, clips: &[&Clip], results: &HashMap<&str, &Inference>, meteo
     for (name, field, kind) in fields {
         let pred = out.join(format!("pred_{name}.json"));
         let reference = out.join(format!("ref_{name}.json"));
-        write_atomic(&pred, &caption_file(clips.iter().map(|c| (c.id.clone(), field(results[c.id.as_str()]).to_string()))))?;
+        write_atomic(
+            &pred,
+            &caption_file(clips.iter().map(|c| (c.id.clone(), field(results[c.id.as_str()]).to_string()))),
+        )?;
         let truth = |c: &Clip| match name {
             "action" => c.action.clone().unwrap_or_default(),
             "justification" => c.justification.clone().unwrap_or_default(),
@@ -174,7 +179,6 @@ fn score(out: &Path, clips: &[&Clip], results: &HashMap<&str, &Inference>, meteo
     }
     let metrics = Value::Object(metrics);
     write_atomic(&out.join("metrics.json"), format!("{}\n", serde_json::to_string_pretty(&metrics)?).as_bytes())
-
 }
 
 pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
@@ -187,10 +191,17 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
     let done: std::collections::HashSet<String> = finished.results.iter().filter_map(|r| r.id.clone()).collect();
     let todo: Vec<&Clip> = clips.iter().copied().filter(|c| !done.contains(&c.id)).collect();
     if !done.is_empty() {
-        eprintln!("{}: resuming, {} of {} clips already done", args.out.display(), clips.len() - todo.len(), clips.len());
+        eprintln!(
+            "{}: resuming, {} of {} clips already done",
+            args.out.display(),
+            clips.len() - todo.len(),
+            clips.len()
+        );
     }
     let bar = ProgressBar::new(clips.len() as u64).with_style(
-        ProgressStyle::with_template("eval [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta} {msg}").expect("static template").progress_chars("=> "),
+        ProgressStyle::with_template("eval [{bar:30}] {pos}/{len} clips, {per_sec}, ETA {eta} {msg}")
+            .expect("static template")
+            .progress_chars("=> "),
     );
     bar.set_position((clips.len() - todo.len()) as u64);
     bar.reset_eta();
@@ -202,7 +213,8 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let by_id: HashMap<&str, &Inference> = finished.results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
+    let by_id: HashMap<&str, &Inference> =
+        finished.results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
     score(&args.out, &clips, &by_id, args.meteor_jar.as_deref())?;
     if let Some(path) = &args.report {
         write_eval_report(path, "ragdrive eval", &opened, &clips, &by_id, &ctx.describe())?;
@@ -213,7 +225,14 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
 }
 
 /// The report of every clip (frames reloaded from the clips' sources and the memory).
-pub fn write_eval_report(path: &Path, title: &str, opened: &super::ra_icl::Opened, clips: &[&Clip], results: &HashMap<&str, &Inference>, summary: &str) -> Result<()> {
+pub fn write_eval_report(
+    path: &Path,
+    title: &str,
+    opened: &super::ra_icl::Opened,
+    clips: &[&Clip],
+    results: &HashMap<&str, &Inference>,
+    summary: &str,
+) -> Result<()> {
     let mut frames = Vec::new();
     for clip in clips {
         let query = Query::from_clip(&opened.model, clip)?;
@@ -224,7 +243,11 @@ pub fn write_eval_report(path: &Path, title: &str, opened: &super::ra_icl::Opene
         .iter()
         .zip(&frames)
         .map(|(clip, (query, examples))| {
-            let truth = GroundTruth { action: clip.action.clone(), justification: clip.justification.clone(), control: Some(control_answer(&clip.signals)) };
+            let truth = GroundTruth {
+                action: clip.action.clone(),
+                justification: clip.justification.clone(),
+                control: Some(control_answer(&clip.signals)),
+            };
             ReportItem::new(clip.id.clone(), query, examples, results[clip.id.as_str()], truth)
         })
         .collect();

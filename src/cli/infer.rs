@@ -30,7 +30,12 @@ pub struct InferArgs {
 /// Prints one inference as text, with the ground truth where known.
 pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
     for (n, ex) in inf.examples.iter().enumerate() {
-        println!("example {n}: {} (similarity {:.4}{})", ex.id, ex.similarity, if ex.cached { ", cached video" } else { "" });
+        println!(
+            "example {n}: {} (similarity {:.4}{})",
+            ex.id,
+            ex.similarity,
+            if ex.cached { ", cached video" } else { "" }
+        );
         println!("    action:        {}", ex.action);
         println!("    justification: {}", ex.justification);
     }
@@ -42,7 +47,11 @@ pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
         None => println!("{label:<14} {answer}"),
     };
     for turn in inf.turns.iter().filter(|t| t.truncated) {
-        println!("note: the answer to {:?} was cut at {} tokens (raise --max-new-tokens or --context)", turn.question, turn.ids.len() - 1);
+        println!(
+            "note: the answer to {:?} was cut at {} tokens (raise --max-new-tokens or --context)",
+            turn.question,
+            turn.ids.len() - 1
+        );
     }
     line("action", &inf.action, &truth.action);
     line("justification", &inf.justification, &truth.justification);

@@ -34,9 +34,7 @@ use ragdrive_data::frames::{load_clip, PreprocessConfig, PreprocessedClip};
 use ragdrive_data::manifest::{read_clip_file, read_manifest, Clip, ClipSource};
 use ragdrive_data::paths::relative_to;
 use ragdrive_memory::cli::{print_search_hits, progress_bar, AddArgs, BuildArgs, SearchArgs};
-use ragdrive_memory::{
-    AppendSummary, DuplicatePolicy, FrameGeometry, Frames, Memory, MemoryEntry, MemoryHeader,
-};
+use ragdrive_memory::{AppendSummary, DuplicatePolicy, FrameGeometry, Frames, Memory, MemoryEntry, MemoryHeader};
 use serde::{Deserialize, Serialize};
 
 use super::WeightsArg;
@@ -44,8 +42,8 @@ use crate::gpu::GpuContext;
 use crate::models::retriever::Retriever;
 use crate::models::vision::VisionModel;
 use crate::retrieval::{
-    clips_per_forward, key_rows, memory_signals, model_fingerprint, pooled_embeddings,
-    retrieval_input, retriever_fingerprint, MemoryIndex, RetrievalKey, SIGNAL_KEY_LEN,
+    clips_per_forward, key_rows, memory_signals, model_fingerprint, pooled_embeddings, retrieval_input,
+    retriever_fingerprint, MemoryIndex, RetrievalKey, SIGNAL_KEY_LEN,
 };
 
 /// How clips are encoded: tower loading and batching.
@@ -163,7 +161,11 @@ impl Sources {
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
         let stored: Sources = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
         let resolve = |p: PathBuf| if p.is_relative() { memory.join(p) } else { p };
-        Ok(Some(Sources { model: resolve(stored.model), video_tower: stored.video_tower.map(resolve), retriever: resolve(stored.retriever) }))
+        Ok(Some(Sources {
+            model: resolve(stored.model),
+            video_tower: stored.video_tower.map(resolve),
+            retriever: resolve(stored.retriever),
+        }))
     }
 
     /// Writes `MEM/sources.json` atomically. A path beside the memory (under the memory
@@ -172,10 +174,19 @@ impl Sources {
     /// any other path is stored absolute.
     pub fn write(&self, memory: &Path) -> Result<()> {
         let relative = |p: &Path| match relative_to(p, memory) {
-            Ok(rel) if rel.is_relative() && rel.components().filter(|c| matches!(c, std::path::Component::ParentDir)).count() <= 1 => rel,
+            Ok(rel)
+                if rel.is_relative()
+                    && rel.components().filter(|c| matches!(c, std::path::Component::ParentDir)).count() <= 1 =>
+            {
+                rel
+            }
             _ => absolute(p),
         };
-        let stored = Sources { model: relative(&self.model), video_tower: self.video_tower.as_deref().map(relative), retriever: relative(&self.retriever) };
+        let stored = Sources {
+            model: relative(&self.model),
+            video_tower: self.video_tower.as_deref().map(relative),
+            retriever: relative(&self.retriever),
+        };
         let mut text = serde_json::to_string_pretty(&stored)?;
         text.push('\n');
         crate::io::write_atomic(&memory.join(SOURCES_FILE), text.as_bytes())
@@ -311,7 +322,10 @@ impl ClipEncoder {
             let first = b * self.per_forward;
             let refs: Vec<&Clip> = batch.iter().collect();
             let pre = self.preprocess(&refs, |i| m.at(first + i))?;
-            inputs.extend(self.retrieval_inputs(ctx, &pre, &refs).with_context(|| format!("encoding the clips of {}..", m.at(first)))?);
+            inputs.extend(
+                self.retrieval_inputs(ctx, &pre, &refs)
+                    .with_context(|| format!("encoding the clips of {}..", m.at(first)))?,
+            );
             bar.inc(batch.len() as u64);
         }
         bar.finish_and_clear();
@@ -376,7 +390,9 @@ fn append_clips(
         let first = b * encoder.per_forward;
         let refs: Vec<&Clip> = batch.iter().collect();
         let pre = encoder.preprocess(&refs, |i| m.at(first + i))?;
-        let inputs = encoder.retrieval_inputs(ctx, &pre, &refs).with_context(|| format!("encoding the clips of {}..", m.at(first)))?;
+        let inputs = encoder
+            .retrieval_inputs(ctx, &pre, &refs)
+            .with_context(|| format!("encoding the clips of {}..", m.at(first)))?;
         let width = inputs.len() / batch.len();
         let embeddings = retriever.embed(ctx, &inputs, batch.len())?;
         let d = retriever.config.output_dim();
@@ -409,7 +425,8 @@ pub fn run_build(cmd: &BuildCmd, adapter: Option<&str>) -> Result<()> {
     let m = ManifestClips::read_explained(&args.data)?;
     let ctx = GpuContext::new(adapter)?;
     let encoder = ClipEncoder::open(&ctx, &args.model, &cmd.encoder)?;
-    let retriever = Retriever::load(&ctx, &args.retriever).with_context(|| format!("loading retriever {}", args.retriever.display()))?;
+    let retriever = Retriever::load(&ctx, &args.retriever)
+        .with_context(|| format!("loading retriever {}", args.retriever.display()))?;
     check_widths(&encoder, &retriever, &args.retriever)?;
     let header = MemoryHeader {
         embedding_dim: retriever.config.output_dim() as u32,
@@ -422,8 +439,12 @@ pub fn run_build(cmd: &BuildCmd, adapter: Option<&str>) -> Result<()> {
     let result = (|| -> Result<AppendSummary> {
         let mut memory = Memory::create(&args.out, header)?;
         let summary = append_clips(&ctx, &mut memory, &encoder, &retriever, &m, DuplicatePolicy::Refuse)?;
-        Sources { model: absolute(&args.model), video_tower: cmd.encoder.video_tower.as_deref().map(absolute), retriever: absolute(&args.retriever) }
-            .write(&args.out)?;
+        Sources {
+            model: absolute(&args.model),
+            video_tower: cmd.encoder.video_tower.as_deref().map(absolute),
+            retriever: absolute(&args.retriever),
+        }
+        .write(&args.out)?;
         Ok(summary)
     })();
     let summary = match result {
@@ -453,12 +474,17 @@ pub fn run_build(cmd: &BuildCmd, adapter: Option<&str>) -> Result<()> {
 /// The model directory and tower directory a command on the memory in `memory_dir` uses:
 /// `model` (with `video_tower` as given), else the memory's sources.json (its tower unless
 /// `video_tower` names one).
-pub fn resolve_model_dirs(memory_dir: &Path, model: Option<&Path>, video_tower: Option<&Path>) -> Result<(PathBuf, Option<PathBuf>)> {
+pub fn resolve_model_dirs(
+    memory_dir: &Path,
+    model: Option<&Path>,
+    video_tower: Option<&Path>,
+) -> Result<(PathBuf, Option<PathBuf>)> {
     if let Some(dir) = model {
         return Ok((dir.to_path_buf(), video_tower.map(Path::to_path_buf)));
     }
-    let sources = Sources::read(memory_dir)?
-        .with_context(|| format!("{} has no {SOURCES_FILE} naming its model; pass --model DIR", memory_dir.display()))?;
+    let sources = Sources::read(memory_dir)?.with_context(|| {
+        format!("{} has no {SOURCES_FILE} naming its model; pass --model DIR", memory_dir.display())
+    })?;
     Ok((sources.model, video_tower.map(Path::to_path_buf).or(sources.video_tower)))
 }
 
@@ -491,12 +517,19 @@ fn resolve_retriever(memory: &Memory, flag: Option<&Path>) -> Result<PathBuf> {
         return Ok(dir.to_path_buf());
     }
     Ok(Sources::read(memory.dir())?
-        .with_context(|| format!("{} has no {SOURCES_FILE} naming its retriever; pass --retriever DIR", memory.dir().display()))?
+        .with_context(|| {
+            format!("{} has no {SOURCES_FILE} naming its retriever; pass --retriever DIR", memory.dir().display())
+        })?
         .retriever)
 }
 
 /// Opens the encoder for `memory`, checking it is the model the memory was built with.
-fn memory_encoder(ctx: &GpuContext, memory: &Memory, flag: Option<&Path>, encoder: &EncoderArgs) -> Result<ClipEncoder> {
+fn memory_encoder(
+    ctx: &GpuContext,
+    memory: &Memory,
+    flag: Option<&Path>,
+    encoder: &EncoderArgs,
+) -> Result<ClipEncoder> {
     let (dir, video_tower) = resolve_model_dirs(memory.dir(), flag, encoder.video_tower.as_deref())?;
     let encoder = ClipEncoder::open(ctx, &dir, &EncoderArgs { video_tower, ..encoder.clone() })?;
     check_built_with(memory, &dir, &encoder.fingerprint()?, encoder.geometry())?;
@@ -562,7 +595,8 @@ pub fn run_search(cmd: &SearchCmd, adapter: Option<&str>) -> Result<()> {
     let index = MemoryIndex::new(&ctx, &memory, cmd.key)?;
     let hits = match (&args.id, &args.clip) {
         (Some(id), _) => {
-            let i = memory.find_id(id).with_context(|| format!("no entry with id {id:?} in {}", args.memory.display()))?;
+            let i =
+                memory.find_id(id).with_context(|| format!("no entry with id {id:?} in {}", args.memory.display()))?;
             let query = match cmd.key {
                 RetrievalKey::Hybrid => memory.embedding(i).to_vec(),
                 RetrievalKey::Video => {
@@ -593,7 +627,8 @@ pub fn run_search(cmd: &SearchCmd, adapter: Option<&str>) -> Result<()> {
 /// `retriever_dir` (atomic; the memory's sources.json then names that retriever).
 pub fn reembed(ctx: &GpuContext, memory_dir: &Path, retriever_dir: &Path) -> Result<()> {
     let mut memory = Memory::open(memory_dir)?;
-    let retriever = Retriever::load(ctx, retriever_dir).with_context(|| format!("loading retriever {}", retriever_dir.display()))?;
+    let retriever = Retriever::load(ctx, retriever_dir)
+        .with_context(|| format!("loading retriever {}", retriever_dir.display()))?;
     let width = memory.header().retrieval_input_dim as usize;
     if retriever.config.input_dim() != width {
         bail!(
@@ -618,7 +653,11 @@ pub fn reembed(ctx: &GpuContext, memory_dir: &Path, retriever_dir: &Path) -> Res
         sources.retriever = absolute(retriever_dir);
         sources.write(memory_dir)?;
     }
-    eprintln!("re-embedded {n} entries of {} with {} ({d}-value embeddings)", memory_dir.display(), retriever_dir.display());
+    eprintln!(
+        "re-embedded {n} entries of {} with {} ({d}-value embeddings)",
+        memory_dir.display(),
+        retriever_dir.display()
+    );
     Ok(())
 }
 
@@ -651,7 +690,14 @@ pub struct NeighbourReport {
 }
 
 /// Leave-one-out top-k over the memory: the fraction of neighbours of the query's kind.
-pub fn neighbours(ctx: &GpuContext, memory: &Memory, key: RetrievalKey, k: usize, kinds: &[String], kinds_from: &str) -> Result<NeighbourReport> {
+pub fn neighbours(
+    ctx: &GpuContext,
+    memory: &Memory,
+    key: RetrievalKey,
+    k: usize,
+    kinds: &[String],
+    kinds_from: &str,
+) -> Result<NeighbourReport> {
     if kinds.len() != memory.len() {
         bail!("{} kinds for {} entries", kinds.len(), memory.len());
     }
@@ -695,7 +741,8 @@ pub fn run_neighbours(args: &NeighboursArgs, adapter: Option<&str>) -> Result<()
     let (kinds, from) = match &args.data {
         Some(path) => {
             let m = ManifestClips::read(path)?;
-            let by_id: HashMap<&str, Option<&str>> = m.clips.iter().map(|c| (c.id.as_str(), c.kind.as_deref())).collect();
+            let by_id: HashMap<&str, Option<&str>> =
+                m.clips.iter().map(|c| (c.id.as_str(), c.kind.as_deref())).collect();
             let kinds = memory
                 .records()
                 .iter()
@@ -707,7 +754,10 @@ pub fn run_neighbours(args: &NeighboursArgs, adapter: Option<&str>) -> Result<()
                 .collect::<Result<Vec<_>>>()?;
             (kinds, format!("manifest {}", path.display()))
         }
-        None => (memory.records().iter().map(|r| ragdrive_memory::action_kind(&r.action).to_string()).collect(), "action classes".to_string()),
+        None => (
+            memory.records().iter().map(|r| ragdrive_memory::action_kind(&r.action).to_string()).collect(),
+            "action classes".to_string(),
+        ),
     };
     let ctx = GpuContext::new(adapter)?;
     let report = neighbours(&ctx, &memory, args.key, args.k, &kinds, &from)?;

@@ -79,7 +79,6 @@ fn read_pixels(path: &Path) -> Result<(Vec<f32>, [usize; 4])> {
     Ok((store.f32(name, &shape)?, dims))
 }
 
-
 /// A prompt with one video (`probe mllm`, `generate`): its parts, from `prompt` text with a
 /// `<video>` marker or else from `ids` with a run of `video_token_index`, and the video's
 /// projected rows on the GPU.
@@ -94,7 +93,8 @@ pub fn one_video_prompt(
         Some(text) => model.text_parts(text, true)?,
         None => model.id_parts(&ids()?)?,
     };
-    check_video_count(&parts, 1).context("put `<video>` in --prompt (or a run of video_token_index in --ids) where the video goes")?;
+    check_video_count(&parts, 1)
+        .context("put `<video>` in --prompt (or a run of video_token_index in --ids) where the video goes")?;
     let (pixels, frames, _) = video.load(&model.vision.tower.cfg)?;
     if frames != model.frames_per_video() {
         bail!("the video has {frames} frames; this model takes {} per video", model.frames_per_video());

@@ -51,7 +51,13 @@ pub struct ProbeMllmArgs {
 
 pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let model = MultimodalModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into(), args.budget.budget())?;
+    let model = MultimodalModel::open(
+        &ctx,
+        &args.model,
+        args.video_tower.as_deref(),
+        args.weights.into(),
+        args.budget.budget(),
+    )?;
     let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
     let (parts, videos) = one_video_prompt(&ctx, &model, args.prompt.as_deref(), ids, &args.input)?;
     let n = positions(&parts, model.rows_per_video());
@@ -60,6 +66,10 @@ pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let logits = session.logits(n)?;
     let vocab = model.lm.model.cfg.vocab_size;
     write_f32_tensors(&args.out, &[("logits", vec![n, vocab], &logits)])?;
-    eprintln!("{n} positions ({} video rows); wrote logits [{n}, {vocab}] to {}", model.rows_per_video(), args.out.display());
+    eprintln!(
+        "{n} positions ({} video rows); wrote logits [{n}, {vocab}] to {}",
+        model.rows_per_video(),
+        args.out.display()
+    );
     Ok(())
 }

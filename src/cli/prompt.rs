@@ -82,6 +82,9 @@ pub fn run(args: &PromptArgs, adapter: Option<&str>) -> Result<()> {
             None => println!("part {n}: text, {} tokens", p.positions),
         }
     }
-    println!("total: {} positions ({} text tokens) of a context of {}", report.positions, report.text_tokens, report.context);
+    println!(
+        "total: {} positions ({} text tokens) of a context of {}",
+        report.positions, report.text_tokens, report.context
+    );
     Ok(())
 }

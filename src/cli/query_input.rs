@@ -42,9 +42,15 @@ impl QueryArgs {
         if let Some(path) = &self.clip {
             return Ok(QueryClip { clip: read_clip_file(path)?, target_known: true });
         }
-        let signals_path = self.signals.as_ref().context("give the query as --clip CLIP.json, or --video / --frames with --signals S.json")?;
-        let text = std::fs::read_to_string(signals_path).with_context(|| format!("reading {}", signals_path.display()))?;
-        let Value::Object(mut signals) = serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", signals_path.display()))? else {
+        let signals_path = self
+            .signals
+            .as_ref()
+            .context("give the query as --clip CLIP.json, or --video / --frames with --signals S.json")?;
+        let text =
+            std::fs::read_to_string(signals_path).with_context(|| format!("reading {}", signals_path.display()))?;
+        let Value::Object(mut signals) =
+            serde_json::from_str(&text).with_context(|| format!("{}: invalid JSON", signals_path.display()))?
+        else {
             bail!("{}: expected a JSON object of four series", signals_path.display());
         };
         let target_known = !pad_observed(&mut signals);
@@ -66,7 +72,8 @@ impl QueryArgs {
         } else {
             bail!("--signals needs the query's --video or --frames");
         }
-        let clip = parse_clip_json(&obj.to_string(), &cwd).with_context(|| format!("query from {}", signals_path.display()))?;
+        let clip = parse_clip_json(&obj.to_string(), &cwd)
+            .with_context(|| format!("query from {}", signals_path.display()))?;
         Ok(QueryClip { clip, target_known })
     }
 }

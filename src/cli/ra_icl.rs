@@ -85,7 +85,8 @@ impl PipelineArgs {
         };
         let format = choose_format(ctx, self.weights.map(Into::into));
         eprintln!("{}; weights {format:?}", ctx.describe());
-        let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), format, self.budget.budget()).with_context(|| format!("opening model {}", model_dir.display()))?;
+        let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), format, self.budget.budget())
+            .with_context(|| format!("opening model {}", model_dir.display()))?;
         if let Some(memory) = &memory {
             check_built_with(memory, &model_dir, &model.fingerprint, frame_geometry(&model.preprocess()))?;
         }
@@ -108,4 +109,3 @@ impl PipelineArgs {
         Scheduler::new(ctx, &opened.model, retrieval, options, self.context)
     }
 }
-

@@ -7,15 +7,15 @@ use clap::{ArgGroup, Args, Subcommand};
 
 use crate::cli::memory::{ClipEncoder, EncoderArgs, ManifestClips};
 use crate::gpu::GpuContext;
-use crate::retrieval::SIGNAL_KEY_LEN;
-use ragdrive_memory::tfidf::sample_text;
 use crate::kernels::train::adam::Adam;
 use crate::models::retriever::io::read_matrix;
 use crate::models::retriever::train::data::TrainingSet;
 use crate::models::retriever::train::network::{LossOn, Objective};
 use crate::models::retriever::train::{train, TrainOptions};
 use crate::models::retriever::Retriever;
+use crate::retrieval::SIGNAL_KEY_LEN;
 use crate::weights::write_f32_tensors;
+use ragdrive_memory::tfidf::sample_text;
 
 #[derive(Subcommand, Debug)]
 pub enum RetrieverCommand {
@@ -126,7 +126,13 @@ pub fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
 
 /// Training samples from a clip manifest: retriever inputs computed with the tower of
 /// `model`, texts from each clip's action and justification.
-pub fn training_set_from_manifest(ctx: &GpuContext, data: &Path, model: &Path, encoder: &EncoderArgs, show_progress: bool) -> Result<TrainingSet> {
+pub fn training_set_from_manifest(
+    ctx: &GpuContext,
+    data: &Path,
+    model: &Path,
+    encoder: &EncoderArgs,
+    show_progress: bool,
+) -> Result<TrainingSet> {
     let m = ManifestClips::read_explained(data)?;
     let encoder = ClipEncoder::open(ctx, model, encoder)?;
     let inputs = encoder.manifest_inputs(ctx, &m, show_progress)?;
@@ -169,7 +175,9 @@ pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
             last.held_out_loss.map(|h| format!(", held-out loss {h:.5}")).unwrap_or_default(),
             args.out.display()
         ),
-        None => eprintln!("--epochs 0: saved the untrained initial weights (seed {}) to {}", args.seed, args.out.display()),
+        None => {
+            eprintln!("--epochs 0: saved the untrained initial weights (seed {}) to {}", args.seed, args.out.display())
+        }
     }
     if let Some(memory) = &args.memory {
         if args.reembed {

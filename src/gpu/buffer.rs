@@ -9,9 +9,8 @@ use wgpu::util::DeviceExt;
 
 use super::context::GpuContext;
 
-const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
-    .union(wgpu::BufferUsages::COPY_SRC)
-    .union(wgpu::BufferUsages::COPY_DST);
+const STORAGE: wgpu::BufferUsages =
+    wgpu::BufferUsages::STORAGE.union(wgpu::BufferUsages::COPY_SRC).union(wgpu::BufferUsages::COPY_DST);
 
 /// Free buffers by thread and byte size (sizes are rounded up to a power of two, at least
 /// 256 B). A buffer may be dropped while a recording that uses it is still unsubmitted; it
@@ -127,7 +126,11 @@ impl GpuContext {
     pub fn write<T: bytemuck::Pod>(&self, dst: &GpuBuffer, offset_elems: usize, data: &[T]) -> Result<()> {
         let bytes: &[u8] = bytemuck::cast_slice(data);
         if (offset_elems * 4 + bytes.len()) as u64 > dst.bytes() {
-            bail!("write of {} bytes at element {offset_elems} overflows a buffer of {} bytes", bytes.len(), dst.bytes());
+            bail!(
+                "write of {} bytes at element {offset_elems} overflows a buffer of {} bytes",
+                bytes.len(),
+                dst.bytes()
+            );
         }
         self.queue.write_buffer(dst.raw(), offset_elems as u64 * 4, bytes);
         Ok(())

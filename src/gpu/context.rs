@@ -73,10 +73,7 @@ impl AdapterSummary {
             max_compute_invocations_per_workgroup: limits.max_compute_invocations_per_workgroup,
             max_compute_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,
             shader_f16: features.contains(wgpu::Features::SHADER_F16),
-            f16_weights: adapter
-                .get_downlevel_capabilities()
-                .flags
-                .contains(wgpu::DownlevelFlags::SHADER_F16_IN_F32),
+            f16_weights: adapter.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::SHADER_F16_IN_F32),
             subgroup: features.contains(wgpu::Features::SUBGROUP),
             timestamp_query: features.contains(wgpu::Features::TIMESTAMP_QUERY),
         }
@@ -97,11 +94,7 @@ fn all_adapters(instance: &wgpu::Instance) -> Vec<wgpu::Adapter> {
 /// Every adapter the instance can see.
 pub fn list_adapters() -> Vec<AdapterSummary> {
     let instance = instance(wgpu::Backends::all());
-    all_adapters(&instance)
-        .iter()
-        .enumerate()
-        .map(|(i, a)| AdapterSummary::new(i, a))
-        .collect()
+    all_adapters(&instance).iter().enumerate().map(|(i, a)| AdapterSummary::new(i, a)).collect()
 }
 
 fn rank(device_type: wgpu::DeviceType) -> u8 {
@@ -134,14 +127,10 @@ fn choose(adapters: Vec<wgpu::Adapter>, selector: Option<&str>) -> Result<(usize
             Ok(i) => bail!("adapter index {i} out of range; adapters: {}", names.join(", ")),
             Err(_) => {
                 let needle = sel.to_lowercase();
-                adapters
-                    .iter()
-                    .position(|a| a.get_info().name.to_lowercase().contains(&needle))
+                adapters.iter().position(|a| a.get_info().name.to_lowercase().contains(&needle))
             }
         };
-        let i = found.ok_or_else(|| {
-            anyhow!("no adapter matches `{sel}`; adapters: {}", names.join(", "))
-        })?;
+        let i = found.ok_or_else(|| anyhow!("no adapter matches `{sel}`; adapters: {}", names.join(", ")))?;
         return Ok((i, adapters.into_iter().nth(i).expect("index checked")));
     }
     let backend_rank = |b: wgpu::Backend| match b {
@@ -188,7 +177,8 @@ impl GpuContext {
         // Otherwise Vulkan/Metal/DX12 come first and GL is searched only when none of them
         // has an adapter: probing GL through EGL is slow and noisy on headless machines.
         let by_index = selector.is_some_and(|s| s.parse::<usize>().is_ok());
-        let mut adapters = all_adapters(&instance(if by_index { wgpu::Backends::all() } else { wgpu::Backends::PRIMARY }));
+        let mut adapters =
+            all_adapters(&instance(if by_index { wgpu::Backends::all() } else { wgpu::Backends::PRIMARY }));
         if adapters.is_empty() && !by_index {
             adapters = all_adapters(&instance(wgpu::Backends::all()));
         }
@@ -210,7 +200,8 @@ impl GpuContext {
         }))
         .with_context(|| format!("creating a device on adapter `{}`", summary.name))?;
         let family = KernelFamily::for_device(adapter.get_info().device_type)?;
-        let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY) && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
+        let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY)
+            && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
         Ok(Self {
             device,
             queue,
@@ -228,9 +219,7 @@ impl GpuContext {
 
     /// The largest byte range one binding may cover on this device.
     pub fn max_binding_bytes(&self) -> u64 {
-        self.limits
-            .max_storage_buffer_binding_size
-            .min(self.limits.max_buffer_size)
+        self.limits.max_storage_buffer_binding_size.min(self.limits.max_buffer_size)
     }
 
     /// One line saying what the engine runs on and how.

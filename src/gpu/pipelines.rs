@@ -30,10 +30,7 @@ impl GpuContext {
                     // buffers before dispatch. Naga's injected checks cost up to a third of
                     // matmul throughput (REFERENCE.md section 11). RAGDRIVE_CHECKED_SHADERS=1
                     // turns them back on.
-                    unsafe {
-                        self.device
-                            .create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
-                    }
+                    unsafe { self.device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked()) }
                 };
                 Arc::new(module)
             })
@@ -54,11 +51,7 @@ impl GpuContext {
             compilation_options: Default::default(),
             cache: None,
         }));
-        self.pipelines
-            .pipelines
-            .lock()
-            .expect("pipeline cache lock")
-            .insert((source.name, entry), pipeline.clone());
+        self.pipelines.pipelines.lock().expect("pipeline cache lock").insert((source.name, entry), pipeline.clone());
         pipeline
     }
 }

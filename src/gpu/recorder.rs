@@ -88,10 +88,12 @@ impl<'a> Recorder<'a> {
                 size: wgpu::BufferSize::new(std::mem::size_of::<P>() as u64),
             }),
         }];
-        entries.extend(buffers.iter().map(|(binding, buf)| wgpu::BindGroupEntry {
-            binding: *binding,
-            resource: buf.raw().as_entire_binding(),
-        }));
+        entries.extend(
+            buffers.iter().map(|(binding, buf)| wgpu::BindGroupEntry {
+                binding: *binding,
+                resource: buf.raw().as_entire_binding(),
+            }),
+        );
         let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(entry),
             layout: &pipeline.get_bind_group_layout(0),
@@ -108,7 +110,13 @@ impl<'a> Recorder<'a> {
     pub fn copy(&mut self, src: &GpuBuffer, src_offset: usize, dst: &GpuBuffer, dst_offset: usize, len: usize) {
         self.pass = None;
         let encoder = self.encoder.as_mut().expect("encoder open while recording");
-        encoder.copy_buffer_to_buffer(src.raw(), src_offset as u64 * 4, dst.raw(), dst_offset as u64 * 4, len as u64 * 4);
+        encoder.copy_buffer_to_buffer(
+            src.raw(),
+            src_offset as u64 * 4,
+            dst.raw(),
+            dst_offset as u64 * 4,
+            len as u64 * 4,
+        );
         self.pass = Some(begin_pass(encoder, self.queries.as_mut()));
     }
 

@@ -24,37 +24,81 @@ macro_rules! wgsl {
     };
 }
 
-pub const MATMUL_F32: ShaderSource = ShaderSource { name: "matmul_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("matmul.wgsl")] };
-pub const MATMUL_F16: ShaderSource = ShaderSource { name: "matmul_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("matmul.wgsl")] };
-pub const EMBEDDING_F32: ShaderSource = ShaderSource { name: "embedding_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("embedding.wgsl")] };
-pub const EMBEDDING_F16: ShaderSource = ShaderSource { name: "embedding_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("embedding.wgsl")] };
-pub const TOPK_F32: ShaderSource = ShaderSource { name: "topk_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("topk.wgsl")] };
-pub const TOPK_F16: ShaderSource = ShaderSource { name: "topk_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("topk.wgsl")] };
+pub const MATMUL_F32: ShaderSource =
+    ShaderSource { name: "matmul_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("matmul.wgsl")] };
+pub const MATMUL_F16: ShaderSource =
+    ShaderSource { name: "matmul_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("matmul.wgsl")] };
+pub const EMBEDDING_F32: ShaderSource =
+    ShaderSource { name: "embedding_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("embedding.wgsl")] };
+pub const EMBEDDING_F16: ShaderSource =
+    ShaderSource { name: "embedding_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("embedding.wgsl")] };
+pub const TOPK_F32: ShaderSource =
+    ShaderSource { name: "topk_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("topk.wgsl")] };
+pub const TOPK_F16: ShaderSource =
+    ShaderSource { name: "topk_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("topk.wgsl")] };
 pub const ELEMENTWISE: ShaderSource = ShaderSource { name: "elementwise", files: &[wgsl!("elementwise.wgsl")] };
 pub const NORM: ShaderSource = ShaderSource { name: "norm", files: &[wgsl!("reduce.wgsl"), wgsl!("norm.wgsl")] };
 pub const ROPE: ShaderSource = ShaderSource { name: "rope", files: &[wgsl!("rope.wgsl")] };
 pub const IM2COL: ShaderSource = ShaderSource { name: "im2col", files: &[wgsl!("im2col.wgsl")] };
-pub const ATTENTION: ShaderSource = ShaderSource { name: "attention", files: &[wgsl!("reduce.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention.wgsl")] };
+pub const ATTENTION: ShaderSource = ShaderSource {
+    name: "attention",
+    files: &[wgsl!("reduce.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention.wgsl")],
+};
 /// Query-tiled attention, one module per head-dim bucket (head_dim padded with zeros to it).
-pub const ATTENTION_TILED_D16: ShaderSource = ShaderSource { name: "attention_tiled_d16", files: &[wgsl!("attention_d16.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")] };
-pub const ATTENTION_TILED_D32: ShaderSource = ShaderSource { name: "attention_tiled_d32", files: &[wgsl!("attention_d32.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")] };
-pub const ATTENTION_TILED_D64: ShaderSource = ShaderSource { name: "attention_tiled_d64", files: &[wgsl!("attention_d64.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")] };
-pub const ATTENTION_TILED_D128: ShaderSource = ShaderSource { name: "attention_tiled_d128", files: &[wgsl!("attention_d128.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")] };
-pub const ATTENTION_TILED_D256: ShaderSource = ShaderSource { name: "attention_tiled_d256", files: &[wgsl!("attention_d256.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")] };
+pub const ATTENTION_TILED_D16: ShaderSource = ShaderSource {
+    name: "attention_tiled_d16",
+    files: &[wgsl!("attention_d16.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
+};
+pub const ATTENTION_TILED_D32: ShaderSource = ShaderSource {
+    name: "attention_tiled_d32",
+    files: &[wgsl!("attention_d32.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
+};
+pub const ATTENTION_TILED_D64: ShaderSource = ShaderSource {
+    name: "attention_tiled_d64",
+    files: &[wgsl!("attention_d64.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
+};
+pub const ATTENTION_TILED_D128: ShaderSource = ShaderSource {
+    name: "attention_tiled_d128",
+    files: &[wgsl!("attention_d128.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
+};
+pub const ATTENTION_TILED_D256: ShaderSource = ShaderSource {
+    name: "attention_tiled_d256",
+    files: &[wgsl!("attention_d256.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
+};
 pub const ARGMAX: ShaderSource = ShaderSource { name: "argmax", files: &[wgsl!("argmax.wgsl")] };
 pub const L2NORM: ShaderSource = ShaderSource { name: "l2norm", files: &[wgsl!("reduce.wgsl"), wgsl!("l2norm.wgsl")] };
 pub const GEMM: ShaderSource = ShaderSource { name: "gemm", files: &[wgsl!("gemm.wgsl")] };
-pub const ELEMENTWISE_GRAD: ShaderSource = ShaderSource { name: "elementwise_grad", files: &[wgsl!("elementwise.wgsl"), wgsl!("elementwise_grad.wgsl")] };
+pub const ELEMENTWISE_GRAD: ShaderSource =
+    ShaderSource { name: "elementwise_grad", files: &[wgsl!("elementwise.wgsl"), wgsl!("elementwise_grad.wgsl")] };
 pub const COLUMN_SUMS: ShaderSource = ShaderSource { name: "column_sums", files: &[wgsl!("column_sums.wgsl")] };
 pub const TRIPLET: ShaderSource = ShaderSource { name: "triplet", files: &[wgsl!("triplet.wgsl")] };
 pub const ADAM: ShaderSource = ShaderSource { name: "adam", files: &[wgsl!("adam.wgsl")] };
 
 /// Every module the engine compiles (the naga tests validate and translate each one).
 pub const ALL: &[&ShaderSource] = &[
-    &MATMUL_F32, &MATMUL_F16, &EMBEDDING_F32, &EMBEDDING_F16, &TOPK_F32, &TOPK_F16,
-    &ELEMENTWISE, &NORM, &ROPE, &IM2COL, &ATTENTION, &ATTENTION_TILED_D16, &ATTENTION_TILED_D32,
-    &ATTENTION_TILED_D64, &ATTENTION_TILED_D128, &ATTENTION_TILED_D256, &ARGMAX,
-    &L2NORM, &GEMM, &ELEMENTWISE_GRAD, &COLUMN_SUMS, &TRIPLET, &ADAM,
+    &MATMUL_F32,
+    &MATMUL_F16,
+    &EMBEDDING_F32,
+    &EMBEDDING_F16,
+    &TOPK_F32,
+    &TOPK_F16,
+    &ELEMENTWISE,
+    &NORM,
+    &ROPE,
+    &IM2COL,
+    &ATTENTION,
+    &ATTENTION_TILED_D16,
+    &ATTENTION_TILED_D32,
+    &ATTENTION_TILED_D64,
+    &ATTENTION_TILED_D128,
+    &ATTENTION_TILED_D256,
+    &ARGMAX,
+    &L2NORM,
+    &GEMM,
+    &ELEMENTWISE_GRAD,
+    &COLUMN_SUMS,
+    &TRIPLET,
+    &ADAM,
 ];
 
 impl ShaderSource {

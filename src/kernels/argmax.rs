@@ -15,11 +15,23 @@ struct Params {
 }
 
 /// out[slot] = argmax(x[offset .. offset + width]) (first index on ties, as torch.argmax).
-pub fn argmax(rec: &mut Recorder, x: &GpuBuffer, offset: usize, width: usize, out: &GpuBuffer, slot: usize) -> Result<()> {
+pub fn argmax(
+    rec: &mut Recorder,
+    x: &GpuBuffer,
+    offset: usize,
+    width: usize,
+    out: &GpuBuffer,
+    slot: usize,
+) -> Result<()> {
     if offset + width > x.len || slot >= out.len || width == 0 {
         bail!("argmax: view out of range");
     }
-    let params = Params { width: u32_of(width, "width")?, x_offset: u32_of(offset, "offset")?, slot: u32_of(slot, "slot")?, _pad: 0 };
+    let params = Params {
+        width: u32_of(width, "width")?,
+        x_offset: u32_of(offset, "offset")?,
+        slot: u32_of(slot, "slot")?,
+        _pad: 0,
+    };
     rec.dispatch(&shaders::ARGMAX, "argmax", &params, &[(1, x), (2, out)], [1, 1, 1]);
     Ok(())
 }

@@ -119,7 +119,12 @@ pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel
             bail!("attention: queries up to position {} but only {} keys", pos0 + a.n_q, a.n_kv);
         }
     }
-    for (name, s, seq, heads) in [("q", &a.q, a.n_q, a.heads), ("k", &a.k, a.n_kv, a.kv_heads), ("v", &a.v, a.n_kv, a.kv_heads), ("out", &a.out, a.n_q, a.heads)] {
+    for (name, s, seq, heads) in [
+        ("q", &a.q, a.n_q, a.heads),
+        ("k", &a.k, a.n_kv, a.kv_heads),
+        ("v", &a.v, a.n_kv, a.kv_heads),
+        ("out", &a.out, a.n_q, a.heads),
+    ] {
         if last_index(s, a.batches, seq, heads, a.head_dim) > s.buf.len {
             bail!("attention: {name} view exceeds its buffer of {} values", s.buf.len);
         }
@@ -159,7 +164,8 @@ pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel
             let source = shaders::attention_tiled(a.head_dim).expect("head_dim checked above");
             // Two queries per invocation (128-query tiles) once there are more than 64
             // queries; one per invocation otherwise, so short sequences waste fewer lanes.
-            let (entry, tile) = if a.n_q > TILE { ("attention_tiled_2rows", 2 * TILE) } else { ("attention_tiled", TILE) };
+            let (entry, tile) =
+                if a.n_q > TILE { ("attention_tiled_2rows", 2 * TILE) } else { ("attention_tiled", TILE) };
             let items = a.n_q.div_ceil(tile) * a.heads * a.batches;
             rec.dispatch(source, entry, &params, &buffers, grid(u32_of(items, "items")?));
         }

@@ -68,7 +68,16 @@ impl Activation {
     }
 }
 
-fn run(rec: &mut Recorder, entry: &'static str, n: usize, a: Span, b: Option<Span>, out: Span, scalar: f32, width: usize) -> Result<()> {
+fn run(
+    rec: &mut Recorder,
+    entry: &'static str,
+    n: usize,
+    a: Span,
+    b: Option<Span>,
+    out: Span,
+    scalar: f32,
+    width: usize,
+) -> Result<()> {
     if n == 0 {
         return Ok(());
     }

@@ -21,7 +21,14 @@ struct Params {
 /// out [tokens, cols] = table[ids[ids_offset..ids_offset + tokens]]. Ids must already be
 /// validated against table.rows by the caller (they come from the tokenizer, a checked
 /// file, or the argmax kernel); ids outside the table leave their output row untouched.
-pub fn embedding(rec: &mut Recorder, ids: &GpuBuffer, ids_offset: usize, tokens: usize, table: &Matrix, out: &GpuBuffer) -> Result<()> {
+pub fn embedding(
+    rec: &mut Recorder,
+    ids: &GpuBuffer,
+    ids_offset: usize,
+    tokens: usize,
+    table: &Matrix,
+    out: &GpuBuffer,
+) -> Result<()> {
     if ids.len < ids_offset + tokens || out.len < tokens * table.cols {
         bail!("embedding: buffers too small for {tokens} tokens");
     }
@@ -36,7 +43,13 @@ pub fn embedding(rec: &mut Recorder, ids: &GpuBuffer, ids_offset: usize, tokens:
             _pad: [0; 2],
         };
         let n = tokens * table.cols;
-        rec.dispatch(shaders::embedding(table.format), "embedding", &params, &[(1, &chunk.buf), (2, ids), (3, out)], grid(n.div_ceil(64) as u32));
+        rec.dispatch(
+            shaders::embedding(table.format),
+            "embedding",
+            &params,
+            &[(1, &chunk.buf), (2, ids), (3, out)],
+            grid(n.div_ceil(64) as u32),
+        );
     }
     Ok(())
 }

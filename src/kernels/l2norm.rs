@@ -39,8 +39,16 @@ pub fn l2_normalize(rec: &mut Recorder, x: &GpuBuffer, rows: usize, width: usize
 
 /// dx [rows, width]: the gradient through [`l2_normalize`] of `x`, given the gradient `dy`
 /// of its output.
-pub fn l2_normalize_backward(rec: &mut Recorder, x: &GpuBuffer, dy: &GpuBuffer, rows: usize, width: usize, dx: &GpuBuffer) -> Result<()> {
-    let params = check("l2_normalize_backward", rows, width, &[("input", x), ("output gradient", dy), ("input gradient", dx)])?;
+pub fn l2_normalize_backward(
+    rec: &mut Recorder,
+    x: &GpuBuffer,
+    dy: &GpuBuffer,
+    rows: usize,
+    width: usize,
+    dx: &GpuBuffer,
+) -> Result<()> {
+    let params =
+        check("l2_normalize_backward", rows, width, &[("input", x), ("output gradient", dy), ("input gradient", dx)])?;
     rec.dispatch(&shaders::L2NORM, "l2_normalize_backward", &params, &[(1, x), (2, dy), (3, dx)], grid(params.rows));
     Ok(())
 }

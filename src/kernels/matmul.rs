@@ -39,7 +39,14 @@ pub fn linear(rec: &mut Recorder, x: Rows, w: &Matrix, bias: Option<&GpuBuffer>,
 }
 
 /// [`linear`] with an explicit kernel family (tests cover every variant).
-pub fn linear_with(rec: &mut Recorder, family: KernelFamily, x: Rows, w: &Matrix, bias: Option<&GpuBuffer>, y: Rows) -> Result<()> {
+pub fn linear_with(
+    rec: &mut Recorder,
+    family: KernelFamily,
+    x: Rows,
+    w: &Matrix,
+    bias: Option<&GpuBuffer>,
+    y: Rows,
+) -> Result<()> {
     x.check(w.cols, "matmul input")?;
     y.check(w.rows, "matmul output")?;
     if x.rows != y.rows {

@@ -51,7 +51,14 @@ impl Matrix {
 
     /// [`Matrix::upload`] with chunks of at most `max_chunk_bytes` (tests use small values to
     /// exercise the split path on small matrices).
-    pub fn upload_split(ctx: &GpuContext, data: &[f32], rows: usize, cols: usize, format: WeightFormat, max_chunk_bytes: u64) -> Result<Self> {
+    pub fn upload_split(
+        ctx: &GpuContext,
+        data: &[f32],
+        rows: usize,
+        cols: usize,
+        format: WeightFormat,
+        max_chunk_bytes: u64,
+    ) -> Result<Self> {
         if data.len() != rows * cols {
             bail!("matrix data has {} values, expected {rows} x {cols}", data.len());
         }

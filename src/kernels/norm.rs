@@ -17,7 +17,17 @@ struct Params {
     _pad: [u32; 2],
 }
 
-fn run(rec: &mut Recorder, entry: &'static str, x: Rows, width: usize, gamma: Option<&GpuBuffer>, beta: Option<&GpuBuffer>, out: &GpuBuffer, eps: f32, scale: f32) -> Result<()> {
+fn run(
+    rec: &mut Recorder,
+    entry: &'static str,
+    x: Rows,
+    width: usize,
+    gamma: Option<&GpuBuffer>,
+    beta: Option<&GpuBuffer>,
+    out: &GpuBuffer,
+    eps: f32,
+    scale: f32,
+) -> Result<()> {
     x.check(width, entry)?;
     for (name, p) in [("weight", gamma), ("bias", beta)] {
         if let Some(p) = p {
@@ -56,7 +66,15 @@ pub fn rms_norm(rec: &mut Recorder, x: Rows, width: usize, gamma: &GpuBuffer, ep
 }
 
 /// out [rows, width] = LayerNorm(x) * gamma + beta (PyTorch nn.LayerNorm).
-pub fn layer_norm(rec: &mut Recorder, x: Rows, width: usize, gamma: &GpuBuffer, beta: &GpuBuffer, eps: f32, out: &GpuBuffer) -> Result<()> {
+pub fn layer_norm(
+    rec: &mut Recorder,
+    x: Rows,
+    width: usize,
+    gamma: &GpuBuffer,
+    beta: &GpuBuffer,
+    eps: f32,
+    out: &GpuBuffer,
+) -> Result<()> {
     run(rec, "layer_norm", x, width, Some(gamma), Some(beta), out, eps, 1.0)
 }
 

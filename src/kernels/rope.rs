@@ -73,6 +73,12 @@ pub fn rope(rec: &mut Recorder, table: &RopeTable, x: Rows, heads: usize, pos0: 
         _pad: [0; 2],
     };
     let n = x.rows * heads * table.head_dim / 2;
-    rec.dispatch(&shaders::ROPE, "rope", &params, &[(1, &table.cos), (2, &table.sin), (3, x.buf)], grid(n.div_ceil(64) as u32));
+    rec.dispatch(
+        &shaders::ROPE,
+        "rope",
+        &params,
+        &[(1, &table.cos), (2, &table.sin), (3, x.buf)],
+        grid(n.div_ceil(64) as u32),
+    );
     Ok(())
 }

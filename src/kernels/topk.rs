@@ -112,7 +112,13 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
         threads: 0,
         _pad: 0,
     };
-    rec.dispatch(shaders::topk(db.format), "topk_merge", &params, &[(4, &cand_score), (5, &cand_index)], [n_queries as u32, 1, 1]);
+    rec.dispatch(
+        shaders::topk(db.format),
+        "topk_merge",
+        &params,
+        &[(4, &cand_score), (5, &cand_index)],
+        [n_queries as u32, 1, 1],
+    );
     rec.submit()?;
     let mut out = Vec::with_capacity(n_queries);
     for q in 0..n_queries {

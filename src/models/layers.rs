@@ -17,9 +17,18 @@ pub struct Linear {
 
 impl Linear {
     /// Loads `{prefix}.weight` [out_width, in_width] and, when `with_bias`, `{prefix}.bias`.
-    pub fn load(ctx: &GpuContext, store: &WeightStore, prefix: &str, out_width: usize, in_width: usize, with_bias: bool, format: WeightFormat) -> Result<Self> {
+    pub fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        prefix: &str,
+        out_width: usize,
+        in_width: usize,
+        with_bias: bool,
+        format: WeightFormat,
+    ) -> Result<Self> {
         let w = store.f32(&format!("{prefix}.weight"), &[out_width, in_width])?;
-        let bias = if with_bias { Some(ctx.upload(&store.f32(&format!("{prefix}.bias"), &[out_width])?)?) } else { None };
+        let bias =
+            if with_bias { Some(ctx.upload(&store.f32(&format!("{prefix}.bias"), &[out_width])?)?) } else { None };
         Ok(Self { weight: Matrix::upload(ctx, &w, out_width, in_width, format)?, bias })
     }
 

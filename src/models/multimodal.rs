@@ -29,7 +29,13 @@ pub enum Part {
 
 /// Positions a prompt takes: its token count plus `rows_per_video` per video part.
 pub fn positions(parts: &[Part], rows_per_video: usize) -> usize {
-    parts.iter().map(|p| match p { Part::Tokens(t) => t.len(), Part::Video(_) => rows_per_video }).sum()
+    parts
+        .iter()
+        .map(|p| match p {
+            Part::Tokens(t) => t.len(),
+            Part::Video(_) => rows_per_video,
+        })
+        .sum()
 }
 
 /// What the video tower and projector give for a batch of videos.
@@ -65,19 +71,35 @@ pub struct MultimodalModel {
 impl MultimodalModel {
     /// Opens a Video-LLaVA directory (HF `video_llava` or original layout; see
     /// `vision::model_dir`). The projector's output width must be the LLM's hidden size.
-    pub fn open(ctx: &GpuContext, dir: &Path, video_tower: Option<&Path>, format: WeightFormat, budget: VideoTokenBudget) -> Result<Self> {
+    pub fn open(
+        ctx: &GpuContext,
+        dir: &Path,
+        video_tower: Option<&Path>,
+        format: WeightFormat,
+        budget: VideoTokenBudget,
+    ) -> Result<Self> {
         let vision = VisionModel::open(ctx, dir, video_tower, format)?;
         let Some(projector) = &vision.projector else {
-            bail!("{}: a video tower alone, with no projector and no language model; give a Video-LLaVA model directory", dir.display());
+            bail!(
+                "{}: a video tower alone, with no projector and no language model; give a Video-LLaVA model directory",
+                dir.display()
+            );
         };
         let lm = LanguageModel::open(ctx, dir, format)?;
         if projector.out_width() != lm.model.cfg.hidden_size {
-            bail!("{}: the projector gives rows of {} but the language model's hidden size is {}", dir.display(), projector.out_width(), lm.model.cfg.hidden_size);
+            bail!(
+                "{}: the projector gives rows of {} but the language model's hidden size is {}",
+                dir.display(),
+                projector.out_width(),
+                lm.model.cfg.hidden_size
+            );
         }
         let tokens = budget.layout(&vision.tower.cfg, vision.tower.cfg.frames_per_video())?;
         let video_token_index = match lm.config_json.get("video_token_index") {
             None | Some(serde_json::Value::Null) => None,
-            Some(v) => Some(v.as_u64().and_then(|v| u32::try_from(v).ok()).with_context(|| format!("{}/config.json: `video_token_index` = {v} is not a token id", dir.display()))?),
+            Some(v) => Some(v.as_u64().and_then(|v| u32::try_from(v).ok()).with_context(|| {
+                format!("{}/config.json: `video_token_index` = {v} is not a token id", dir.display())
+            })?),
         };
         let fingerprint = model_fingerprint(&vision, dir)?;
         let video_fingerprint = format!("{fingerprint} {budget:?}");
@@ -179,7 +201,9 @@ pub fn segments<'a>(parts: &'a [Part], videos: &'a [VideoRows]) -> Result<Vec<Se
         .map(|p| match p {
             Part::Tokens(t) => Ok(Segment::Tokens(t)),
             Part::Video(n) => {
-                let v = videos.get(*n).with_context(|| format!("the prompt has {} videos but {} were given", n + 1, videos.len()))?;
+                let v = videos
+                    .get(*n)
+                    .with_context(|| format!("the prompt has {} videos but {} were given", n + 1, videos.len()))?;
                 Ok(Segment::Embeddings { buf: &v.buf, rows: v.rows })
             }
         })

@@ -45,10 +45,19 @@ impl ProjectorConfig {
     pub fn from_hf(top: &Fields, vision_width: usize) -> Result<Self> {
         match top.opt_str("projector_hidden_act")?.unwrap_or("gelu") {
             "gelu" => {}
-            other => bail!("{}: unsupported projector activation `{other}` (supported: gelu)", top.name("projector_hidden_act")),
+            other => bail!(
+                "{}: unsupported projector activation `{other}` (supported: gelu)",
+                top.name("projector_hidden_act")
+            ),
         }
-        let text = top.object("text_config")?.ok_or_else(|| anyhow::anyhow!("{}: required object is missing", top.name("text_config")))?;
-        Ok(Self { in_width: vision_width, out_width: text.positive("hidden_size", None)?, bias: top.opt_bool("multimodal_projector_bias")?.unwrap_or(true) })
+        let text = top
+            .object("text_config")?
+            .ok_or_else(|| anyhow::anyhow!("{}: required object is missing", top.name("text_config")))?;
+        Ok(Self {
+            in_width: vision_width,
+            out_width: text.positive("hidden_size", None)?,
+            bias: top.opt_bool("multimodal_projector_bias")?.unwrap_or(true),
+        })
     }
 
     /// Original Video-LLaVA config: `mm_projector_type` must be `mlp2x_gelu`; widths
@@ -56,9 +65,15 @@ impl ProjectorConfig {
     pub fn from_llava(top: &Fields) -> Result<Self> {
         match top.opt_str("mm_projector_type")?.unwrap_or("linear") {
             "mlp2x_gelu" => {}
-            other => bail!("{}: unsupported projector type `{other}` (supported: mlp2x_gelu)", top.name("mm_projector_type")),
+            other => {
+                bail!("{}: unsupported projector type `{other}` (supported: mlp2x_gelu)", top.name("mm_projector_type"))
+            }
         }
-        Ok(Self { in_width: top.positive("mm_hidden_size", None)?, out_width: top.positive("hidden_size", None)?, bias: true })
+        Ok(Self {
+            in_width: top.positive("mm_hidden_size", None)?,
+            out_width: top.positive("hidden_size", None)?,
+            bias: true,
+        })
     }
 }
 
@@ -74,7 +89,13 @@ pub struct Projector {
 }
 
 impl Projector {
-    pub fn load(ctx: &GpuContext, store: &WeightStore, names: ProjectorNames, cfg: ProjectorConfig, format: WeightFormat) -> Result<Self> {
+    pub fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        names: ProjectorNames,
+        cfg: ProjectorConfig,
+        format: WeightFormat,
+    ) -> Result<Self> {
         let [first, second] = names.prefixes();
         Ok(Self {
             linear_1: Linear::load(ctx, store, first, cfg.out_width, cfg.in_width, cfg.bias, format)?,
@@ -118,7 +139,12 @@ impl Projector {
         let tmp = self.scratch(ctx, rows)?;
         let out = ctx.scratch(rows * self.out_width())?;
         let mut rec = Recorder::new(ctx);
-        self.record(&mut rec, Rows::dense(&input, rows, self.in_width()), &tmp, Rows::dense(&out, rows, self.out_width()))?;
+        self.record(
+            &mut rec,
+            Rows::dense(&input, rows, self.in_width()),
+            &tmp,
+            Rows::dense(&out, rows, self.out_width()),
+        )?;
         rec.submit()?;
         ctx.read(&out, 0, rows * self.out_width())
     }

@@ -58,7 +58,10 @@ impl VideoTokenBudget {
     pub fn layout(&self, cfg: &VisionConfig, frames_per_video: usize) -> Result<VideoTokens> {
         let grid = cfg.grid();
         if self.pool == 0 || !grid.is_multiple_of(self.pool) {
-            bail!("video pooling {}: the {grid} x {grid} patch grid is not a whole number of {0} x {0} windows", self.pool);
+            bail!(
+                "video pooling {}: the {grid} x {grid} patch grid is not a whole number of {0} x {0} windows",
+                self.pool
+            );
         }
         let kept = self.frames.unwrap_or(frames_per_video);
         if kept == 0 || kept > frames_per_video {
@@ -69,7 +72,14 @@ impl VideoTokenBudget {
             ClsPolicy::Drop => false,
             ClsPolicy::Config => cfg.select == ConfigSelect::ClsAndPatches,
         };
-        Ok(VideoTokens { keep_cls, grid, pool: self.pool, frame_ids: linspace_floor(frames_per_video, kept), frames_per_video, width: cfg.hidden_size })
+        Ok(VideoTokens {
+            keep_cls,
+            grid,
+            pool: self.pool,
+            frame_ids: linspace_floor(frames_per_video, kept),
+            frames_per_video,
+            width: cfg.hidden_size,
+        })
     }
 }
 
@@ -117,7 +127,11 @@ impl VideoTokens {
         let tokens = 1 + g * g;
         let frame_len = tokens * d;
         if hidden.len() != videos * self.frames_per_video * frame_len {
-            bail!("video features: {} values, expected {videos} videos x {} frames x {tokens} tokens x {d}", hidden.len(), self.frames_per_video);
+            bail!(
+                "video features: {} values, expected {videos} videos x {} frames x {tokens} tokens x {d}",
+                hidden.len(),
+                self.frames_per_video
+            );
         }
         let mut out = Vec::with_capacity(videos * self.rows_per_video() * d);
         let scale = 1.0 / (p * p) as f32;

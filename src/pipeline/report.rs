@@ -41,7 +41,13 @@ pub struct ReportItem<'a> {
 impl<'a> ReportItem<'a> {
     /// The item of one query; `examples` are its examples' frames ([`example_frames`]),
     /// which have the query's geometry.
-    pub fn new(title: String, query: &'a Query, examples: &'a [Vec<u8>], inference: &'a Inference, truth: GroundTruth) -> Self {
+    pub fn new(
+        title: String,
+        query: &'a Query,
+        examples: &'a [Vec<u8>],
+        inference: &'a Inference,
+        truth: GroundTruth,
+    ) -> Self {
         let (count, size) = (query.frames.num_frames(), query.frames.size());
         ReportItem {
             title,
@@ -96,7 +102,12 @@ pub fn write_report(path: &Path, title: &str, summary: &str, items: &[ReportItem
     write!(html, "<!doctype html><html><head><meta charset=\"utf-8\"><title>{}</title><style>{STYLE}</style></head><body><h1>{}</h1><p>{}</p>", esc(title), esc(title), esc(summary))?;
     for item in items {
         let inf = item.inference;
-        write!(html, "<h2>{}</h2><img src=\"{}\" alt=\"query frames\">", esc(&item.title), filmstrip_uri(&item.query)?)?;
+        write!(
+            html,
+            "<h2>{}</h2><img src=\"{}\" alt=\"query frames\">",
+            esc(&item.title),
+            filmstrip_uri(&item.query)?
+        )?;
         if inf.examples.is_empty() {
             html.push_str("<p class=\"small\">no retrieval (the base model without examples)</p>");
         }
@@ -112,7 +123,8 @@ pub fn write_report(path: &Path, title: &str, summary: &str, items: &[ReportItem
                 esc(&ex.justification)
             )?;
         }
-        let truth = |t: &Option<String>| t.as_deref().map(esc).unwrap_or_else(|| "<span class=\"small\">unknown</span>".into());
+        let truth =
+            |t: &Option<String>| t.as_deref().map(esc).unwrap_or_else(|| "<span class=\"small\">unknown</span>".into());
         write!(
             html,
             "<table><tr><th></th><th>ragdrive</th><th>ground truth</th></tr><tr><th>action</th><td>{}</td><td>{}</td></tr>\

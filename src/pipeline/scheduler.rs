@@ -95,7 +95,12 @@ impl Query {
     pub fn from_clip(model: &MultimodalModel, clip: &Clip) -> Result<Self> {
         let start = Instant::now();
         let frames = load_clip(&clip.source, &model.preprocess()).with_context(|| format!("clip {:?}", clip.id))?;
-        Ok(Self { id: Some(clip.id.clone()), frames, signals: clip.signals.clone(), load_s: start.elapsed().as_secs_f64() })
+        Ok(Self {
+            id: Some(clip.id.clone()),
+            frames,
+            signals: clip.signals.clone(),
+            load_s: start.elapsed().as_secs_f64(),
+        })
     }
 }
 
@@ -209,7 +214,13 @@ pub struct Scheduler<'a> {
 }
 
 impl<'a> Scheduler<'a> {
-    pub fn new(ctx: &'a GpuContext, model: &'a MultimodalModel, retrieval: Option<Retrieval<'a>>, options: Options, context: Option<usize>) -> Result<Self> {
+    pub fn new(
+        ctx: &'a GpuContext,
+        model: &'a MultimodalModel,
+        retrieval: Option<Retrieval<'a>>,
+        options: Options,
+        context: Option<usize>,
+    ) -> Result<Self> {
         if options.k > 0 && retrieval.is_none() {
             bail!("k = {} examples need a memory (or pass --no-retrieval)", options.k);
         }
@@ -247,12 +258,21 @@ impl<'a> Scheduler<'a> {
         }
         videos.push(encoded.projected);
 
-        let icl: Vec<IclExample> = examples.iter().map(|e| IclExample { signals: &e.signals, action: &e.action, justification: &e.justification }).collect();
+        let icl: Vec<IclExample> = examples
+            .iter()
+            .map(|e| IclExample { signals: &e.signals, action: &e.action, justification: &e.justification })
+            .collect();
         let conversation = Conversation::new(&query.signals, &icl);
         let parts = model.text_parts(&conversation.turn_prefix(0), true)?;
         let rows = model.rows_per_video();
         let positions = positions(&parts, rows);
-        let stats = PromptStats { text_tokens: positions - videos.len() * rows, videos: videos.len(), rows_per_video: rows, positions, context: self.context };
+        let stats = PromptStats {
+            text_tokens: positions - videos.len() * rows,
+            videos: videos.len(),
+            rows_per_video: rows,
+            positions,
+            context: self.context,
+        };
         Ok(PreparedPrompt { conversation, examples, parts, videos, stats })
     }
 
@@ -263,7 +283,11 @@ impl<'a> Scheduler<'a> {
         let key = retrieval.index.query_keys(self.ctx, retrieval.retriever.as_ref(), &input)?;
         let exclude: Vec<usize> = query.id.as_deref().and_then(|id| memory.find_id(id)).into_iter().collect();
         if memory.len() - exclude.len() < self.options.k {
-            bail!("k = {} examples but the memory holds only {} entries besides the query", self.options.k, memory.len() - exclude.len());
+            bail!(
+                "k = {} examples but the memory holds only {} entries besides the query",
+                self.options.k,
+                memory.len() - exclude.len()
+            );
         }
         let hits = retrieval.index.search(self.ctx, &key, self.options.k, &exclude)?;
         Ok(hits
@@ -289,7 +313,8 @@ impl<'a> Scheduler<'a> {
         let model = self.model;
         let cache = VideoCache::new(memory.dir());
         let fingerprint = &model.video_fingerprint;
-        let mut videos: Vec<Option<Vec<f32>>> = examples.iter().map(|e| cache.get(&e.id, fingerprint).map(|v| v.data)).collect();
+        let mut videos: Vec<Option<Vec<f32>>> =
+            examples.iter().map(|e| cache.get(&e.id, fingerprint).map(|v| v.data)).collect();
         for (e, v) in examples.iter_mut().zip(&videos) {
             e.cached = v.is_some();
         }
@@ -299,8 +324,12 @@ impl<'a> Scheduler<'a> {
             let mut pixels = Vec::new();
             for &i in &missing {
                 let frames = memory.frames(examples[i].index)?;
-                let clip = PreprocessedClip::from_u8(frames.data, &preprocess)
-                    .with_context(|| format!("memory entry {:?}: its stored frames ({} x {} x {}) do not fit this model's preprocessing", examples[i].id, frames.t, frames.h, frames.w))?;
+                let clip = PreprocessedClip::from_u8(frames.data, &preprocess).with_context(|| {
+                    format!(
+                        "memory entry {:?}: its stored frames ({} x {} x {}) do not fit this model's preprocessing",
+                        examples[i].id, frames.t, frames.h, frames.w
+                    )
+                })?;
                 pixels.extend(clip.normalised());
             }
             let encoded = model.encode_videos(self.ctx, &pixels, missing.len())?;
@@ -309,7 +338,8 @@ impl<'a> Scheduler<'a> {
             for (j, &i) in missing.iter().enumerate() {
                 let rows = encoded.projected[j * per_video..(j + 1) * per_video].to_vec();
                 // The cache is derived data: a read-only memory directory only costs time.
-                if let Err(e) = cache.put(&examples[i].id, fingerprint, (per_video / width) as u32, width as u32, &rows) {
+                if let Err(e) = cache.put(&examples[i].id, fingerprint, (per_video / width) as u32, width as u32, &rows)
+                {
                     eprintln!("note: cannot cache the encoded video of {:?}: {e}", examples[i].id);
                 }
                 videos[i] = Some(rows);
@@ -332,14 +362,24 @@ impl<'a> Scheduler<'a> {
     }
 
     /// Steps 4-5: the three turns.
-    fn converse(&self, id: Option<String>, prepared: PreparedPrompt, mut timings: Timings, start: Instant) -> Result<Inference> {
+    fn converse(
+        &self,
+        id: Option<String>,
+        prepared: PreparedPrompt,
+        mut timings: Timings,
+        start: Instant,
+    ) -> Result<Inference> {
         let model = self.model;
         let lm = &model.lm;
         let PreparedPrompt { conversation, examples, parts, videos, stats } = prepared;
-        let eos = *lm.eos_ids.first().context("the model defines no EOS token (eos_token_id), which ends each answer")?;
-        let later: Vec<Vec<u32>> = (1..QUESTIONS.len()).map(|t| lm.encode(&conversation.turn_text_after_eos(t), false)).collect::<Result<_>>()?;
+        let eos =
+            *lm.eos_ids.first().context("the model defines no EOS token (eos_token_id), which ends each answer")?;
+        let later: Vec<Vec<u32>> = (1..QUESTIONS.len())
+            .map(|t| lm.encode(&conversation.turn_text_after_eos(t), false))
+            .collect::<Result<_>>()?;
         self.check_fits(&stats, &later)?;
-        let gpu_videos: Vec<VideoRows> = videos.iter().map(|v| model.upload_rows(self.ctx, v)).collect::<Result<_>>()?;
+        let gpu_videos: Vec<VideoRows> =
+            videos.iter().map(|v| model.upload_rows(self.ctx, v)).collect::<Result<_>>()?;
 
         let mut session = Session::new(self.ctx, &lm.model, self.context, Sampling::default())?;
         // Everything encoded so far, for TurnMode::Recompute.
@@ -383,7 +423,15 @@ impl<'a> Scheduler<'a> {
             if t + 1 < QUESTIONS.len() {
                 history.push(Part::Tokens(later[t].clone()));
             }
-            turns.push(Turn { question: question.to_string(), answer, ids, truncated: !ended, context_before, prefill_s, decode_s });
+            turns.push(Turn {
+                question: question.to_string(),
+                answer,
+                ids,
+                truncated: !ended,
+                context_before,
+                prefill_s,
+                decode_s,
+            });
         }
         timings.decode_tokens_per_s = timings.generated_tokens as f64 / timings.decode_s.max(1e-9);
         timings.total_s = timings.preprocess_s + start.elapsed().as_secs_f64();

@@ -65,21 +65,13 @@ pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
         (Some(dir), None, _) => Media::Videos(dir.clone()),
         (None, None, _) => bail!("give --videos DIR or --frames DIR --fps F"),
     };
-    let paths = BddxPaths {
-        csv: args.csv.clone(),
-        info_dir: args.info.clone(),
-        media,
-    };
+    let paths = BddxPaths { csv: args.csv.clone(), info_dir: args.info.clone(), media };
     let (clips, summary) = import_bddx(&paths)?;
     if clips.is_empty() {
         for warning in summary.warnings.iter().take(20) {
             eprintln!("warning: {warning}");
         }
-        bail!(
-            "no clips imported from {} ({} rows); nothing written",
-            args.csv.display(),
-            summary.rows
-        );
+        bail!("no clips imported from {} ({} rows); nothing written", args.csv.display(), summary.rows);
     }
     write_manifest_atomic(&args.out, &clips)?;
     if args.verbose {
@@ -87,12 +79,7 @@ pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
             eprintln!("warning: {warning}");
         }
     }
-    println!(
-        "{} clips from {} CSV rows written to {}",
-        summary.clips,
-        summary.rows,
-        args.out.display()
-    );
+    println!("{} clips from {} CSV rows written to {}", summary.clips, summary.rows, args.out.display());
     for (reason, count) in &summary.skipped {
         println!("  skipped {count}: {reason}");
     }
@@ -109,14 +96,7 @@ pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
 /// `data check`: reads and validates a manifest.
 pub fn run_check(args: &CheckArgs) -> Result<()> {
     let clips = read_manifest(&args.manifest)?;
-    let labelled = clips
-        .iter()
-        .filter(|c| c.action.is_some() && c.justification.is_some())
-        .count();
-    println!(
-        "{}: {} clips, {labelled} with action and justification",
-        args.manifest.display(),
-        clips.len()
-    );
+    let labelled = clips.iter().filter(|c| c.action.is_some() && c.justification.is_some()).count();
+    println!("{}: {} clips, {labelled} with action and justification", args.manifest.display(), clips.len());
     Ok(())
 }

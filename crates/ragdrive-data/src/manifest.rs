@@ -32,11 +32,7 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, PartialEq)]
 pub enum ClipSource {
     /// A video file, optionally cut to `[start, end]` seconds.
-    Video {
-        path: PathBuf,
-        start: Option<f64>,
-        end: Option<f64>,
-    },
+    Video { path: PathBuf, start: Option<f64>, end: Option<f64> },
     /// A directory of frame images (PNG/JPEG), taken in natural name order.
     FrameDir(PathBuf),
     /// Frame images in the given order.
@@ -60,8 +56,7 @@ pub struct Clip {
 /// Reads a JSON Lines manifest. Blank lines are skipped; any invalid line is an error
 /// naming `path:line` and the field.
 pub fn read_manifest(path: &Path) -> Result<Vec<Clip>> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read manifest {}", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read manifest {}", path.display()))?;
     let base = parent_dir(path);
     let mut clips = Vec::new();
     let mut seen_ids = std::collections::HashMap::new();
@@ -70,14 +65,9 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Clip>> {
         if line.trim().is_empty() {
             continue;
         }
-        let clip =
-            parse_clip_json(line, base).with_context(|| format!("{}:{line_no}", path.display()))?;
+        let clip = parse_clip_json(line, base).with_context(|| format!("{}:{line_no}", path.display()))?;
         if let Some(first) = seen_ids.insert(clip.id.clone(), line_no) {
-            bail!(
-                "{}:{line_no}: field `id`: duplicate id {:?} (first on line {first})",
-                path.display(),
-                clip.id
-            );
+            bail!("{}:{line_no}: field `id`: duplicate id {:?} (first on line {first})", path.display(), clip.id);
         }
         clips.push(clip);
     }
@@ -87,8 +77,7 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Clip>> {
 /// Reads a single clip file (`--clip CLIP.json`): the same object as one manifest line,
 /// possibly spread over several lines.
 pub fn read_clip_file(path: &Path) -> Result<Clip> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read clip file {}", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read clip file {}", path.display()))?;
     parse_clip_json(&text, parent_dir(path)).with_context(|| format!("{}", path.display()))
 }
 
@@ -114,17 +103,7 @@ pub fn parse_clip_json(text: &str, base: &Path) -> Result<Clip> {
     parse_clip_object(&obj, base)
 }
 
-const KNOWN_FIELDS: [&str; 9] = [
-    "id",
-    "video",
-    "start",
-    "end",
-    "frames",
-    "signals",
-    "action",
-    "justification",
-    "kind",
-];
+const KNOWN_FIELDS: [&str; 9] = ["id", "video", "start", "end", "frames", "signals", "action", "justification", "kind"];
 
 fn parse_clip_object(obj: &Map<String, Value>, base: &Path) -> Result<Clip> {
     if let Some(unknown) = obj.keys().find(|k| !KNOWN_FIELDS.contains(&k.as_str())) {
@@ -133,19 +112,13 @@ fn parse_clip_object(obj: &Map<String, Value>, base: &Path) -> Result<Clip> {
     let id = match obj.get("id") {
         Some(Value::String(s)) if !s.is_empty() => s.clone(),
         Some(Value::Number(n)) if n.is_i64() || n.is_u64() => n.to_string(),
-        Some(other) => bail!(
-            "field `id`: expected a non-empty string or an integer, got {}",
-            type_name(other)
-        ),
+        Some(other) => bail!("field `id`: expected a non-empty string or an integer, got {}", type_name(other)),
         None => bail!("field `id`: missing"),
     };
     let source = parse_source(obj, base)?;
     let signals = match obj.get("signals") {
         Some(Value::Object(s)) => parse_signals(s)?,
-        Some(other) => bail!(
-            "field `signals`: expected an object, got {}",
-            type_name(other)
-        ),
+        Some(other) => bail!("field `signals`: expected an object, got {}", type_name(other)),
         None => bail!("field `signals`: missing"),
     };
     Ok(Clip {
@@ -166,21 +139,14 @@ fn parse_source(obj: &Map<String, Value>, base: &Path) -> Result<ClipSource> {
         (None, None) => bail!("fields `video`/`frames`: one of them is required"),
         (Some(video), None) => {
             let Value::String(p) = video else {
-                bail!(
-                    "field `video`: expected a path string, got {}",
-                    type_name(video)
-                );
+                bail!("field `video`: expected a path string, got {}", type_name(video));
             };
             if let (Some(s), Some(e)) = (start, end) {
                 if e <= s {
                     bail!("field `end`: {e} is not after `start` {s}");
                 }
             }
-            Ok(ClipSource::Video {
-                path: resolve(base, p, "video")?,
-                start,
-                end,
-            })
+            Ok(ClipSource::Video { path: resolve(base, p, "video")?, start, end })
         }
         (None, Some(frames)) => {
             if start.is_some() || end.is_some() {
@@ -196,17 +162,13 @@ fn parse_source(obj: &Map<String, Value>, base: &Path) -> Result<ClipSource> {
                     .enumerate()
                     .map(|(i, item)| match item {
                         Value::String(p) => resolve(base, p, &format!("frames[{i}]")),
-                        other => bail!(
-                            "field `frames[{i}]`: expected a path string, got {}",
-                            type_name(other)
-                        ),
+                        other => bail!("field `frames[{i}]`: expected a path string, got {}", type_name(other)),
                     })
                     .collect::<Result<Vec<_>>>()
                     .map(ClipSource::FrameFiles),
-                other => bail!(
-                    "field `frames`: expected a list of paths or a directory path, got {}",
-                    type_name(other)
-                ),
+                other => {
+                    bail!("field `frames`: expected a list of paths or a directory path, got {}", type_name(other))
+                }
             }
         }
     }
@@ -229,10 +191,7 @@ fn optional_time(obj: &Map<String, Value>, field: &str) -> Result<Option<f64>> {
             }
             Ok(Some(t))
         }
-        Some(other) => bail!(
-            "field `{field}`: expected seconds (a number), got {}",
-            type_name(other)
-        ),
+        Some(other) => bail!("field `{field}`: expected seconds (a number), got {}", type_name(other)),
     }
 }
 
@@ -240,10 +199,7 @@ fn optional_string(obj: &Map<String, Value>, field: &str) -> Result<Option<Strin
     match obj.get(field) {
         None | Some(Value::Null) => Ok(None),
         Some(Value::String(s)) => Ok(Some(s.clone())),
-        Some(other) => bail!(
-            "field `{field}`: expected a string, got {}",
-            type_name(other)
-        ),
+        Some(other) => bail!("field `{field}`: expected a string, got {}", type_name(other)),
     }
 }
 
@@ -257,16 +213,10 @@ fn parse_signals(obj: &Map<String, Value>) -> Result<Signals> {
             bail!("field `{field}`: missing");
         };
         let Value::Array(items) = value else {
-            bail!(
-                "field `{field}`: expected a list of {SERIES_LEN} numbers, got {}",
-                type_name(value)
-            );
+            bail!("field `{field}`: expected a list of {SERIES_LEN} numbers, got {}", type_name(value));
         };
         if items.len() != SERIES_LEN {
-            bail!(
-                "field `{field}`: expected {SERIES_LEN} values, got {}",
-                items.len()
-            );
+            bail!("field `{field}`: expected {SERIES_LEN} values, got {}", items.len());
         }
         let mut out = [0f64; SERIES_LEN];
         for (i, item) in items.iter().enumerate() {
@@ -331,29 +281,18 @@ impl<'a> ClipRecord<'a> {
             relative_to(p, base)?
                 .to_str()
                 .map(str::to_owned)
-                .with_context(|| {
-                    format!("clip {}: path {} is not valid UTF-8", clip.id, p.display())
-                })
+                .with_context(|| format!("clip {}: path {} is not valid UTF-8", clip.id, p.display()))
         };
         let (mut video, mut start, mut end, mut frames) = (None, None, None, None);
         match &clip.source {
-            ClipSource::Video {
-                path,
-                start: s,
-                end: e,
-            } => {
+            ClipSource::Video { path, start: s, end: e } => {
                 video = Some(rel(path)?);
                 start = *s;
                 end = *e;
             }
             ClipSource::FrameDir(dir) => frames = Some(Value::String(rel(dir)?)),
             ClipSource::FrameFiles(files) => {
-                frames = Some(Value::Array(
-                    files
-                        .iter()
-                        .map(|f| rel(f).map(Value::String))
-                        .collect::<Result<_>>()?,
-                ))
+                frames = Some(Value::Array(files.iter().map(|f| rel(f).map(Value::String)).collect::<Result<_>>()?))
             }
         }
         Ok(ClipRecord {
@@ -399,9 +338,7 @@ mod tests {
         let path = dir.path().join("m.jsonl");
         let text = format!(
             "{}\n\n{}\n",
-            line(
-                r#""id": 7, "video": "v/clip.mp4", "start": 1.5, "end": 4, "action": "a", "justification": "j""#
-            ),
+            line(r#""id": 7, "video": "v/clip.mp4", "start": 1.5, "end": 4, "action": "a", "justification": "j""#),
             line(r#""id": "q", "frames": ["f/0.png", "f/1.png"]"#),
         );
         std::fs::write(&path, text).unwrap();
@@ -410,11 +347,7 @@ mod tests {
         assert_eq!(clips[0].id, "7");
         assert_eq!(
             clips[0].source,
-            ClipSource::Video {
-                path: dir.path().join("v/clip.mp4"),
-                start: Some(1.5),
-                end: Some(4.0)
-            }
+            ClipSource::Video { path: dir.path().join("v/clip.mp4"), start: Some(1.5), end: Some(4.0) }
         );
         assert_eq!(clips[0].action.as_deref(), Some("a"));
         assert_eq!(clips[0].signals.target_speed(), 8.0);
@@ -430,11 +363,7 @@ mod tests {
     fn round_trips_through_an_atomic_write_in_another_directory() {
         let dir = tempfile::tempdir().unwrap();
         let src = dir.path().join("m.jsonl");
-        std::fs::write(
-            &src,
-            line(r#""id": "x", "video": "clips/a.mp4", "end": 2.5"#),
-        )
-        .unwrap();
+        std::fs::write(&src, line(r#""id": "x", "video": "clips/a.mp4", "end": 2.5"#)).unwrap();
         let clips = read_manifest(&src).unwrap();
         std::fs::create_dir(dir.path().join("out")).unwrap();
         let dst = dir.path().join("out/m2.jsonl");
@@ -458,51 +387,18 @@ mod tests {
     fn errors_name_line_and_field() {
         let good = line(r#""id": "a", "video": "a.mp4""#);
         let cases = [
-            (
-                line(r#""id": 1.5, "video": "a.mp4""#),
-                "m.jsonl:2: field `id`",
-            ),
+            (line(r#""id": 1.5, "video": "a.mp4""#), "m.jsonl:2: field `id`"),
             (line(r#""id": "b""#), "m.jsonl:2: fields `video`/`frames`"),
-            (
-                line(r#""id": "b", "video": "a.mp4", "frames": []"#),
-                "only one",
-            ),
-            (
-                line(r#""id": "b", "frames": []"#),
-                "field `frames`: the list is empty",
-            ),
-            (
-                line(r#""id": "b", "frames": ["a.png", 3]"#),
-                "field `frames[1]`",
-            ),
-            (
-                line(r#""id": "b", "video": "a.mp4", "start": 5, "end": 2"#),
-                "field `end`",
-            ),
-            (
-                line(r#""id": "b", "video": "a.mp4", "start": -1"#),
-                "field `start`",
-            ),
-            (
-                line(r#""id": "b", "frames": "d", "start": 1"#),
-                "only a `video` clip has times",
-            ),
-            (
-                line(r#""id": "b", "video": "a.mp4", "vidoe": 1"#),
-                "field `vidoe`: unknown",
-            ),
-            (
-                line(r#""id": "b", "video": "a.mp4", "action": 3"#),
-                "field `action`",
-            ),
-            (
-                line(r#""id": "a", "video": "b.mp4""#),
-                "field `id`: duplicate id \"a\" (first on line 1)",
-            ),
-            (
-                r#"{"id": "b", "video": "a.mp4"}"#.to_string(),
-                "field `signals`: missing",
-            ),
+            (line(r#""id": "b", "video": "a.mp4", "frames": []"#), "only one"),
+            (line(r#""id": "b", "frames": []"#), "field `frames`: the list is empty"),
+            (line(r#""id": "b", "frames": ["a.png", 3]"#), "field `frames[1]`"),
+            (line(r#""id": "b", "video": "a.mp4", "start": 5, "end": 2"#), "field `end`"),
+            (line(r#""id": "b", "video": "a.mp4", "start": -1"#), "field `start`"),
+            (line(r#""id": "b", "frames": "d", "start": 1"#), "only a `video` clip has times"),
+            (line(r#""id": "b", "video": "a.mp4", "vidoe": 1"#), "field `vidoe`: unknown"),
+            (line(r#""id": "b", "video": "a.mp4", "action": 3"#), "field `action`"),
+            (line(r#""id": "a", "video": "b.mp4""#), "field `id`: duplicate id \"a\" (first on line 1)"),
+            (r#"{"id": "b", "video": "a.mp4"}"#.to_string(), "field `signals`: missing"),
             ("[1, 2]".to_string(), "m.jsonl:2: expected a JSON object"),
             ("{\"id\": ".to_string(), "m.jsonl:2: invalid JSON"),
         ];
@@ -517,19 +413,10 @@ mod tests {
         let base = r#"{"id": "b", "video": "a.mp4", "signals": {SIG}}"#;
         let full = r#""curvature": [0,0,0,0,0,0,0,0], "acceleration": [0,0,0,0,0,0,0,0], "course": [0,0,0,0,0,0,0,0]"#;
         let cases = [
-            (
-                format!(r#""speed": [1,2,3], {full}"#),
-                "field `signals.speed`: expected 8 values, got 3",
-            ),
-            (
-                format!(r#""speed": [1,2,3,4,5,6,7,"x"], {full}"#),
-                "field `signals.speed[7]`",
-            ),
+            (format!(r#""speed": [1,2,3], {full}"#), "field `signals.speed`: expected 8 values, got 3"),
+            (format!(r#""speed": [1,2,3,4,5,6,7,"x"], {full}"#), "field `signals.speed[7]`"),
             (full.to_string(), "field `signals.speed`: missing"),
-            (
-                format!(r#""speed": [0,0,0,0,0,0,0,0], "sped": [], {full}"#),
-                "field `signals.sped`",
-            ),
+            (format!(r#""speed": [0,0,0,0,0,0,0,0], "sped": [], {full}"#), "field `signals.sped`"),
         ];
         for (sig, expected) in cases {
             let err = err_of(&base.replace("SIG", &sig));
@@ -541,21 +428,11 @@ mod tests {
     fn clip_file_may_span_several_lines() {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("clip.json");
-        std::fs::write(
-            &path,
-            line("\"id\": \"q\",\n \"frames\": \"frames_dir\"").replace(", ", ",\n"),
-        )
-        .unwrap();
+        std::fs::write(&path, line("\"id\": \"q\",\n \"frames\": \"frames_dir\"").replace(", ", ",\n")).unwrap();
         let clip = read_clip_file(&path).unwrap();
-        assert_eq!(
-            clip.source,
-            ClipSource::FrameDir(dir.path().join("frames_dir"))
-        );
+        assert_eq!(clip.source, ClipSource::FrameDir(dir.path().join("frames_dir")));
         std::fs::write(&path, "{\"id\": \"q\"}").unwrap();
         let err = format!("{:#}", read_clip_file(&path).unwrap_err());
-        assert!(
-            err.contains("clip.json") && err.contains("`video`/`frames`"),
-            "{err}"
-        );
+        assert!(err.contains("clip.json") && err.contains("`video`/`frames`"), "{err}");
     }
 }

@@ -6,8 +6,7 @@ use std::path::{Component, Path, PathBuf};
 /// Makes `path` absolute (against the current directory) and removes `.` and `..`
 /// components lexically, without touching the file system (symlinks are not resolved).
 pub fn absolute_normalised(path: &Path) -> Result<PathBuf> {
-    let absolute = std::path::absolute(path)
-        .with_context(|| format!("cannot make {} absolute", path.display()))?;
+    let absolute = std::path::absolute(path).with_context(|| format!("cannot make {} absolute", path.display()))?;
     let mut out = PathBuf::new();
     for component in absolute.components() {
         match component {
@@ -28,11 +27,7 @@ pub fn relative_to(target: &Path, base: &Path) -> Result<PathBuf> {
     let base = absolute_normalised(base)?;
     let target_parts: Vec<_> = target.components().collect();
     let base_parts: Vec<_> = base.components().collect();
-    let common = target_parts
-        .iter()
-        .zip(&base_parts)
-        .take_while(|(a, b)| a == b)
-        .count();
+    let common = target_parts.iter().zip(&base_parts).take_while(|(a, b)| a == b).count();
     if common == 0 {
         return Ok(target);
     }
@@ -68,9 +63,6 @@ mod tests {
             relative_to(Path::new("/data/out/frames/0.png"), Path::new("/data/out/")).unwrap(),
             PathBuf::from("frames/0.png")
         );
-        assert_eq!(
-            relative_to(Path::new("/data/./x/../a.png"), Path::new("/data")).unwrap(),
-            PathBuf::from("a.png")
-        );
+        assert_eq!(relative_to(Path::new("/data/./x/../a.png"), Path::new("/data")).unwrap(), PathBuf::from("a.png"));
     }
 }

@@ -201,11 +201,7 @@ impl Conversation {
     ///
     /// Panics if more than `NUM_TURNS` answers are given (a programming error).
     pub fn full_text(&self, answers: &[&str]) -> String {
-        assert!(
-            answers.len() <= NUM_TURNS,
-            "{} answers for {NUM_TURNS} turns",
-            answers.len()
-        );
+        assert!(answers.len() <= NUM_TURNS, "{} answers for {NUM_TURNS} turns", answers.len());
         let mut text = format!("{SYSTEM}{SEP}");
         for (turn, user) in self.user_messages.iter().enumerate() {
             text.push_str(&format!("{USER}: {user}{SEP}"));
@@ -249,25 +245,13 @@ mod tests {
         let conv = Conversation::new(&query(), &[]);
         let expected_turn0 = "A chat between a curious user and an artificial intelligence assistant designed for autonomous driving. The assistant gives helpful, detailed, and polite answers to the user's questions including driving action justification and control signal. USER: The current video records driving scenario: <video>\n Control Signal until current Frame Sequence is: Speed: [6.44, 4.79, 3.18, 2.02, 1.03, 1.16, 1.42]\n Curvature: [-0.03, -0.01, 0.01, 0.02, 0.03, 0.03, 0.03]\n Acceleration: [-2.86, -2.79, -2.66, -1.77, -0.87, 0.11, 1.0]\n Course: [0.0, 0.14, 0.1, 0.0, -0.02, -0.05, -0.11]\nWhat is the action of ego car? ASSISTANT:";
         assert_eq!(conv.turn_prefix(0), expected_turn0);
-        assert_eq!(
-            conv.turn_prefix(1),
-            "</s>USER: Why does the ego car doing this? ASSISTANT:"
-        );
-        assert_eq!(
-            conv.turn_prefix(2),
-            "</s>USER: Predict the control signal for next frame. ASSISTANT:"
-        );
-        assert_eq!(
-            conv.turn_text_after_eos(1),
-            "USER: Why does the ego car doing this? ASSISTANT:"
-        );
+        assert_eq!(conv.turn_prefix(1), "</s>USER: Why does the ego car doing this? ASSISTANT:");
+        assert_eq!(conv.turn_prefix(2), "</s>USER: Predict the control signal for next frame. ASSISTANT:");
+        assert_eq!(conv.turn_text_after_eos(1), "USER: Why does the ego car doing this? ASSISTANT:");
         assert_eq!(conv.num_videos(), 1);
         assert_eq!(conv.full_text(&[]), expected_turn0);
-        let full = conv.full_text(&[
-            "The car comes to a quick stop",
-            "because of a stop sign.",
-            "Speed: 1.5 Course: -0.0",
-        ]);
+        let full =
+            conv.full_text(&["The car comes to a quick stop", "because of a stop sign.", "Speed: 1.5 Course: -0.0"]);
         assert_eq!(
             full,
             format!("{expected_turn0} The car comes to a quick stop</s>USER: Why does the ego car doing this? ASSISTANT: because of a stop sign.</s>USER: Predict the control signal for next frame. ASSISTANT: Speed: 1.5 Course: -0.0</s>")
@@ -301,10 +285,7 @@ Experience 1:Human: {ex_ctx}\nWhat is the action of ego car?\nAssistant: The car
 ************************************************************\n{q_ctx}\nWhat is the action of ego car?"
         );
         assert_eq!(conv.user_message(0), expected_first);
-        assert_eq!(
-            conv.turn_prefix(0),
-            format!("{SYSTEM} USER: {expected_first} ASSISTANT:")
-        );
+        assert_eq!(conv.turn_prefix(0), format!("{SYSTEM} USER: {expected_first} ASSISTANT:"));
         assert_eq!(conv.num_videos(), 3);
         assert_eq!(conv.turn_prefix(0).matches(VIDEO_MARKER).count(), 3);
         // Concatenating prefixes and answers gives the full text.
@@ -322,14 +303,10 @@ Experience 1:Human: {ex_ctx}\nWhat is the action of ego car?\nAssistant: The car
     #[test]
     fn numbered_template_uses_the_older_header() {
         let ex = example_signals();
-        let examples = [IclExample {
-            signals: &ex,
-            action: "a",
-            justification: "j",
-        }];
+        let examples = [IclExample { signals: &ex, action: "a", justification: "j" }];
         let conv = Conversation::with_template(&query(), &examples, IclTemplate::Numbered);
-        assert!(conv
-            .user_message(0)
-            .starts_with("Here are also some historical driving experience for your reference:0:Human: The current video"));
+        assert!(conv.user_message(0).starts_with(
+            "Here are also some historical driving experience for your reference:0:Human: The current video"
+        ));
     }
 }

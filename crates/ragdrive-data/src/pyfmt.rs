@@ -12,9 +12,7 @@ pub fn py_round2(x: f64) -> f64 {
     if !x.is_finite() {
         return x;
     }
-    format!("{x:.2}")
-        .parse()
-        .expect("a formatted finite float always parses")
+    format!("{x:.2}").parse().expect("a formatted finite float always parses")
 }
 
 /// Python's `repr(x)` for a float64: the shortest digits that round-trip, in fixed
@@ -41,11 +39,7 @@ pub fn py_float_repr(x: f64) -> String {
         fixed_notation(&digits, exponent)
     } else {
         let (first, rest) = digits.split_at(1);
-        let fraction = if rest.is_empty() {
-            String::new()
-        } else {
-            format!(".{rest}")
-        };
+        let fraction = if rest.is_empty() { String::new() } else { format!(".{rest}") };
         let exp_sign = if exponent < 0 { '-' } else { '+' };
         format!("{first}{fraction}e{exp_sign}{:02}", exponent.abs())
     };
@@ -68,10 +62,7 @@ fn fixed_notation(digits: &str, exponent: i32) -> String {
 
 /// Python's `str(list)` of the values rounded to 2 decimals: `[6.44, 4.8, 0.0, -0.0]`.
 pub fn py_rounded_list(values: &[f64]) -> String {
-    let items: Vec<String> = values
-        .iter()
-        .map(|v| py_float_repr(py_round2(*v)))
-        .collect();
+    let items: Vec<String> = values.iter().map(|v| py_float_repr(py_round2(*v))).collect();
     format!("[{}]", items.join(", "))
 }
 

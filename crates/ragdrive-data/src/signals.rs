@@ -27,12 +27,7 @@ pub const SERIES_NAMES: [&str; 4] = ["speed", "curvature", "acceleration", "cour
 impl Signals {
     /// The series in key order: speed, curvature, acceleration, course.
     pub fn series(&self) -> [&[f64; SERIES_LEN]; 4] {
-        [
-            &self.speed,
-            &self.curvature,
-            &self.acceleration,
-            &self.course,
-        ]
+        [&self.speed, &self.curvature, &self.acceleration, &self.course]
     }
 
     /// The 28-value retrieval key: the first 7 values of speed, curvature, acceleration,
@@ -65,12 +60,8 @@ mod tests {
     #[test]
     fn key_order_is_speed_curvature_acceleration_course_without_targets() {
         let series = |base: f64| std::array::from_fn(|i| base + i as f64);
-        let s = Signals {
-            speed: series(0.0),
-            curvature: series(10.0),
-            acceleration: series(20.0),
-            course: series(30.0),
-        };
+        let s =
+            Signals { speed: series(0.0), curvature: series(10.0), acceleration: series(20.0), course: series(30.0) };
         let key = s.key28();
         assert_eq!(key[0], 0.0);
         assert_eq!(key[6], 6.0);

@@ -41,18 +41,10 @@ impl VideoTrackInfo {
 
 /// Reads the first video track's description from an MP4/MOV file.
 pub fn probe_video(path: &Path) -> Result<VideoTrackInfo> {
-    let data =
-        std::fs::read(path).with_context(|| format!("cannot read video {}", path.display()))?;
-    let moov = find_box(&data, b"moov").with_context(|| {
-        format!(
-            "video {} is not an MP4/MOV file (no `moov` box)",
-            path.display()
-        )
-    })?;
-    for trak in boxes(moov)
-        .filter(|(kind, _)| kind == b"trak")
-        .map(|(_, body)| body)
-    {
+    let data = std::fs::read(path).with_context(|| format!("cannot read video {}", path.display()))?;
+    let moov = find_box(&data, b"moov")
+        .with_context(|| format!("video {} is not an MP4/MOV file (no `moov` box)", path.display()))?;
+    for trak in boxes(moov).filter(|(kind, _)| kind == b"trak").map(|(_, body)| body) {
         let Some(mdia) = find_box(trak, b"mdia") else {
             continue;
         };
@@ -62,20 +54,14 @@ pub fn probe_video(path: &Path) -> Result<VideoTrackInfo> {
         if hdlr.get(8..12) != Some(b"vide") {
             continue;
         }
-        return parse_video_track(mdia)
-            .with_context(|| format!("video {}: malformed video track", path.display()));
+        return parse_video_track(mdia).with_context(|| format!("video {}: malformed video track", path.display()));
     }
     bail!("video {} has no video track", path.display())
 }
 
 /// Decodes `count` frames of `[start, end]` seconds; always an error for now (see the
 /// module documentation), naming the codec and the way around it.
-pub fn decode_frames(
-    path: &Path,
-    start: Option<f64>,
-    end: Option<f64>,
-    count: usize,
-) -> Result<Vec<RgbFrame>> {
+pub fn decode_frames(path: &Path, start: Option<f64>, end: Option<f64>, count: usize) -> Result<Vec<RgbFrame>> {
     let info = probe_video(path)?;
     let range = match (start, end) {
         (None, None) => String::new(),
@@ -109,15 +95,11 @@ fn parse_video_track(mdia: &[u8]) -> Result<VideoTrackInfo> {
         Some(0) => (be_u32(mdhd, 12)? as u64, be_u32(mdhd, 16)? as u64),
         _ => bail!("`mdhd` box has an unknown version"),
     };
-    let stbl = find_box(mdia, b"minf")
-        .and_then(|minf| find_box(minf, b"stbl"))
-        .context("no `minf/stbl` box")?;
+    let stbl = find_box(mdia, b"minf").and_then(|minf| find_box(minf, b"stbl")).context("no `minf/stbl` box")?;
     let stsd = find_box(stbl, b"stsd").context("no `stsd` box")?;
     // stsd: version/flags (4), entry count (4), then sample entries (boxes).
     let entries = stsd.get(8..).context("`stsd` box is truncated")?;
-    let (codec, entry) = boxes(entries)
-        .next()
-        .context("`stsd` box has no sample entry")?;
+    let (codec, entry) = boxes(entries).next().context("`stsd` box has no sample entry")?;
     // Visual sample entry: reserved (6), data reference index (2), pre-defined and
     // reserved (16), width (2), height (2), ...
     let width = be_u16(entry, 24)?;
@@ -129,11 +111,7 @@ fn parse_video_track(mdia: &[u8]) -> Result<VideoTrackInfo> {
         width,
         height,
         frame_count,
-        duration_s: if timescale == 0 {
-            0.0
-        } else {
-            duration as f64 / timescale as f64
-        },
+        duration_s: if timescale == 0 { 0.0 } else { duration as f64 / timescale as f64 },
     })
 }
 
@@ -190,25 +168,16 @@ mod tests {
         assert_eq!((info.width, info.height), (64, 48));
         assert_eq!(info.frame_count, 10);
         assert!((info.duration_s - 1.0).abs() < 0.05, "{info:?}");
-        let err = format!(
-            "{:#}",
-            decode_frames(&path, Some(0.2), Some(0.8), 8).unwrap_err()
-        );
+        let err = format!("{:#}", decode_frames(&path, Some(0.2), Some(0.8), 8).unwrap_err());
         assert!(err.starts_with("H.264 decoding unavailable"), "{err}");
-        assert!(
-            err.contains("ffmpeg -ss 0.2 -to 0.8 -i") && err.contains("--frames"),
-            "{err}"
-        );
+        assert!(err.contains("ffmpeg -ss 0.2 -to 0.8 -i") && err.contains("--frames"), "{err}");
     }
 
     #[test]
     fn other_codecs_are_named() {
         let path = Path::new(FIXTURES).join("tiny_mpeg4.mp4");
         let err = format!("{:#}", decode_frames(&path, None, None, 8).unwrap_err());
-        assert!(
-            err.contains("unsupported video codec MPEG-4 Part 2 (mp4v)"),
-            "{err}"
-        );
+        assert!(err.contains("unsupported video codec MPEG-4 Part 2 (mp4v)"), "{err}");
     }
 
     #[test]

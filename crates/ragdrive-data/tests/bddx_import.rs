@@ -21,10 +21,7 @@ fn paths() -> BddxPaths {
 fn imports_segments_with_signals_matching_the_numpy_reference() {
     let (clips, summary) = import_bddx(&paths()).unwrap();
     let ids: Vec<&str> = clips.iter().map(|c| c.id.as_str()).collect();
-    assert_eq!(
-        ids,
-        ["0001a-turning_1", "0001a-turning_2", "0001a-turning_3"]
-    );
+    assert_eq!(ids, ["0001a-turning_1", "0001a-turning_2", "0001a-turning_3"]);
     assert_eq!(
         clips[0].source,
         ClipSource::Video {
@@ -34,36 +31,19 @@ fn imports_segments_with_signals_matching_the_numpy_reference() {
         }
     );
     assert_eq!(clips[0].action.as_deref(), Some("The car accelerates"));
-    assert_eq!(
-        clips[0].justification.as_deref(),
-        Some("because the road is clear, and the light is green")
-    );
+    assert_eq!(clips[0].justification.as_deref(), Some("because the road is clear, and the light is green"));
 
-    let expected: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(PathBuf::from(FIXTURE).join("expected.json")).unwrap(),
-    )
-    .unwrap();
+    let expected: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(PathBuf::from(FIXTURE).join("expected.json")).unwrap()).unwrap();
     for clip in &clips {
         let want = &expected[&clip.id];
         let s = &clip.signals;
-        for (name, got) in [
-            ("speed", &s.speed),
-            ("curvature", &s.curvature),
-            ("acceleration", &s.acceleration),
-            ("course", &s.course),
-        ] {
-            let want: Vec<f64> = want[name]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
+        for (name, got) in
+            [("speed", &s.speed), ("curvature", &s.curvature), ("acceleration", &s.acceleration), ("course", &s.course)]
+        {
+            let want: Vec<f64> = want[name].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
             for (i, (g, w)) in got.iter().zip(&want).enumerate() {
-                assert!(
-                    (g - w).abs() < 1e-9,
-                    "{} {name}[{i}]: got {g}, want {w}",
-                    clip.id
-                );
+                assert!((g - w).abs() < 1e-9, "{} {name}[{i}]: got {g}, want {w}", clip.id);
             }
         }
         assert_eq!(s.course[0], 0.0);
@@ -71,11 +51,7 @@ fn imports_segments_with_signals_matching_the_numpy_reference() {
 
     assert_eq!(summary.rows, 6);
     assert_eq!(summary.clips, 3);
-    let skipped: Vec<(&str, usize)> = summary
-        .skipped
-        .iter()
-        .map(|(k, v)| (k.as_str(), *v))
-        .collect();
+    let skipped: Vec<(&str, usize)> = summary.skipped.iter().map(|(k, v)| (k.as_str(), *v)).collect();
     assert_eq!(
         skipped,
         [
@@ -89,20 +65,12 @@ fn imports_segments_with_signals_matching_the_numpy_reference() {
         ]
     );
     let joined = summary.warnings.join("\n");
+    assert!(joined.contains("segment extends past the track: line 2 0001a-turning segment 3"), "{joined}");
     assert!(
-        joined.contains("segment extends past the track: line 2 0001a-turning segment 3"),
+        joined.contains("annotations.csv:2 segment 4: some of start/end/action/justification are empty"),
         "{joined}"
     );
-    assert!(
-        joined.contains(
-            "annotations.csv:2 segment 4: some of start/end/action/justification are empty"
-        ),
-        "{joined}"
-    );
-    assert!(
-        joined.contains("track too short: 1 location(s)"),
-        "{joined}"
-    );
+    assert!(joined.contains("track too short: 1 location(s)"), "{joined}");
 }
 
 #[test]
@@ -123,10 +91,7 @@ fn cli_writes_a_manifest_that_reads_back() {
     let clips = read_manifest(&out).unwrap();
     assert_eq!(clips.len(), 3);
     let text = std::fs::read_to_string(&out).unwrap();
-    assert!(
-        !text.contains(FIXTURE),
-        "paths must be relative to the manifest: {text}"
-    );
+    assert!(!text.contains(FIXTURE), "paths must be relative to the manifest: {text}");
 }
 
 #[test]
@@ -156,7 +121,9 @@ fn frame_directories_give_each_segment_its_frames() {
     for (clip, video_clip) in clips.iter().zip(&from_videos) {
         assert_eq!(clip.id, video_clip.id);
         assert_eq!(clip.signals, video_clip.signals);
-        let ClipSource::Video { start: Some(start), end: Some(end), .. } = video_clip.source else { panic!("video source") };
+        let ClipSource::Video { start: Some(start), end: Some(end), .. } = video_clip.source else {
+            panic!("video source")
+        };
         let ClipSource::FrameFiles(files) = &clip.source else { panic!("frame files expected, got {:?}", clip.source) };
         // Frame i (file i + 1) is shown at i / 2 s.
         let first = (start * 2.0).ceil() as usize;

@@ -27,12 +27,7 @@ pub fn classify(action: &str) -> &'static str {
         "stop"
     } else if has("accelerat") || (has("speed") && has_word("up")) || has_word("faster") {
         "accelerate"
-    } else if [
-        "driv", "mov", "go", "proceed", "forward", "cruis", "continu", "straight",
-    ]
-    .iter()
-    .any(|p| has(p))
-    {
+    } else if ["driv", "mov", "go", "proceed", "forward", "cruis", "continu", "straight"].iter().any(|p| has(p)) {
         "drive"
     } else {
         "other"
@@ -48,10 +43,7 @@ mod tests {
         assert_eq!(classify("The car slows to a stop"), "slow down");
         assert_eq!(classify("The car is stopped"), "stop");
         assert_eq!(classify("The car turns left"), "turn left");
-        assert_eq!(
-            classify("The car merges into the right lane"),
-            "lane change"
-        );
+        assert_eq!(classify("The car merges into the right lane"), "lane change");
         assert_eq!(classify("The car accelerates"), "accelerate");
         assert_eq!(classify("The car is driving forward"), "drive");
         assert_eq!(classify("The car honks"), "other");

@@ -28,20 +28,11 @@ pub(crate) struct TempFile {
 impl TempFile {
     pub(crate) fn create(dest: &Path) -> Result<TempFile> {
         let dir = parent_dir(dest);
-        let name = dest
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         let unique = TMP_COUNTER.fetch_add(1, Ordering::Relaxed);
-        let path = dir.join(format!(
-            "{TMP_PREFIX}{name}.{}.{unique}",
-            std::process::id()
-        ));
-        let file = OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-            .map_err(|e| MemoryError::io(&path, e))?;
+        let path = dir.join(format!("{TMP_PREFIX}{name}.{}.{unique}", std::process::id()));
+        let file =
+            OpenOptions::new().write(true).create_new(true).open(&path).map_err(|e| MemoryError::io(&path, e))?;
         Ok(TempFile {
             path,
             dest: dest.to_path_buf(),
@@ -52,19 +43,14 @@ impl TempFile {
 
     pub(crate) fn write_all(&mut self, bytes: &[u8]) -> Result<()> {
         let writer = self.writer.as_mut().expect("TempFile used after persist");
-        writer
-            .write_all(bytes)
-            .map_err(|e| MemoryError::io(&self.path, e))
+        writer.write_all(bytes).map_err(|e| MemoryError::io(&self.path, e))
     }
 
     /// Flushes, fsyncs, renames onto the destination and fsyncs the directory.
     pub(crate) fn persist(mut self) -> Result<()> {
         let writer = self.writer.take().expect("TempFile persisted twice");
-        let file = writer
-            .into_inner()
-            .map_err(|e| MemoryError::io(&self.path, e.into_error()))?;
-        file.sync_all()
-            .map_err(|e| MemoryError::io(&self.path, e))?;
+        let file = writer.into_inner().map_err(|e| MemoryError::io(&self.path, e.into_error()))?;
+        file.sync_all().map_err(|e| MemoryError::io(&self.path, e))?;
         drop(file);
         fs::rename(&self.path, &self.dest).map_err(|e| MemoryError::io(&self.dest, e))?;
         self.renamed = true;
@@ -91,9 +77,7 @@ pub(crate) fn write_file_atomic(dest: &Path, bytes: &[u8]) -> Result<()> {
 
 /// Fsyncs a directory so that renames and creations inside it are durable.
 pub(crate) fn sync_dir(dir: &Path) -> Result<()> {
-    File::open(dir)
-        .and_then(|d| d.sync_all())
-        .map_err(|e| MemoryError::io(dir, e))
+    File::open(dir).and_then(|d| d.sync_all()).map_err(|e| MemoryError::io(dir, e))
 }
 
 fn parent_dir(path: &Path) -> &Path {

@@ -12,9 +12,7 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use crate::atomic::write_file_atomic;
-use crate::codec::{
-    check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter,
-};
+use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
 use crate::error::{MemoryError, Result};
 
 const MAGIC: &[u8; 8] = b"RDMEMVID";
@@ -35,9 +33,7 @@ pub struct VideoCache {
 impl VideoCache {
     /// The cache of the memory in `memory_dir` (nothing is created until `put`).
     pub fn new(memory_dir: &Path) -> VideoCache {
-        VideoCache {
-            root: memory_dir.join(CACHE_DIR),
-        }
+        VideoCache { root: memory_dir.join(CACHE_DIR) }
     }
 
     /// The cached encoding of `id` under model `fingerprint`, if there is a valid one.
@@ -54,14 +50,7 @@ impl VideoCache {
     }
 
     /// Stores an encoding atomically; drops the encodings of other fingerprints.
-    pub fn put(
-        &self,
-        id: &str,
-        fingerprint: &str,
-        rows: u32,
-        width: u32,
-        data: &[f32],
-    ) -> Result<()> {
+    pub fn put(&self, id: &str, fingerprint: &str, rows: u32, width: u32, data: &[f32]) -> Result<()> {
         if data.len() != rows as usize * width as usize {
             return Err(MemoryError::InvalidArgument(format!(
                 "video cache entry {id:?}: {} values given for {rows} x {width}",
@@ -109,9 +98,7 @@ impl VideoCache {
     }
 
     fn file_path(&self, id: &str, fingerprint: &str) -> PathBuf {
-        self.root
-            .join(hash_name(fingerprint))
-            .join(format!("{}.video", hash_name(id)))
+        self.root.join(hash_name(fingerprint)).join(format!("{}.video", hash_name(id)))
     }
 
     fn drop_other_fingerprints(&self, keep: &Path) -> Result<()> {
@@ -145,19 +132,12 @@ fn decode(path: &Path, bytes: &[u8], id: &str, fingerprint: &str) -> Result<Opti
     }
     let payload = r.take(rows as usize * width as usize * 4)?;
     if !r.is_at_end() || crc32(payload) != payload_crc {
-        return Err(MemoryError::corrupt(
-            path,
-            "payload checksum or length mismatch",
-        ));
+        return Err(MemoryError::corrupt(path, "payload checksum or length mismatch"));
     }
     if stored_id != id || stored_fp != fingerprint {
         return Ok(None);
     }
-    Ok(Some(CachedVideo {
-        rows,
-        width,
-        data: f32s_from_le(payload),
-    }))
+    Ok(Some(CachedVideo { rows, width, data: f32s_from_le(payload) }))
 }
 
 /// 64-bit FNV-1a of `s` as 16 hex digits: a stable, file-system-safe name.

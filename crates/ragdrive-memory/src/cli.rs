@@ -136,20 +136,11 @@ pub fn run_info(args: &InfoArgs) -> anyhow::Result<()> {
 fn print_info(r: &InfoReport) {
     let h = r.header;
     println!("memory            {}", r.path);
-    println!(
-        "format version    {} (generation {})",
-        r.format_version, r.generation
-    );
-    println!(
-        "entries           {} in {} segment(s)",
-        r.entries, r.segments
-    );
+    println!("format version    {} (generation {})", r.format_version, r.generation);
+    println!("entries           {} in {} segment(s)", r.entries, r.segments);
     println!("embedding dim     {}", h.embedding_dim);
     println!("retrieval input   {}", h.retrieval_input_dim);
-    println!(
-        "frames            {} x {} x {} RGB",
-        h.frames.t, h.frames.h, h.frames.w
-    );
+    println!("frames            {} x {} x {} RGB", h.frames.t, h.frames.h, h.frames.w);
     println!("retriever         {}", h.retriever_fingerprint);
     println!("model             {}", h.model_fingerprint);
     println!(
@@ -200,10 +191,7 @@ pub fn print_search_hits(memory: &Memory, hits: &[Hit], json: bool) -> anyhow::R
         })
         .collect();
     if json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&reports).context("serialising hits")?
-        );
+        println!("{}", serde_json::to_string_pretty(&reports).context("serialising hits")?);
     } else {
         for h in &reports {
             println!("{}. {} (score {:.4})", h.rank, h.id, h.score);

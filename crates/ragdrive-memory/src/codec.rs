@@ -49,12 +49,7 @@ pub(crate) struct ByteReader<'a> {
 
 impl<'a> ByteReader<'a> {
     pub(crate) fn new(bytes: &'a [u8], path: &'a Path, what: &'static str) -> Self {
-        ByteReader {
-            bytes,
-            pos: 0,
-            path,
-            what,
-        }
+        ByteReader { bytes, pos: 0, path, what }
     }
 
     pub(crate) fn take(&mut self, n: usize) -> Result<&'a [u8]> {
@@ -78,15 +73,11 @@ impl<'a> ByteReader<'a> {
     }
 
     pub(crate) fn u32(&mut self) -> Result<u32> {
-        Ok(u32::from_le_bytes(
-            self.take(4)?.try_into().expect("4 bytes"),
-        ))
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("4 bytes")))
     }
 
     pub(crate) fn u64(&mut self) -> Result<u64> {
-        Ok(u64::from_le_bytes(
-            self.take(8)?.try_into().expect("8 bytes"),
-        ))
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
 
     pub(crate) fn f32s_into(&mut self, out: &mut [f32]) -> Result<()> {
@@ -108,12 +99,8 @@ impl<'a> ByteReader<'a> {
     pub(crate) fn str(&mut self) -> Result<String> {
         let len = self.u32()? as usize;
         let bytes = self.take(len)?;
-        String::from_utf8(bytes.to_vec()).map_err(|_| {
-            MemoryError::corrupt(
-                self.path,
-                format!("{} holds a string that is not UTF-8", self.what),
-            )
-        })
+        String::from_utf8(bytes.to_vec())
+            .map_err(|_| MemoryError::corrupt(self.path, format!("{} holds a string that is not UTF-8", self.what)))
     }
 
     /// Bytes consumed so far.
@@ -128,10 +115,7 @@ impl<'a> ByteReader<'a> {
 
 /// Decodes a little-endian f32 payload.
 pub(crate) fn f32s_from_le(bytes: &[u8]) -> Vec<f32> {
-    bytes
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-        .collect()
+    bytes.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect()
 }
 
 /// Encodes f32 values little-endian.
@@ -144,22 +128,14 @@ pub(crate) fn f32s_to_le(values: &[f32]) -> Vec<u8> {
 /// Checks the 8 magic bytes at the start of a file. `head` may be shorter than 8 bytes
 /// for tiny files: a prefix of the magic (or nothing) is reported as truncation, anything
 /// else as a foreign file.
-pub(crate) fn check_magic(
-    path: &Path,
-    head: &[u8],
-    magic: &[u8; 8],
-    kind: &'static str,
-) -> Result<()> {
+pub(crate) fn check_magic(path: &Path, head: &[u8], magic: &[u8; 8], kind: &'static str) -> Result<()> {
     if head.len() >= 8 && &head[..8] == magic {
         return Ok(());
     }
     if head.len() < 8 && magic.starts_with(head) {
         return Err(MemoryError::truncated(
             path,
-            format!(
-                "only {} bytes, shorter than the {kind} file magic",
-                head.len()
-            ),
+            format!("only {} bytes, shorter than the {kind} file magic", head.len()),
         ));
     }
     let shown: Vec<String> = head.iter().take(8).map(|b| format!("{b:02x}")).collect();
@@ -176,12 +152,7 @@ pub(crate) fn check_version(path: &Path, found: u32, kind: &'static str) -> Resu
     if found == crate::FORMAT_VERSION {
         Ok(())
     } else {
-        Err(MemoryError::UnsupportedVersion {
-            path: path.to_path_buf(),
-            kind,
-            found,
-            supported: crate::FORMAT_VERSION,
-        })
+        Err(MemoryError::UnsupportedVersion { path: path.to_path_buf(), kind, found, supported: crate::FORMAT_VERSION })
     }
 }
 

@@ -5,9 +5,7 @@
 use std::path::Path;
 
 use crate::atomic::TempFile;
-use crate::codec::{
-    check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter,
-};
+use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
 use crate::error::{MemoryError, Result};
 
 const MAGIC: &[u8; 8] = b"RDMEMEMB";
@@ -38,16 +36,10 @@ pub(crate) fn read(path: &Path, expected_len: u64, rows: u64, dim: u32) -> Resul
     check_magic(path, &bytes, MAGIC, "embedding")?;
     let len = bytes.len() as u64;
     if len < expected_len {
-        return Err(MemoryError::truncated(
-            path,
-            format!("{len} bytes, the manifest records {expected_len}"),
-        ));
+        return Err(MemoryError::truncated(path, format!("{len} bytes, the manifest records {expected_len}")));
     }
     if len > expected_len {
-        return Err(MemoryError::corrupt(
-            path,
-            format!("{len} bytes, the manifest records {expected_len}"),
-        ));
+        return Err(MemoryError::corrupt(path, format!("{len} bytes, the manifest records {expected_len}")));
     }
     if bytes.len() < HEADER_LEN {
         return Err(MemoryError::truncated(path, "shorter than its header"));
@@ -71,11 +63,7 @@ pub(crate) fn read(path: &Path, expected_len: u64, rows: u64, dim: u32) -> Resul
     if payload.len() as u64 != rows * dim as u64 * 4 {
         return Err(MemoryError::corrupt(
             path,
-            format!(
-                "payload is {} bytes, {rows} x {dim} f32 need {}",
-                payload.len(),
-                rows * dim as u64 * 4
-            ),
+            format!("payload is {} bytes, {rows} x {dim} f32 need {}", payload.len(), rows * dim as u64 * 4),
         ));
     }
     if crc32(payload) != payload_crc {

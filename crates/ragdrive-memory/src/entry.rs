@@ -43,25 +43,13 @@ impl Signals {
     /// Inverse of [`Signals::to_flat`].
     pub fn from_flat(flat: &[f64; SIGNAL_VALUES]) -> Signals {
         let series = |k: usize| -> [f64; SIGNAL_STEPS] {
-            flat[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS]
-                .try_into()
-                .expect("SIGNAL_STEPS values")
+            flat[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS].try_into().expect("SIGNAL_STEPS values")
         };
-        Signals {
-            speed: series(0),
-            curvature: series(1),
-            acceleration: series(2),
-            course: series(3),
-        }
+        Signals { speed: series(0), curvature: series(1), acceleration: series(2), course: series(3) }
     }
 
     fn series(&self) -> [&[f64; SIGNAL_STEPS]; 4] {
-        [
-            &self.speed,
-            &self.curvature,
-            &self.acceleration,
-            &self.course,
-        ]
+        [&self.speed, &self.curvature, &self.acceleration, &self.course]
     }
 }
 
@@ -93,11 +81,7 @@ pub struct Frames {
 
 impl Frames {
     pub fn geometry(&self) -> FrameGeometry {
-        FrameGeometry {
-            t: self.t,
-            h: self.h,
-            w: self.w,
-        }
+        FrameGeometry { t: self.t, h: self.h, w: self.w }
     }
 }
 
@@ -135,47 +119,31 @@ pub struct MemoryEntry {
 impl MemoryEntry {
     /// Checks that the entry fits `header` and holds only finite numbers.
     pub fn validate(&self, header: &MemoryHeader) -> Result<()> {
-        let invalid = |field: &'static str, detail: String| MemoryError::InvalidEntry {
-            id: self.id.clone(),
-            field,
-            detail,
-        };
+        let invalid =
+            |field: &'static str, detail: String| MemoryError::InvalidEntry { id: self.id.clone(), field, detail };
         if self.id.is_empty() {
             return Err(invalid("id", "is empty".into()));
         }
         if self.id.chars().any(char::is_control) {
             return Err(invalid("id", "contains control characters".into()));
         }
-        check_len("embedding", self.embedding.len(), header.embedding_dim)
-            .map_err(|d| invalid("embedding", d))?;
+        check_len("embedding", self.embedding.len(), header.embedding_dim).map_err(|d| invalid("embedding", d))?;
         check_finite(&self.embedding).map_err(|d| invalid("embedding", d))?;
         check_unit_norm(&self.embedding).map_err(|d| invalid("embedding", d))?;
-        check_len(
-            "retrieval_input",
-            self.retrieval_input.len(),
-            header.retrieval_input_dim,
-        )
-        .map_err(|d| invalid("retrieval_input", d))?;
+        check_len("retrieval_input", self.retrieval_input.len(), header.retrieval_input_dim)
+            .map_err(|d| invalid("retrieval_input", d))?;
         check_finite(&self.retrieval_input).map_err(|d| invalid("retrieval_input", d))?;
         check_finite(&self.signals.to_flat()).map_err(|d| invalid("signals", d))?;
         if self.frames.geometry() != header.frames {
             return Err(invalid(
                 "frames",
-                format!(
-                    "geometry {:?} differs from the memory's {:?}",
-                    self.frames.geometry(),
-                    header.frames
-                ),
+                format!("geometry {:?} differs from the memory's {:?}", self.frames.geometry(), header.frames),
             ));
         }
         if self.frames.data.len() as u64 != header.frames.byte_len() {
             return Err(invalid(
                 "frames",
-                format!(
-                    "holds {} bytes, T*H*W*3 = {}",
-                    self.frames.data.len(),
-                    header.frames.byte_len()
-                ),
+                format!("holds {} bytes, T*H*W*3 = {}", self.frames.data.len(), header.frames.byte_len()),
             ));
         }
         Ok(())
@@ -186,9 +154,7 @@ fn check_len(name: &str, found: usize, expected: u32) -> std::result::Result<(),
     if found == expected as usize {
         Ok(())
     } else {
-        Err(format!(
-            "has {found} values, the memory's {name} width is {expected}"
-        ))
+        Err(format!("has {found} values, the memory's {name} width is {expected}"))
     }
 }
 
@@ -202,11 +168,7 @@ fn check_finite<T: Copy + Into<f64>>(values: &[T]) -> std::result::Result<(), St
 /// Checks that `values` has L2 norm 1 within [`NORM_TOLERANCE`] (summed in f64, so wide
 /// embeddings are not misjudged by f32 rounding).
 pub(crate) fn check_unit_norm(values: &[f32]) -> std::result::Result<(), String> {
-    let norm = values
-        .iter()
-        .map(|&v| v as f64 * v as f64)
-        .sum::<f64>()
-        .sqrt();
+    let norm = values.iter().map(|&v| v as f64 * v as f64).sum::<f64>().sqrt();
     if norm.is_finite() && (norm - 1.0).abs() <= NORM_TOLERANCE {
         Ok(())
     } else {

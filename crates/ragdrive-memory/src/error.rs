@@ -25,20 +25,10 @@ pub enum MemoryError {
 
     /// The file does not start with the magic bytes of the expected kind of file.
     #[error("{path} is not a ragdrive memory {kind} file (expected magic {expected:?}, found bytes {found})")]
-    Foreign {
-        path: PathBuf,
-        kind: &'static str,
-        expected: String,
-        found: String,
-    },
+    Foreign { path: PathBuf, kind: &'static str, expected: String, found: String },
 
     #[error("{path} uses {kind} format version {found}; this build reads version {supported}")]
-    UnsupportedVersion {
-        path: PathBuf,
-        kind: &'static str,
-        found: u32,
-        supported: u32,
-    },
+    UnsupportedVersion { path: PathBuf, kind: &'static str, found: u32, supported: u32 },
 
     /// The file is shorter than its own structure (or the manifest) says it must be.
     #[error("{path} is truncated: {detail}")]
@@ -52,19 +42,11 @@ pub enum MemoryError {
     DuplicateId { id: String, existing: usize },
 
     #[error("id {id:?} appears more than once in the entries being added (positions {first} and {second})")]
-    DuplicateInBatch {
-        id: String,
-        first: usize,
-        second: usize,
-    },
+    DuplicateInBatch { id: String, first: usize, second: usize },
 
     /// An entry handed to `append` does not fit the memory's header or is malformed.
     #[error("entry {id:?}: field `{field}`: {detail}")]
-    InvalidEntry {
-        id: String,
-        field: &'static str,
-        detail: String,
-    },
+    InvalidEntry { id: String, field: &'static str, detail: String },
 
     /// Bad arguments to an API call (not tied to one entry).
     #[error("{0}")]
@@ -76,32 +58,19 @@ pub enum MemoryError {
     /// Another writer committed since this handle was opened; writing now would lose
     /// that commit.
     #[error("{path} changed on disk since it was opened (generation {opened}, now {current}); reopen it")]
-    Stale {
-        path: PathBuf,
-        opened: u64,
-        current: u64,
-    },
+    Stale { path: PathBuf, opened: u64, current: u64 },
 }
 
 impl MemoryError {
     pub(crate) fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        MemoryError::Io {
-            path: path.into(),
-            source,
-        }
+        MemoryError::Io { path: path.into(), source }
     }
 
     pub(crate) fn corrupt(path: impl Into<PathBuf>, detail: impl Into<String>) -> Self {
-        MemoryError::Corrupt {
-            path: path.into(),
-            detail: detail.into(),
-        }
+        MemoryError::Corrupt { path: path.into(), detail: detail.into() }
     }
 
     pub(crate) fn truncated(path: impl Into<PathBuf>, detail: impl Into<String>) -> Self {
-        MemoryError::Truncated {
-            path: path.into(),
-            detail: detail.into(),
-        }
+        MemoryError::Truncated { path: path.into(), detail: detail.into() }
     }
 }

@@ -59,8 +59,7 @@ pub mod tfidf;
 pub use action_kind::classify as action_kind;
 pub use cache::{CachedVideo, VideoCache};
 pub use entry::{
-    EntryRecord, FrameGeometry, Frames, MemoryEntry, Signals, NORM_TOLERANCE, SIGNAL_STEPS,
-    SIGNAL_VALUES,
+    EntryRecord, FrameGeometry, Frames, MemoryEntry, Signals, NORM_TOLERANCE, SIGNAL_STEPS, SIGNAL_VALUES,
 };
 pub use error::{MemoryError, Result};
 pub use manifest::MemoryHeader;

@@ -93,10 +93,7 @@ impl Manifest {
         if bytes.len() < PREAMBLE_LEN {
             return Err(MemoryError::truncated(
                 &path,
-                format!(
-                    "{} bytes, the preamble alone is {PREAMBLE_LEN}",
-                    bytes.len()
-                ),
+                format!("{} bytes, the preamble alone is {PREAMBLE_LEN}", bytes.len()),
             ));
         }
         let mut r = ByteReader::new(&bytes[8..PREAMBLE_LEN], &path, "manifest preamble");
@@ -104,25 +101,16 @@ impl Manifest {
         let body_len = r.u64()?;
         let body_crc = r.u32()?;
         if body_len > MAX_BODY_LEN {
-            return Err(MemoryError::corrupt(
-                &path,
-                format!("body length {body_len} is implausible"),
-            ));
+            return Err(MemoryError::corrupt(&path, format!("body length {body_len} is implausible")));
         }
         let body = &bytes[PREAMBLE_LEN..];
         if (body.len() as u64) < body_len {
-            return Err(MemoryError::truncated(
-                &path,
-                format!("body has {} of its {body_len} bytes", body.len()),
-            ));
+            return Err(MemoryError::truncated(&path, format!("body has {} of its {body_len} bytes", body.len())));
         }
         if body.len() as u64 > body_len {
             return Err(MemoryError::corrupt(
                 &path,
-                format!(
-                    "{} bytes follow the {body_len}-byte body",
-                    body.len() as u64 - body_len
-                ),
+                format!("{} bytes follow the {body_len}-byte body", body.len() as u64 - body_len),
             ));
         }
         if crc32(body) != body_crc {
@@ -130,9 +118,7 @@ impl Manifest {
         }
         let manifest: Manifest = serde_json::from_slice(body)
             .map_err(|e| MemoryError::corrupt(&path, format!("body does not parse: {e}")))?;
-        manifest
-            .validate()
-            .map_err(|detail| MemoryError::corrupt(&path, detail))?;
+        manifest.validate().map_err(|detail| MemoryError::corrupt(&path, detail))?;
         Ok(manifest)
     }
 
@@ -141,9 +127,7 @@ impl Manifest {
         for seg in &self.segments {
             for name in [&seg.data_file, &seg.embeddings_file] {
                 if !is_plain_file_name(name) {
-                    return Err(format!(
-                        "segment file name {name:?} is not a plain file name"
-                    ));
+                    return Err(format!("segment file name {name:?} is not a plain file name"));
                 }
             }
             let ascending = seg.dead_rows.windows(2).all(|w| w[0] < w[1]);
@@ -158,10 +142,7 @@ impl Manifest {
     }
 
     pub(crate) fn live_rows(&self) -> u64 {
-        self.segments
-            .iter()
-            .map(|s| s.rows - s.dead_rows.len() as u64)
-            .sum()
+        self.segments.iter().map(|s| s.rows - s.dead_rows.len() as u64).sum()
     }
 }
 
@@ -169,7 +150,5 @@ impl Manifest {
 fn is_plain_file_name(name: &str) -> bool {
     !name.is_empty()
         && !name.starts_with('.')
-        && name
-            .chars()
-            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '.')
 }

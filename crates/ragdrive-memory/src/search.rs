@@ -13,22 +13,13 @@ pub struct Hit {
 /// The `k` entries of `embeddings` (`[N, dim]` row-major, rows L2-normalised) most
 /// similar to `query` (L2-normalised), best first; ties go to the lower index. `exclude`
 /// drops one entry (the query's own, when it is in the memory).
-pub fn top_k(
-    embeddings: &[f32],
-    dim: usize,
-    query: &[f32],
-    k: usize,
-    exclude: Option<usize>,
-) -> Vec<Hit> {
+pub fn top_k(embeddings: &[f32], dim: usize, query: &[f32], k: usize, exclude: Option<usize>) -> Vec<Hit> {
     assert_eq!(query.len(), dim, "query width");
     let mut hits: Vec<Hit> = embeddings
         .chunks_exact(dim)
         .enumerate()
         .filter(|(i, _)| Some(*i) != exclude)
-        .map(|(index, row)| Hit {
-            index,
-            score: row.iter().zip(query).map(|(a, b)| a * b).sum(),
-        })
+        .map(|(index, row)| Hit { index, score: row.iter().zip(query).map(|(a, b)| a * b).sum() })
         .collect();
     let order = |a: &Hit, b: &Hit| b.score.total_cmp(&a.score).then(a.index.cmp(&b.index));
     if k < hits.len() {

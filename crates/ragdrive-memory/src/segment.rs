@@ -51,23 +51,14 @@ impl SegmentWriter {
         preamble.u32(crate::FORMAT_VERSION);
         preamble.u32(0);
         tmp.write_all(&preamble.buf)?;
-        Ok(SegmentWriter {
-            tmp,
-            offset: PREAMBLE_LEN,
-            meta: ByteWriter::default(),
-            rows: 0,
-        })
+        Ok(SegmentWriter { tmp, offset: PREAMBLE_LEN, meta: ByteWriter::default(), rows: 0 })
     }
 
     /// Writes the entry's frames and queues its metadata row (the entry was validated).
     pub(crate) fn push(&mut self, entry: &MemoryEntry) -> Result<FramesLocation> {
         let frames = &entry.frames;
         self.tmp.write_all(&frames.data)?;
-        let location = FramesLocation {
-            offset: self.offset,
-            len: frames.data.len() as u64,
-            crc: crc32(&frames.data),
-        };
+        let location = FramesLocation { offset: self.offset, len: frames.data.len() as u64, crc: crc32(&frames.data) };
         self.offset += location.len;
         let m = &mut self.meta;
         m.str(&entry.id);
@@ -127,30 +118,18 @@ impl SegmentFile {
         header: &MemoryHeader,
     ) -> Result<(SegmentFile, Vec<SegmentRow>)> {
         let file = File::open(&path).map_err(|e| MemoryError::io(&path, e))?;
-        let len = file
-            .metadata()
-            .map_err(|e| MemoryError::io(&path, e))?
-            .len();
+        let len = file.metadata().map_err(|e| MemoryError::io(&path, e))?.len();
         if len < expected_len {
-            return Err(MemoryError::truncated(
-                &path,
-                format!("{len} bytes, the manifest records {expected_len}"),
-            ));
+            return Err(MemoryError::truncated(&path, format!("{len} bytes, the manifest records {expected_len}")));
         }
         if len > expected_len {
-            return Err(MemoryError::corrupt(
-                &path,
-                format!("{len} bytes, the manifest records {expected_len}"),
-            ));
+            return Err(MemoryError::corrupt(&path, format!("{len} bytes, the manifest records {expected_len}")));
         }
         let segment = SegmentFile { path, file };
         let head = segment.read_at(0, PREAMBLE_LEN.min(len))?;
         check_magic(&segment.path, &head, MAGIC, "segment")?;
         if len < PREAMBLE_LEN + FOOTER_LEN {
-            return Err(MemoryError::truncated(
-                &segment.path,
-                format!("{len} bytes, less than preamble and footer"),
-            ));
+            return Err(MemoryError::truncated(&segment.path, format!("{len} bytes, less than preamble and footer")));
         }
         let mut r = ByteReader::new(&head[8..], &segment.path, "segment preamble");
         check_version(&segment.path, r.u32()?, "segment")?;
@@ -165,10 +144,7 @@ impl SegmentFile {
         let meta = segment.read_at(meta_offset, meta_len)?;
         let meta_crc = u32::from_le_bytes(footer[24..28].try_into().expect("4 bytes"));
         if crc32(&meta) != meta_crc {
-            return Err(MemoryError::corrupt(
-                &segment.path,
-                "metadata checksum mismatch",
-            ));
+            return Err(MemoryError::corrupt(&segment.path, "metadata checksum mismatch"));
         }
         let decoded = segment.parse_meta(&meta, rows, meta_offset, header)?;
         Ok((segment, decoded))
@@ -192,21 +168,13 @@ impl SegmentFile {
         if meta_offset < PREAMBLE_LEN || meta_end != Some(file_len - FOOTER_LEN) {
             return Err(MemoryError::corrupt(
                 &self.path,
-                format!(
-                    "footer places metadata at {meta_offset}+{meta_len}, file is {file_len} bytes"
-                ),
+                format!("footer places metadata at {meta_offset}+{meta_len}, file is {file_len} bytes"),
             ));
         }
         Ok((rows, meta_offset, meta_len))
     }
 
-    fn parse_meta(
-        &self,
-        meta: &[u8],
-        rows: u64,
-        frames_end: u64,
-        header: &MemoryHeader,
-    ) -> Result<Vec<SegmentRow>> {
+    fn parse_meta(&self, meta: &[u8], rows: u64, frames_end: u64, header: &MemoryHeader) -> Result<Vec<SegmentRow>> {
         let mut r = ByteReader::new(meta, &self.path, "segment metadata");
         let mut out = Vec::with_capacity(rows as usize);
         for row in 0..rows {
@@ -238,42 +206,23 @@ impl SegmentFile {
                     format!("frame geometry {geometry:?} differs from the memory's {g:?}"),
                 ));
             }
-            let frames = FramesLocation {
-                offset: r.u64()?,
-                len: r.u64()?,
-                crc: r.u32()?,
-            };
+            let frames = FramesLocation { offset: r.u64()?, len: r.u64()?, crc: r.u32()? };
             let end = frames.offset.checked_add(frames.len);
-            if frames.len != g.byte_len()
-                || frames.offset < PREAMBLE_LEN
-                || end.is_none_or(|e| e > frames_end)
-            {
+            if frames.len != g.byte_len() || frames.offset < PREAMBLE_LEN || end.is_none_or(|e| e > frames_end) {
                 return Err(self.bad_row(
                     row,
                     &id,
-                    format!(
-                        "frames at {}+{} do not fit the frame region or geometry",
-                        frames.offset, frames.len
-                    ),
+                    format!("frames at {}+{} do not fit the frame region or geometry", frames.offset, frames.len),
                 ));
             }
             out.push(SegmentRow {
-                record: EntryRecord {
-                    id,
-                    action,
-                    justification,
-                    source,
-                    signals: Signals::from_flat(&flat),
-                },
+                record: EntryRecord { id, action, justification, source, signals: Signals::from_flat(&flat) },
                 retrieval_input,
                 frames,
             });
         }
         if !r.is_at_end() {
-            return Err(MemoryError::corrupt(
-                &self.path,
-                "metadata has trailing bytes",
-            ));
+            return Err(MemoryError::corrupt(&self.path, "metadata has trailing bytes"));
         }
         Ok(out)
     }
@@ -283,33 +232,18 @@ impl SegmentFile {
     }
 
     /// Reads and checksums one entry's frames.
-    pub(crate) fn read_frames(
-        &self,
-        id: &str,
-        loc: FramesLocation,
-        header: &MemoryHeader,
-    ) -> Result<Frames> {
+    pub(crate) fn read_frames(&self, id: &str, loc: FramesLocation, header: &MemoryHeader) -> Result<Frames> {
         let data = self.read_at(loc.offset, loc.len)?;
         if crc32(&data) != loc.crc {
-            return Err(MemoryError::corrupt(
-                &self.path,
-                format!("frames of entry {id:?} fail their checksum"),
-            ));
+            return Err(MemoryError::corrupt(&self.path, format!("frames of entry {id:?} fail their checksum")));
         }
         let g = header.frames;
-        Ok(Frames {
-            t: g.t,
-            h: g.h,
-            w: g.w,
-            data,
-        })
+        Ok(Frames { t: g.t, h: g.h, w: g.w, data })
     }
 
     fn read_at(&self, offset: u64, len: u64) -> Result<Vec<u8>> {
         let mut buf = vec![0u8; len as usize];
-        self.file
-            .read_exact_at(&mut buf, offset)
-            .map_err(|e| MemoryError::io(&self.path, e))?;
+        self.file.read_exact_at(&mut buf, offset).map_err(|e| MemoryError::io(&self.path, e))?;
         Ok(buf)
     }
 }

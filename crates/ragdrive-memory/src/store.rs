@@ -71,9 +71,7 @@ impl Memory {
     /// Creates an empty memory in directory `dir`, which must be missing or empty.
     pub fn create(dir: impl AsRef<Path>, header: MemoryHeader) -> Result<Memory> {
         let dir = dir.as_ref();
-        let already_exists = || MemoryError::AlreadyExists {
-            path: dir.to_path_buf(),
-        };
+        let already_exists = || MemoryError::AlreadyExists { path: dir.to_path_buf() };
         header.validate().map_err(MemoryError::InvalidArgument)?;
         if dir.is_file() {
             return Err(MemoryError::NotAMemory {
@@ -87,8 +85,7 @@ impl Memory {
         if fs::read_dir(dir).is_ok_and(|mut listing| listing.next().is_some()) {
             return Err(MemoryError::NotAMemory {
                 path: dir.to_path_buf(),
-                reason: "the directory is not empty; a new memory needs a new or empty directory"
-                    .into(),
+                reason: "the directory is not empty; a new memory needs a new or empty directory".into(),
             });
         }
         fs::create_dir_all(dir).map_err(|e| MemoryError::io(dir, e))?;
@@ -97,11 +94,7 @@ impl Memory {
             // Another process created it between the check above and the lock.
             return Err(already_exists());
         }
-        let manifest = Manifest {
-            generation: 0,
-            header,
-            segments: Vec::new(),
-        };
+        let manifest = Manifest { generation: 0, header, segments: Vec::new() };
         manifest.write(dir)?;
         Memory::open(dir)
     }
@@ -111,10 +104,7 @@ impl Memory {
     /// [`Memory::verify`] for a full check).
     pub fn open(dir: impl AsRef<Path>) -> Result<Memory> {
         let dir = dir.as_ref().to_path_buf();
-        let not_a_memory = |reason: &str| MemoryError::NotAMemory {
-            path: dir.clone(),
-            reason: reason.to_string(),
-        };
+        let not_a_memory = |reason: &str| MemoryError::NotAMemory { path: dir.clone(), reason: reason.to_string() };
         if !dir.exists() {
             return Err(not_a_memory("it does not exist"));
         }
@@ -130,9 +120,7 @@ impl Memory {
         let mut manifest = Manifest::read(&dir)?;
         loop {
             match Memory::load(&dir, &manifest) {
-                Err(MemoryError::Io { path, source })
-                    if source.kind() == std::io::ErrorKind::NotFound =>
-                {
+                Err(MemoryError::Io { path, source }) if source.kind() == std::io::ErrorKind::NotFound => {
                     let current = Manifest::read(&dir)?;
                     if current.generation == manifest.generation {
                         return Err(MemoryError::Io { path, source });
@@ -167,19 +155,9 @@ impl Memory {
     fn load_segment(&mut self, index: usize, seg: &SegmentRef) -> Result<()> {
         let header = &self.manifest.header;
         let dim = header.embedding_dim as usize;
-        let (file, rows) = SegmentFile::open(
-            self.dir.join(&seg.data_file),
-            seg.data_len,
-            seg.rows,
-            header,
-        )?;
+        let (file, rows) = SegmentFile::open(self.dir.join(&seg.data_file), seg.data_len, seg.rows, header)?;
         let emb_path = self.dir.join(&seg.embeddings_file);
-        let embeddings = embfile::read(
-            &emb_path,
-            seg.embeddings_len,
-            seg.rows,
-            header.embedding_dim,
-        )?;
+        let embeddings = embfile::read(&emb_path, seg.embeddings_len, seg.rows, header.embedding_dim)?;
         let mut dead = seg.dead_rows.iter().peekable();
         for (row, decoded) in rows.into_iter().enumerate() {
             let row = row as u64;
@@ -191,23 +169,14 @@ impl Memory {
             if let Some(previous) = self.by_id.insert(decoded.record.id.clone(), position) {
                 return Err(MemoryError::corrupt(
                     self.dir.join(MANIFEST_NAME),
-                    format!(
-                        "id {:?} is live twice (entries {previous} and {position})",
-                        decoded.record.id
-                    ),
+                    format!("id {:?} is live twice (entries {previous} and {position})", decoded.record.id),
                 ));
             }
             let r = row as usize;
-            self.embeddings
-                .extend_from_slice(&embeddings[r * dim..(r + 1) * dim]);
-            self.retrieval_inputs
-                .extend_from_slice(&decoded.retrieval_input);
+            self.embeddings.extend_from_slice(&embeddings[r * dim..(r + 1) * dim]);
+            self.retrieval_inputs.extend_from_slice(&decoded.retrieval_input);
             self.records.push(decoded.record);
-            self.slots.push(Slot {
-                segment: index,
-                row,
-                frames: decoded.frames,
-            });
+            self.slots.push(Slot { segment: index, row, frames: decoded.frames });
         }
         self.segments.push(file);
         Ok(())
@@ -315,14 +284,9 @@ impl Memory {
     pub fn disk_usage(&self) -> Result<DiskUsage> {
         let size = |name: &str| -> Result<u64> {
             let path = self.dir.join(name);
-            fs::metadata(&path)
-                .map(|m| m.len())
-                .map_err(|e| MemoryError::io(&path, e))
+            fs::metadata(&path).map(|m| m.len()).map_err(|e| MemoryError::io(&path, e))
         };
-        let mut usage = DiskUsage {
-            manifest_bytes: size(MANIFEST_NAME)?,
-            ..DiskUsage::default()
-        };
+        let mut usage = DiskUsage { manifest_bytes: size(MANIFEST_NAME)?, ..DiskUsage::default() };
         for seg in &self.manifest.segments {
             usage.segment_bytes += seg.data_len;
             usage.embedding_bytes += seg.embeddings_len;
@@ -332,10 +296,7 @@ impl Memory {
 
     fn slot(&self, i: usize) -> Result<Slot> {
         self.slots.get(i).copied().ok_or_else(|| {
-            MemoryError::InvalidArgument(format!(
-                "entry index {i} is out of range (memory holds {})",
-                self.len()
-            ))
+            MemoryError::InvalidArgument(format!("entry index {i} is out of range (memory holds {})", self.len()))
         })
     }
 
@@ -408,15 +369,11 @@ impl Memory {
         manifest.generation += 1;
         manifest.header.embedding_dim = dim;
         manifest.header.retriever_fingerprint = retriever_fingerprint.to_string();
-        let mut per_segment: Vec<Vec<f32>> = manifest
-            .segments
-            .iter()
-            .map(|s| vec![0f32; s.rows as usize * d])
-            .collect();
+        let mut per_segment: Vec<Vec<f32>> =
+            manifest.segments.iter().map(|s| vec![0f32; s.rows as usize * d]).collect();
         for (i, slot) in self.slots.iter().enumerate() {
             let r = slot.row as usize;
-            per_segment[slot.segment][r * d..(r + 1) * d]
-                .copy_from_slice(&rows[i * d..(i + 1) * d]);
+            per_segment[slot.segment][r * d..(r + 1) * d].copy_from_slice(&rows[i * d..(i + 1) * d]);
         }
         for (seg, values) in manifest.segments.iter_mut().zip(&per_segment) {
             seg.embeddings_file = embeddings_file_name(&seg.data_file, manifest.generation);
@@ -454,12 +411,8 @@ impl Memory {
     /// Deletes temporary files and segment/embedding files the manifest does not name.
     /// Only called under the writer lock.
     fn collect_garbage(&self) -> Result<()> {
-        let referenced: HashSet<&str> = self
-            .manifest
-            .segments
-            .iter()
-            .flat_map(|s| [s.data_file.as_str(), s.embeddings_file.as_str()])
-            .collect();
+        let referenced: HashSet<&str> =
+            self.manifest.segments.iter().flat_map(|s| [s.data_file.as_str(), s.embeddings_file.as_str()]).collect();
         let listing = fs::read_dir(&self.dir).map_err(|e| MemoryError::io(&self.dir, e))?;
         for item in listing {
             let item = item.map_err(|e| MemoryError::io(&self.dir, e))?;
@@ -503,20 +456,11 @@ impl Appender<'_> {
         entry.validate(self.memory.header())?;
         let position = self.writer.rows() as usize;
         if let Some(&first) = self.batch_ids.get(&entry.id) {
-            return Err(MemoryError::DuplicateInBatch {
-                id: entry.id.clone(),
-                first,
-                second: position,
-            });
+            return Err(MemoryError::DuplicateInBatch { id: entry.id.clone(), first, second: position });
         }
         if let Some(existing) = self.memory.find_id(&entry.id) {
             match self.policy {
-                DuplicatePolicy::Refuse => {
-                    return Err(MemoryError::DuplicateId {
-                        id: entry.id.clone(),
-                        existing,
-                    })
-                }
+                DuplicatePolicy::Refuse => return Err(MemoryError::DuplicateId { id: entry.id.clone(), existing }),
                 DuplicatePolicy::Replace => self.superseded.push(existing),
             }
         }
@@ -537,10 +481,7 @@ impl Appender<'_> {
 
     /// Makes the pushed entries part of the memory in one atomic step.
     pub fn commit(self) -> Result<AppendSummary> {
-        let summary = AppendSummary {
-            added: self.len() - self.superseded.len(),
-            replaced: self.superseded.len(),
-        };
+        let summary = AppendSummary { added: self.len() - self.superseded.len(), replaced: self.superseded.len() };
         if self.is_empty() {
             return Ok(summary);
         }
@@ -548,11 +489,8 @@ impl Appender<'_> {
         let rows = self.writer.rows();
         let data_len = self.writer.finish()?;
         let embeddings_file = embeddings_file_name(&self.data_file, self.generation);
-        let embeddings_len = embfile::write(
-            &memory.dir.join(&embeddings_file),
-            memory.header().embedding_dim,
-            &self.embeddings,
-        )?;
+        let embeddings_len =
+            embfile::write(&memory.dir.join(&embeddings_file), memory.header().embedding_dim, &self.embeddings)?;
         let mut manifest = memory.manifest.clone();
         manifest.generation = self.generation;
         for &index in &self.superseded {
@@ -561,9 +499,7 @@ impl Appender<'_> {
             dead.push(slot.row);
             dead.sort_unstable();
         }
-        manifest
-            .segments
-            .retain(|s| (s.dead_rows.len() as u64) < s.rows);
+        manifest.segments.retain(|s| (s.dead_rows.len() as u64) < s.rows);
         manifest.segments.push(SegmentRef {
             data_file: self.data_file,
             data_len,

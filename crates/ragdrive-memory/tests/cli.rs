@@ -14,81 +14,42 @@ struct TestCli {
 }
 
 fn parse(args: &[&str]) -> Result<MemoryCommand, clap::Error> {
-    TestCli::try_parse_from(std::iter::once("memory").chain(args.iter().copied()))
-        .map(|c| c.command)
+    TestCli::try_parse_from(std::iter::once("memory").chain(args.iter().copied())).map(|c| c.command)
 }
 
 #[test]
 fn subcommands_parse() {
-    let MemoryCommand::Search(s) =
-        parse(&["search", "--memory", "M", "--id", "a", "-k", "3", "--json"]).unwrap()
+    let MemoryCommand::Search(s) = parse(&["search", "--memory", "M", "--id", "a", "-k", "3", "--json"]).unwrap()
     else {
         panic!("search expected")
     };
-    assert_eq!(
-        (s.id.as_deref(), s.k, s.json, s.clip),
-        (Some("a"), 3, true, None)
-    );
-    let MemoryCommand::Search(s) = parse(&["search", "--memory", "M", "--clip", "c.json"]).unwrap()
-    else {
+    assert_eq!((s.id.as_deref(), s.k, s.json, s.clip), (Some("a"), 3, true, None));
+    let MemoryCommand::Search(s) = parse(&["search", "--memory", "M", "--clip", "c.json"]).unwrap() else {
         panic!("search expected")
     };
     assert_eq!(s.k, 2);
-    assert!(
-        parse(&["search", "--memory", "M"]).is_err(),
-        "a query is required"
-    );
+    assert!(parse(&["search", "--memory", "M"]).is_err(), "a query is required");
     assert!(parse(&["search", "--memory", "M", "--id", "a", "--clip", "c"]).is_err());
-    let MemoryCommand::Add(a) =
-        parse(&["add", "--memory", "M", "--data", "d.jsonl", "--replace"]).unwrap()
-    else {
+    let MemoryCommand::Add(a) = parse(&["add", "--memory", "M", "--data", "d.jsonl", "--replace"]).unwrap() else {
         panic!("add expected")
     };
     assert!(a.replace);
     assert!(matches!(
-        parse(&[
-            "build",
-            "--model",
-            "m",
-            "--retriever",
-            "r",
-            "--data",
-            "d",
-            "--out",
-            "o"
-        ])
-        .unwrap(),
+        parse(&["build", "--model", "m", "--retriever", "r", "--data", "d", "--out", "o"]).unwrap(),
         MemoryCommand::Build(_)
     ));
-    assert!(matches!(
-        parse(&["info", "--memory", "M", "--verify"]).unwrap(),
-        MemoryCommand::Info(_)
-    ));
+    assert!(matches!(parse(&["info", "--memory", "M", "--verify"]).unwrap(), MemoryCommand::Info(_)));
 }
 
 #[test]
 fn info_runs_on_a_memory_and_fails_clearly_elsewhere() {
     let scratch = Scratch::new("cli");
     let mut mem = Memory::create(scratch.mem(), header()).unwrap();
-    mem.append(
-        &[entry("a", 1), entry("b", 2)],
-        DuplicatePolicy::Refuse,
-        None,
-    )
-    .unwrap();
+    mem.append(&[entry("a", 1), entry("b", 2)], DuplicatePolicy::Refuse, None).unwrap();
     for json in [false, true] {
-        let args = InfoArgs {
-            memory: scratch.mem(),
-            json,
-            verify: true,
-        };
+        let args = InfoArgs { memory: scratch.mem(), json, verify: true };
         run_info(&args).unwrap();
     }
-    let err = run_info(&InfoArgs {
-        memory: scratch.path.join("absent"),
-        json: false,
-        verify: false,
-    })
-    .unwrap_err();
+    let err = run_info(&InfoArgs { memory: scratch.path.join("absent"), json: false, verify: false }).unwrap_err();
     assert!(err.to_string().contains("not a ragdrive memory"), "{err}");
 }

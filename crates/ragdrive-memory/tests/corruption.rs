@@ -11,26 +11,13 @@ use ragdrive_memory::{DuplicatePolicy, Memory, MemoryError};
 /// A memory with two segments of two entries each.
 fn sample(scratch: &Scratch) -> PathBuf {
     let mut mem = Memory::create(scratch.mem(), header()).unwrap();
-    mem.append(
-        &[entry("a", 1), entry("b", 2)],
-        DuplicatePolicy::Refuse,
-        None,
-    )
-    .unwrap();
-    mem.append(
-        &[entry("c", 3), entry("d", 4)],
-        DuplicatePolicy::Refuse,
-        None,
-    )
-    .unwrap();
+    mem.append(&[entry("a", 1), entry("b", 2)], DuplicatePolicy::Refuse, None).unwrap();
+    mem.append(&[entry("c", 3), entry("d", 4)], DuplicatePolicy::Refuse, None).unwrap();
     scratch.mem()
 }
 
 fn file_ending(dir: &Path, suffix: &str) -> PathBuf {
-    let name = file_names(dir)
-        .into_iter()
-        .find(|n| n.starts_with("seg-00000001") && n.contains(suffix))
-        .unwrap();
+    let name = file_names(dir).into_iter().find(|n| n.starts_with("seg-00000001") && n.contains(suffix)).unwrap();
     dir.join(name)
 }
 
@@ -104,19 +91,10 @@ fn manifest_damage() {
     assert!(err.to_string().contains("89 50 4e 47"), "{err}");
 
     std::fs::write(&manifest, &original).unwrap();
-    edit(&manifest, |b| {
-        b[8..12].copy_from_slice(&99u32.to_le_bytes())
-    });
+    edit(&manifest, |b| b[8..12].copy_from_slice(&99u32.to_le_bytes()));
     let err = open_err(&dir);
     assert!(
-        matches!(
-            err,
-            MemoryError::UnsupportedVersion {
-                found: 99,
-                supported: ragdrive_memory::FORMAT_VERSION,
-                ..
-            }
-        ),
+        matches!(err, MemoryError::UnsupportedVersion { found: 99, supported: ragdrive_memory::FORMAT_VERSION, .. }),
         "{err}"
     );
 
@@ -183,28 +161,16 @@ fn segment_damage() {
 
     restore();
     edit(&seg, |b| b[8..12].copy_from_slice(&7u32.to_le_bytes()));
-    assert!(matches!(
-        open_err(&dir),
-        MemoryError::UnsupportedVersion { found: 7, .. }
-    ));
+    assert!(matches!(open_err(&dir), MemoryError::UnsupportedVersion { found: 7, .. }));
 
     restore();
     edit(&seg, |b| b[..8].copy_from_slice(b"GIF89a\0\0"));
-    assert!(matches!(
-        open_err(&dir),
-        MemoryError::Foreign {
-            kind: "segment",
-            ..
-        }
-    ));
+    assert!(matches!(open_err(&dir), MemoryError::Foreign { kind: "segment", .. }));
 
     restore();
     std::fs::remove_file(&seg).unwrap();
     let err = open_err(&dir);
-    assert!(
-        matches!(err, MemoryError::Io { .. }) && err.to_string().contains("seg-00000001.data"),
-        "{err}"
-    );
+    assert!(matches!(err, MemoryError::Io { .. }) && err.to_string().contains("seg-00000001.data"), "{err}");
 
     // Flipped frame bytes: open succeeds (frames are checked on read), reading fails.
     restore();

@@ -35,9 +35,7 @@ fn child_writer() {
         let mut appender = mem.begin_append(DuplicatePolicy::Refuse).unwrap();
         for i in 0..BATCH {
             let seed = (batch * BATCH + i) as u64;
-            appender
-                .push(&entry_with(&batch_id(batch, i), seed, BIG))
-                .unwrap();
+            appender.push(&entry_with(&batch_id(batch, i), seed, BIG)).unwrap();
             // Spend most of the time between the first write and the commit.
             std::thread::sleep(Duration::from_millis(2));
         }
@@ -47,9 +45,7 @@ fn child_writer() {
 }
 
 fn big_batch(batch: usize) -> Vec<MemoryEntry> {
-    (0..BATCH)
-        .map(|i| entry_with(&batch_id(batch, i), (batch * BATCH + i) as u64, BIG))
-        .collect()
+    (0..BATCH).map(|i| entry_with(&batch_id(batch, i), (batch * BATCH + i) as u64, BIG)).collect()
 }
 
 /// Runs under a file-size limit with SIGXFSZ ignored, so writes past the limit fail
@@ -61,21 +57,12 @@ fn child_out_of_space() {
     };
     let mut mem = Memory::open(&dir).unwrap();
     let before = mem.len();
-    let err = mem
-        .append(&big_batch(0), DuplicatePolicy::Refuse, None)
-        .unwrap_err();
+    let err = mem.append(&big_batch(0), DuplicatePolicy::Refuse, None).unwrap_err();
     println!("APPEND FAILED: {err}");
     assert_eq!(Memory::open(&dir).unwrap().len(), before);
-    assert!(!file_names(Path::new(&dir))
-        .iter()
-        .any(|n| n.starts_with(".tmp-")));
+    assert!(!file_names(Path::new(&dir)).iter().any(|n| n.starts_with(".tmp-")));
     // A write that fits still works afterwards.
-    mem.append(
-        &[entry_with("small", 5, BIG)],
-        DuplicatePolicy::Refuse,
-        None,
-    )
-    .unwrap();
+    mem.append(&[entry_with("small", 5, BIG)], DuplicatePolicy::Refuse, None).unwrap();
     println!("STATE OK {}", Memory::open(&dir).unwrap().len());
 }
 
@@ -83,9 +70,7 @@ fn child_out_of_space() {
 fn a_failing_write_mid_append_leaves_the_last_commit_intact() {
     let scratch = Scratch::new("nospace");
     let mut mem = Memory::create(scratch.mem(), header_with(BIG)).unwrap();
-    let initial: Vec<_> = (0..INITIAL)
-        .map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG))
-        .collect();
+    let initial: Vec<_> = (0..INITIAL).map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG)).collect();
     mem.append(&initial, DuplicatePolicy::Refuse, None).unwrap();
     let script = format!(
         "trap '' XFSZ; ulimit -f {FILE_SIZE_LIMIT_BLOCKS}; exec \"$0\" --exact child_out_of_space --nocapture --test-threads=1"
@@ -97,19 +82,9 @@ fn a_failing_write_mid_append_leaves_the_last_commit_intact() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&output.stdout);
-    assert!(
-        output.status.success(),
-        "child failed: {stdout}\n{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    assert!(
-        stdout.contains("APPEND FAILED") && stdout.contains("File too large"),
-        "{stdout}"
-    );
-    assert!(
-        stdout.contains(&format!("STATE OK {}", INITIAL + 1)),
-        "{stdout}"
-    );
+    assert!(output.status.success(), "child failed: {stdout}\n{}", String::from_utf8_lossy(&output.stderr));
+    assert!(stdout.contains("APPEND FAILED") && stdout.contains("File too large"), "{stdout}");
+    assert!(stdout.contains(&format!("STATE OK {}", INITIAL + 1)), "{stdout}");
     let reopened = Memory::open(scratch.mem()).unwrap();
     reopened.verify(None).unwrap();
     assert_eq!(reopened.entry(0).unwrap(), initial[0]);
@@ -121,9 +96,7 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
     for round in 0..6 {
         let scratch = Scratch::new("crash");
         let mut mem = Memory::create(scratch.mem(), header_with(BIG)).unwrap();
-        let initial: Vec<_> = (0..INITIAL)
-            .map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG))
-            .collect();
+        let initial: Vec<_> = (0..INITIAL).map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG)).collect();
         mem.append(&initial, DuplicatePolicy::Refuse, None).unwrap();
 
         let child_log = scratch.path.join("writer.log");
@@ -153,23 +126,13 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         child.kill().unwrap();
         child.wait().unwrap();
 
-        if file_names(&scratch.mem())
-            .iter()
-            .any(|n| n.starts_with(".tmp-"))
-        {
+        if file_names(&scratch.mem()).iter().any(|n| n.starts_with(".tmp-")) {
             killed_mid_write += 1;
         }
         let reopened = Memory::open(scratch.mem()).unwrap();
         let len = reopened.len();
-        assert!(
-            len >= last_len,
-            "round {round}: {len} entries, {last_len} were committed"
-        );
-        assert_eq!(
-            (len - INITIAL) % BATCH,
-            0,
-            "round {round}: a partial batch is visible"
-        );
+        assert!(len >= last_len, "round {round}: {len} entries, {last_len} were committed");
+        assert_eq!((len - INITIAL) % BATCH, 0, "round {round}: a partial batch is visible");
         reopened.verify(None).unwrap();
         for (i, e) in initial.iter().enumerate() {
             assert_eq!(&reopened.entry(i).unwrap(), e);
@@ -177,29 +140,15 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         for k in INITIAL..len {
             let (batch, i) = ((k - INITIAL) / BATCH, (k - INITIAL) % BATCH);
             let expected = entry_with(&batch_id(batch, i), (batch * BATCH + i) as u64, BIG);
-            assert_eq!(
-                reopened.entry(k).unwrap(),
-                expected,
-                "round {round}, entry {k}"
-            );
+            assert_eq!(reopened.entry(k).unwrap(), expected, "round {round}, entry {k}");
         }
 
         // The lock died with the writer; the next append cleans up its leftovers.
         let mut mem = reopened;
-        mem.append(
-            &[entry_with("after", 9, BIG)],
-            DuplicatePolicy::Refuse,
-            None,
-        )
-        .unwrap();
-        assert!(!file_names(&scratch.mem())
-            .iter()
-            .any(|n| n.starts_with(".tmp-")));
+        mem.append(&[entry_with("after", 9, BIG)], DuplicatePolicy::Refuse, None).unwrap();
+        assert!(!file_names(&scratch.mem()).iter().any(|n| n.starts_with(".tmp-")));
         assert_eq!(Memory::open(scratch.mem()).unwrap().len(), len + 1);
     }
     println!("kills that landed inside a write: {killed_mid_write} of 6");
-    assert!(
-        killed_mid_write > 0,
-        "no kill landed inside a write; the test proved nothing"
-    );
+    assert!(killed_mid_write > 0, "no kill landed inside a write; the test proved nothing");
 }

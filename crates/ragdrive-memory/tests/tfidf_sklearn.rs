@@ -7,10 +7,7 @@ use std::collections::HashMap;
 use ragdrive_memory::tfidf::{mine, MiningConfig, TfidfMatrix};
 use serde::Deserialize;
 
-const FIXTURE: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../../fixtures/memory/tfidf_sklearn.json"
-);
+const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/memory/tfidf_sklearn.json");
 
 #[derive(Deserialize)]
 struct Fixture {
@@ -45,10 +42,7 @@ fn fixture() -> Fixture {
 
 fn max_abs_diff(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
-    a.iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0, f64::max)
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
 #[test]
@@ -89,17 +83,8 @@ fn large_set_uses_the_original_band_and_matches_sklearn() {
     let mined = mine(&matrix, &config, None);
     for (i, m) in mined.iter().enumerate() {
         assert_eq!(m.positives, large.positives[i], "positives of anchor {i}");
-        assert_eq!(
-            m.negatives.len(),
-            large.negative_counts[i],
-            "negatives of anchor {i}"
-        );
-        let digest: u64 = m
-            .negatives
-            .iter()
-            .enumerate()
-            .map(|(r, &j)| (r as u64 + 1) * j as u64)
-            .sum();
+        assert_eq!(m.negatives.len(), large.negative_counts[i], "negatives of anchor {i}");
+        let digest: u64 = m.negatives.iter().enumerate().map(|(r, &j)| (r as u64 + 1) * j as u64).sum();
         assert_eq!(digest, large.negative_digests[i], "negatives of anchor {i}");
     }
     for (anchor, expected) in &large.negatives {

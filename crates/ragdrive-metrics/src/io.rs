@@ -32,8 +32,9 @@ pub struct CaptionFile {
 /// Reads a caption file; integer ids become their decimal text.
 pub fn read_caption_file(path: &Path) -> Result<CaptionFile> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let entries: Vec<serde_json::Value> = serde_json::from_str(&text)
-        .with_context(|| format!("{}: expected a JSON list of {{\"image_id\", \"caption\"}} objects", path.display()))?;
+    let entries: Vec<serde_json::Value> = serde_json::from_str(&text).with_context(|| {
+        format!("{}: expected a JSON list of {{\"image_id\", \"caption\"}} objects", path.display())
+    })?;
     let mut file = CaptionFile::default();
     for (index, value) in entries.into_iter().enumerate() {
         let entry: RawEntry = serde_json::from_value(value).with_context(|| {
@@ -63,15 +64,31 @@ fn sample(ids: &[&String]) -> String {
 /// One prediction and its references per id, in reference-file order.
 /// Fails when an id lacks a prediction or a reference, or when a prediction
 /// file gives an id twice.
-pub fn pair_up(pred: &CaptionFile, reference: &CaptionFile, pred_path: &Path, ref_path: &Path) -> Result<Vec<(String, String, Vec<String>)>> {
+pub fn pair_up(
+    pred: &CaptionFile,
+    reference: &CaptionFile,
+    pred_path: &Path,
+    ref_path: &Path,
+) -> Result<Vec<(String, String, Vec<String>)>> {
     let missing_pred: Vec<&String> = reference.ids.iter().filter(|id| !pred.captions.contains_key(*id)).collect();
     let missing_ref: Vec<&String> = pred.ids.iter().filter(|id| !reference.captions.contains_key(*id)).collect();
     let doubled: Vec<&String> = pred.ids.iter().filter(|id| pred.captions[*id].len() > 1).collect();
     if !missing_pred.is_empty() {
-        bail!("{} has no prediction for {} id(s) of {}: {}", pred_path.display(), missing_pred.len(), ref_path.display(), sample(&missing_pred));
+        bail!(
+            "{} has no prediction for {} id(s) of {}: {}",
+            pred_path.display(),
+            missing_pred.len(),
+            ref_path.display(),
+            sample(&missing_pred)
+        );
     }
     if !missing_ref.is_empty() {
-        bail!("{} has no reference for {} predicted id(s): {}", ref_path.display(), missing_ref.len(), sample(&missing_ref));
+        bail!(
+            "{} has no reference for {} predicted id(s): {}",
+            ref_path.display(),
+            missing_ref.len(),
+            sample(&missing_ref)
+        );
     }
     if !doubled.is_empty() {
         bail!("{} gives several predictions for {} id(s): {}", pred_path.display(), doubled.len(), sample(&doubled));

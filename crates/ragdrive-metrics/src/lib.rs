@@ -73,7 +73,11 @@ pub fn score_files(pred: &Path, reference: &Path, kind: Kind, meteor_jar: Option
             let mut triples = Vec::with_capacity(pairs.len());
             for (id, hypothesis, mut references) in pairs {
                 if references.len() != 1 {
-                    bail!("{}: id {id} has {} references; signals need exactly one", reference.display(), references.len());
+                    bail!(
+                        "{}: id {id} has {} references; signals need exactly one",
+                        reference.display(),
+                        references.len()
+                    );
                 }
                 triples.push((id, hypothesis, references.remove(0)));
             }

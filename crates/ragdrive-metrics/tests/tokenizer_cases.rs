@@ -8,9 +8,12 @@ use serde_json::Value;
 #[test]
 fn tokenizer_cases_match_toolkit() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/scoring/tokenizer_cases.json");
-    let data: Value = serde_json::from_str(&std::fs::read_to_string(path).expect("tokenizer_cases.json")).expect("JSON");
-    let lines: Vec<&str> = data["lines"].as_array().expect("lines").iter().map(|v| v.as_str().expect("string")).collect();
-    let expected: Vec<&str> = data["tokens"].as_array().expect("tokens").iter().map(|v| v.as_str().expect("string")).collect();
+    let data: Value =
+        serde_json::from_str(&std::fs::read_to_string(path).expect("tokenizer_cases.json")).expect("JSON");
+    let lines: Vec<&str> =
+        data["lines"].as_array().expect("lines").iter().map(|v| v.as_str().expect("string")).collect();
+    let expected: Vec<&str> =
+        data["tokens"].as_array().expect("tokens").iter().map(|v| v.as_str().expect("string")).collect();
     assert!(lines.len() >= 1000 && lines.len() == expected.len());
     let ours = ptb_tokenize_lines(&lines);
     let bad: Vec<String> = ours

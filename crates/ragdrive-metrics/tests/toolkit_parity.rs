@@ -50,9 +50,10 @@ fn tokenization_matches_token_for_token() {
     let tokenized = caption::tokenize_segments(&segments());
     let ours_refs: Vec<String> = tokenized.iter().flat_map(|(_, r)| r.clone()).collect();
     let ours_preds: Vec<String> = tokenized.iter().map(|(h, _)| h.clone()).collect();
-    for (side, ours, theirs) in
-        [("reference", ours_refs, strings(&expected["ref_tokens"])), ("prediction", ours_preds, strings(&expected["pred_tokens"]))]
-    {
+    for (side, ours, theirs) in [
+        ("reference", ours_refs, strings(&expected["ref_tokens"])),
+        ("prediction", ours_preds, strings(&expected["pred_tokens"])),
+    ] {
         assert_eq!(ours.len(), theirs.len(), "{side} caption count");
         let bad: Vec<String> = ours
             .iter()
@@ -102,7 +103,9 @@ fn score_files_matches_toolkit_including_meteor_when_jar_found() {
     // METEOR runs through the jar only where one is found (CI has java but
     // not pycocoevalcap); elsewhere say loudly that the check was skipped.
     match (json.get("METEOR"), json.get("METEOR_unavailable")) {
-        (Some(m), _) => close("METEOR", m.as_f64().expect("number"), toolkit()["scores"]["METEOR"].as_f64().expect("number")),
+        (Some(m), _) => {
+            close("METEOR", m.as_f64().expect("number"), toolkit()["scores"]["METEOR"].as_f64().expect("number"))
+        }
         (None, Some(why)) => eprintln!("SKIPPED METEOR parity ({why}); set {} to run it", meteor::JAR_ENV),
         (None, None) => panic!("neither METEOR nor METEOR_unavailable in {json}"),
     }

@@ -19,23 +19,11 @@ pub struct SpeedProfile {
 
 impl SpeedProfile {
     pub fn constant(v: f32) -> Self {
-        SpeedProfile {
-            v0: v,
-            accel: 0.0,
-            t_start: 0.0,
-            v_min: v,
-            v_max: v,
-        }
+        SpeedProfile { v0: v, accel: 0.0, t_start: 0.0, v_min: v, v_max: v }
     }
 
     pub fn ramp(v0: f32, accel: f32, t_start: f32) -> Self {
-        SpeedProfile {
-            v0,
-            accel,
-            t_start,
-            v_min: 0.0,
-            v_max: 30.0,
-        }
+        SpeedProfile { v0, accel, t_start, v_min: 0.0, v_max: 30.0 }
     }
 
     /// Time after `t_start` at which the speed saturates.
@@ -169,19 +157,9 @@ pub enum Motion {
     Fixed { pos: Vec2, elevation: f32 },
     /// Driving along `roads[road]` at lateral offset `offset`, starting at arc length
     /// `s0`; `reverse` drives towards decreasing arc length (oncoming traffic).
-    OnRoad {
-        road: usize,
-        offset: f32,
-        s0: f32,
-        profile: SpeedProfile,
-        reverse: bool,
-    },
+    OnRoad { road: usize, offset: f32, s0: f32, profile: SpeedProfile, reverse: bool },
     /// Walking in a straight line; at time `t_ref` the walker is at `at_ref`.
-    Walk {
-        at_ref: Vec2,
-        t_ref: f32,
-        velocity: Vec2,
-    },
+    Walk { at_ref: Vec2, t_ref: f32, velocity: Vec2 },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -204,36 +182,14 @@ pub struct ActorState {
 impl Motion {
     pub fn state_at(&self, t: f32, roads: &[Road]) -> ActorState {
         match *self {
-            Motion::Fixed { pos, elevation } => ActorState {
-                pos,
-                elevation,
-                speed: 0.0,
-                accel: 0.0,
-                stride: 0.0,
-            },
-            Motion::OnRoad {
-                road,
-                offset,
-                s0,
-                profile,
-                reverse,
-            } => {
+            Motion::Fixed { pos, elevation } => ActorState { pos, elevation, speed: 0.0, accel: 0.0, stride: 0.0 },
+            Motion::OnRoad { road, offset, s0, profile, reverse } => {
                 let dir = if reverse { -1.0 } else { 1.0 };
                 let s = s0 + dir * profile.distance(t);
                 let pos = roads[road].centre.pose_at(s).offset(0.0, offset);
-                ActorState {
-                    pos,
-                    elevation: 0.0,
-                    speed: profile.speed(t),
-                    accel: profile.accel_at(t),
-                    stride: 0.0,
-                }
+                ActorState { pos, elevation: 0.0, speed: profile.speed(t), accel: profile.accel_at(t), stride: 0.0 }
             }
-            Motion::Walk {
-                at_ref,
-                t_ref,
-                velocity,
-            } => ActorState {
+            Motion::Walk { at_ref, t_ref, velocity } => ActorState {
                 pos: at_ref + velocity * (t - t_ref),
                 elevation: 0.0,
                 speed: velocity.length(),

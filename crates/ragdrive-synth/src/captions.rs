@@ -31,38 +31,17 @@ fn action(facts: &Facts, rng: &mut Rng) -> String {
             &[],
         ),
         Kind::Accelerate => (
-            &[
-                "accelerates",
-                "speeds up",
-                "is accelerating",
-                "picks up speed",
-                "accelerates forward",
-                "gains speed",
-            ],
+            &["accelerates", "speeds up", "is accelerating", "picks up speed", "accelerates forward", "gains speed"],
             &[" gradually", " steadily", " smoothly"],
             &[],
         ),
         Kind::Decelerate => (
-            &[
-                "slows down",
-                "decelerates",
-                "is slowing down",
-                "reduces its speed",
-                "slows",
-                "begins to slow down",
-            ],
+            &["slows down", "decelerates", "is slowing down", "reduces its speed", "slows", "begins to slow down"],
             &[" gradually", " slightly", " carefully"],
             &[],
         ),
         Kind::Stop if facts.standing => (
-            &[
-                "is stopped",
-                "remains stopped",
-                "stays stopped",
-                "waits",
-                "is waiting",
-                "remains stationary",
-            ],
+            &["is stopped", "remains stopped", "stays stopped", "waits", "is waiting", "remains stationary"],
             &[],
             stop_places(facts.cue),
         ),
@@ -93,19 +72,10 @@ fn action(facts: &Facts, rng: &mut Rng) -> String {
             &[],
         ),
         Kind::TurnLeft | Kind::TurnRight => (
-            &[
-                "turns {dir}",
-                "is turning {dir}",
-                "makes a {dir} turn",
-                "steers to the {dir}",
-            ],
+            &["turns {dir}", "is turning {dir}", "makes a {dir} turn", "steers to the {dir}"],
             &[],
             if facts.cue == Cue::IntersectionTurn {
-                &[
-                    " at the intersection",
-                    " onto the cross street",
-                    " at the corner",
-                ]
+                &[" at the intersection", " onto the cross street", " at the corner"]
             } else {
                 &[" along the road", " with the curve", " following the bend"]
             },
@@ -122,11 +92,7 @@ fn action(facts: &Facts, rng: &mut Rng) -> String {
             &[],
         ),
     };
-    let mut sentence = format!(
-        "{} {}",
-        rng.pick(&SUBJECTS),
-        rng.pick(verbs).replace("{dir}", dir)
-    );
+    let mut sentence = format!("{} {}", rng.pick(&SUBJECTS), rng.pick(verbs).replace("{dir}", dir));
     if !adverbs.is_empty() && rng.chance(0.3) {
         let adverb = *rng.pick(adverbs);
         sentence.push_str(adverb);
@@ -140,18 +106,10 @@ fn action(facts: &Facts, rng: &mut Rng) -> String {
 
 fn stop_places(cue: Cue) -> &'static [&'static str] {
     match cue {
-        Cue::RedLight { .. } => &[
-            " at the intersection",
-            " at the red light",
-            " at the traffic light",
-        ],
+        Cue::RedLight { .. } => &[" at the intersection", " at the red light", " at the traffic light"],
         Cue::StopSign => &[" at the stop sign", " at the intersection"],
         Cue::PedestrianCrossing => &[" at the crosswalk", " before the crosswalk"],
-        Cue::LeadStopped => &[
-            " behind the car in front",
-            " behind a stopped car",
-            " in traffic",
-        ],
+        Cue::LeadStopped => &[" behind the car in front", " behind a stopped car", " in traffic"],
         _ => &[],
     }
 }
@@ -195,11 +153,7 @@ fn justification(facts: &Facts, rng: &mut Rng) -> String {
             &[],
         ),
         Cue::GreenLight { changed: false } => (
-            &[
-                "the light is green",
-                "the traffic light ahead is green",
-                "it has a green light",
-            ],
+            &["the light is green", "the traffic light ahead is green", "it has a green light"],
             &["because of the green light"],
         ),
         Cue::LeadMovingAway => (
@@ -229,11 +183,7 @@ fn justification(facts: &Facts, rng: &mut Rng) -> String {
             &["to keep a safe distance from the car in front"],
         ),
         Cue::YellowLight => (
-            &[
-                "the light turned yellow",
-                "the traffic light is turning yellow",
-                "the signal ahead changed to yellow",
-            ],
+            &["the light turned yellow", "the traffic light is turning yellow", "the signal ahead changed to yellow"],
             &["because of the yellow light"],
         ),
         Cue::PedestrianNearRoad => (
@@ -246,27 +196,15 @@ fn justification(facts: &Facts, rng: &mut Rng) -> String {
             &[],
         ),
         Cue::RedLight { changed: true } => (
-            &[
-                "the light turned red",
-                "the traffic light has turned red",
-                "the signal changed to red",
-            ],
+            &["the light turned red", "the traffic light has turned red", "the signal changed to red"],
             &["because of the red light"],
         ),
         Cue::RedLight { changed: false } => (
-            &[
-                "the light is red",
-                "the traffic light ahead is red",
-                "it has a red light",
-            ],
+            &["the light is red", "the traffic light ahead is red", "it has a red light"],
             &["because of the red light", "to obey the red light"],
         ),
         Cue::StopSign => (
-            &[
-                "there is a stop sign",
-                "there is a stop sign at the intersection",
-                "it has reached a stop sign",
-            ],
+            &["there is a stop sign", "there is a stop sign at the intersection", "it has reached a stop sign"],
             &["to obey the stop sign", "because of the stop sign"],
         ),
         Cue::PedestrianCrossing => (
@@ -287,11 +225,7 @@ fn justification(facts: &Facts, rng: &mut Rng) -> String {
             &["to avoid hitting the car in front"],
         ),
         Cue::RoadCurves => (
-            &[
-                "the road curves to the {dir}",
-                "the road bends {dir}",
-                "the lane curves {dir}",
-            ],
+            &["the road curves to the {dir}", "the road bends {dir}", "the lane curves {dir}"],
             &["to follow the road", "to stay in its lane"],
         ),
         Cue::IntersectionTurn => (
@@ -309,16 +243,10 @@ fn justification(facts: &Facts, rng: &mut Rng) -> String {
                 "a stopped vehicle is blocking the lane",
                 "a car with hazard lights is stopped ahead",
             ],
-            &[
-                "to get around a stopped car",
-                "to avoid the stopped vehicle",
-            ],
+            &["to get around a stopped car", "to avoid the stopped vehicle"],
         ),
         Cue::SlowVehicle => (
-            &[
-                "the car ahead is moving slowly",
-                "there is a slow vehicle in its lane",
-            ],
+            &["the car ahead is moving slowly", "there is a slow vehicle in its lane"],
             &["to pass a slower car", "to overtake a slow vehicle"],
         ),
     };
@@ -351,10 +279,7 @@ mod tests {
             side(Kind::LaneLeft, Kind::LaneRight)
         } else if action.contains("turn") || action.contains("steers") {
             side(Kind::TurnLeft, Kind::TurnRight)
-        } else if ["stop", "wait", "stationary"]
-            .iter()
-            .any(|w| action.contains(w))
-        {
+        } else if ["stop", "wait", "stationary"].iter().any(|w| action.contains(w)) {
             Some(Kind::Stop)
         } else if [
             "accelerat",
@@ -369,22 +294,11 @@ mod tests {
         .any(|w| action.contains(w))
         {
             Some(Kind::Accelerate)
-        } else if ["slow", "decelerat", "reduces"]
+        } else if ["slow", "decelerat", "reduces"].iter().any(|w| action.contains(w)) {
+            Some(Kind::Decelerate)
+        } else if ["drives", "keeps", "steady", "cruises", "continues", "maintains", "constant"]
             .iter()
             .any(|w| action.contains(w))
-        {
-            Some(Kind::Decelerate)
-        } else if [
-            "drives",
-            "keeps",
-            "steady",
-            "cruises",
-            "continues",
-            "maintains",
-            "constant",
-        ]
-        .iter()
-        .any(|w| action.contains(w))
         {
             Some(Kind::Keep)
         } else {
@@ -408,19 +322,11 @@ mod tests {
         for kind in Kind::ALL {
             for cue in cues {
                 for flag in [false, true] {
-                    let facts = Facts {
-                        kind,
-                        cue,
-                        from_standstill: flag,
-                        standing: flag,
-                    };
+                    let facts = Facts { kind, cue, from_standstill: flag, standing: flag };
                     for _ in 0..40 {
                         let (action, justification) = caption(&facts, &mut rng);
                         assert_eq!(kind_of(&action), Some(kind), "{action:?}");
-                        assert!(
-                            !justification.is_empty() && !justification.contains('{'),
-                            "{justification:?}"
-                        );
+                        assert!(!justification.is_empty() && !justification.contains('{'), "{justification:?}");
                     }
                 }
             }

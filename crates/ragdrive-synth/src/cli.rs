@@ -35,11 +35,7 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         seed: args.seed,
         size: args.size,
     })?;
-    let kinds: Vec<String> = summary
-        .kinds
-        .iter()
-        .map(|(k, n)| format!("{k} {n}"))
-        .collect();
+    let kinds: Vec<String> = summary.kinds.iter().map(|(k, n)| format!("{k} {n}")).collect();
     println!(
         "wrote {} clips ({} frames, {}x{} px, domain {}) to {}",
         summary.clips,

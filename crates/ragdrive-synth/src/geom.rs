@@ -100,11 +100,7 @@ struct Frame {
 
 impl Frame {
     fn new(pose: Pose) -> Self {
-        Frame {
-            pose,
-            dir: Vec2::heading(pose.heading),
-            right: Vec2::right_of(pose.heading),
-        }
+        Frame { pose, dir: Vec2::heading(pose.heading), right: Vec2::right_of(pose.heading) }
     }
 }
 
@@ -118,30 +114,17 @@ struct Piece {
 
 impl Path {
     pub fn new(pos: Vec2, heading: f32, segments: &[Segment]) -> Path {
-        let start = Pose {
-            pos,
-            heading,
-            curvature: 0.0,
-        };
+        let start = Pose { pos, heading, curvature: 0.0 };
         let mut pieces = Vec::with_capacity(segments.len());
         let mut at = start;
         let mut s = 0.0;
         for &seg in segments {
-            pieces.push(Piece {
-                seg,
-                at: Frame::new(at),
-                s0: s,
-            });
+            pieces.push(Piece { seg, at: Frame::new(at), s0: s });
             at = advance(at, seg, seg.length());
             at.curvature = 0.0;
             s += seg.length();
         }
-        Path {
-            start: Frame::new(start),
-            pieces,
-            end: Frame::new(at),
-            total: s,
-        }
+        Path { start: Frame::new(start), pieces, end: Frame::new(at), total: s }
     }
 
     /// A single infinite straight line.
@@ -169,12 +152,8 @@ impl Path {
         let mut best = locate_straight(&self.start, 0.0, f32::NEG_INFINITY, 0.0, p);
         for piece in &self.pieces {
             let cand = match piece.seg {
-                Segment::Straight { length } => {
-                    locate_straight(&piece.at, piece.s0, 0.0, length, p)
-                }
-                Segment::Arc { length, curvature } => {
-                    locate_arc(&piece.at, piece.s0, length, curvature, p)
-                }
+                Segment::Straight { length } => locate_straight(&piece.at, piece.s0, 0.0, length, p),
+                Segment::Arc { length, curvature } => locate_arc(&piece.at, piece.s0, length, curvature, p),
             };
             if cand.2 < best.2 {
                 best = cand;
@@ -191,20 +170,14 @@ impl Path {
 /// Moves `pose` by arc length `t` along `seg` (a straight also works for negative `t`).
 fn advance(pose: Pose, seg: Segment, t: f32) -> Pose {
     match seg {
-        Segment::Straight { .. } => Pose {
-            pos: pose.pos + Vec2::heading(pose.heading) * t,
-            heading: pose.heading,
-            curvature: 0.0,
-        },
+        Segment::Straight { .. } => {
+            Pose { pos: pose.pos + Vec2::heading(pose.heading) * t, heading: pose.heading, curvature: 0.0 }
+        }
         Segment::Arc { curvature: k, .. } => {
             let h0 = pose.heading;
             let h1 = h0 + k * t;
             let delta = Vec2::new((h0.cos() - h1.cos()) / k, (h1.sin() - h0.sin()) / k);
-            Pose {
-                pos: pose.pos + delta,
-                heading: h1,
-                curvature: k,
-            }
+            Pose { pos: pose.pos + delta, heading: h1, curvature: k }
         }
     }
 }
@@ -234,15 +207,7 @@ fn locate_arc(f: &Frame, s0: f32, length: f32, k: f32, p: Vec2) -> (f32, f32, f3
     let dist2 = if tc == t {
         d * d
     } else {
-        let near = advance(
-            f.pose,
-            Segment::Arc {
-                length,
-                curvature: k,
-            },
-            tc,
-        )
-        .pos;
+        let near = advance(f.pose, Segment::Arc { length, curvature: k }, tc).pos;
         let e = p - near;
         e.dot(e)
     };
@@ -264,13 +229,7 @@ mod tests {
         let path = Path::new(
             Vec2::new(0.0, 0.0),
             0.0,
-            &[
-                Segment::Straight { length: 5.0 },
-                Segment::Arc {
-                    length: quarter,
-                    curvature: 1.0 / r,
-                },
-            ],
+            &[Segment::Straight { length: 5.0 }, Segment::Arc { length: quarter, curvature: 1.0 / r }],
         );
         let end = path.pose_at(5.0 + quarter);
         assert!(close(end.pos.x, 10.0) && close(end.pos.y, 15.0), "{end:?}");
@@ -287,14 +246,8 @@ mod tests {
             0.2,
             &[
                 Segment::Straight { length: 8.0 },
-                Segment::Arc {
-                    length: 12.0,
-                    curvature: -1.0 / 25.0,
-                },
-                Segment::Arc {
-                    length: 9.0,
-                    curvature: 1.0 / 15.0,
-                },
+                Segment::Arc { length: 12.0, curvature: -1.0 / 25.0 },
+                Segment::Arc { length: 9.0, curvature: 1.0 / 15.0 },
             ],
         );
         for &s in &[-6.0, 3.0, 10.0, 17.0, 24.0, 35.0] {

@@ -102,22 +102,14 @@ pub fn synth(opts: &SynthOptions) -> Result<SynthSummary> {
     }
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create output directory {}", opts.out.display()))?;
-    let records = (0..opts.clips)
-        .into_par_iter()
-        .map(|i| write_clip(opts, i))
-        .collect::<Result<Vec<_>>>()?;
+    let records = (0..opts.clips).into_par_iter().map(|i| write_clip(opts, i)).collect::<Result<Vec<_>>>()?;
     let manifest = opts.out.join(MANIFEST_NAME);
     write_atomic(&manifest, manifest_text(&records)?.as_bytes())?;
     let mut kinds = BTreeMap::new();
     for r in &records {
         *kinds.entry(r.kind).or_insert(0) += 1;
     }
-    Ok(SynthSummary {
-        manifest,
-        clips: records.len(),
-        frames: records.len() * FRAMES,
-        kinds,
-    })
+    Ok(SynthSummary { manifest, clips: records.len(), frames: records.len() * FRAMES, kinds })
 }
 
 /// The behaviour of clip `index`: every block of `Kind::ALL.len()` consecutive clips
@@ -137,22 +129,11 @@ fn write_clip(opts: &SynthOptions, index: usize) -> Result<ClipRecord> {
     let stream = derive_seed(opts.seed, opts.domain as u64 + 1);
     let kind = kind_of_clip(stream, index);
     let mut rng = Rng::new(derive_seed(stream, index as u64));
-    let canonical = if style.left_hand {
-        kind.mirrored()
-    } else {
-        kind
-    };
+    let canonical = if style.left_hand { kind.mirrored() } else { kind };
     let scene = scenario::build(canonical, style, &mut rng);
     let (poses, canonical_signals) = signals::simulate(&scene);
-    let signals = if style.left_hand {
-        canonical_signals.mirrored()
-    } else {
-        canonical_signals
-    };
-    let facts = kind::Facts {
-        kind,
-        ..scene.facts
-    };
+    let signals = if style.left_hand { canonical_signals.mirrored() } else { canonical_signals };
+    let facts = kind::Facts { kind, ..scene.facts };
     let (action, justification) = captions::caption(&facts, &mut rng);
 
     let id = format!("{}-{}-{:05}", opts.domain.name(), opts.seed, index);
@@ -165,12 +146,5 @@ fn write_clip(opts: &SynthOptions, index: usize) -> Result<ClipRecord> {
         write_atomic(&dir.join(&name), &encode_png(&rgb, opts.size)?)?;
         frames.push(format!("{id}/{name}"));
     }
-    Ok(ClipRecord {
-        id,
-        frames,
-        signals: (&signals).into(),
-        action,
-        justification,
-        kind: kind.name(),
-    })
+    Ok(ClipRecord { id, frames, signals: (&signals).into(), action, justification, kind: kind.name() })
 }

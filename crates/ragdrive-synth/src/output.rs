@@ -65,9 +65,7 @@ pub fn encode_png(rgb: &[u8], size: u32) -> Result<Vec<u8>> {
     encoder.set_depth(png::BitDepth::Eight);
     encoder.set_compression(png::Compression::Fast);
     let mut writer = encoder.write_header().context("cannot write PNG header")?;
-    writer
-        .write_image_data(rgb)
-        .context("cannot encode PNG data")?;
+    writer.write_image_data(rgb).context("cannot encode PNG data")?;
     writer.finish().context("cannot finish PNG")?;
     Ok(out)
 }
@@ -75,27 +73,14 @@ pub fn encode_png(rgb: &[u8], size: u32) -> Result<Vec<u8>> {
 /// Writes `data` to `path` through a temporary file in the same directory, flushed to
 /// disk before it is renamed into place.
 pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .with_context(|| format!("{}: not a file path", path.display()))?;
-    let tmp = dir.join(format!(
-        ".{}.tmp{}",
-        name.to_string_lossy(),
-        std::process::id()
-    ));
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = path.file_name().with_context(|| format!("{}: not a file path", path.display()))?;
+    let tmp = dir.join(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
     let result = (|| -> Result<()> {
-        let mut file = std::fs::File::create(&tmp)
-            .with_context(|| format!("cannot create {}", tmp.display()))?;
-        file.write_all(data)
-            .with_context(|| format!("cannot write {}", tmp.display()))?;
-        file.sync_all()
-            .with_context(|| format!("cannot sync {}", tmp.display()))?;
-        std::fs::rename(&tmp, path)
-            .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+        let mut file = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+        file.write_all(data).with_context(|| format!("cannot write {}", tmp.display()))?;
+        file.sync_all().with_context(|| format!("cannot sync {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
     })();
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
@@ -107,9 +92,7 @@ pub fn write_atomic(path: &Path, data: &[u8]) -> Result<()> {
 pub fn manifest_text(records: &[ClipRecord]) -> Result<String> {
     let mut text = String::new();
     for r in records {
-        text.push_str(
-            &serde_json::to_string(r).with_context(|| format!("cannot serialise clip {}", r.id))?,
-        );
+        text.push_str(&serde_json::to_string(r).with_context(|| format!("cannot serialise clip {}", r.id))?);
         text.push('\n');
     }
     Ok(text)

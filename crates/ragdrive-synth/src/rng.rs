@@ -65,8 +65,7 @@ impl Rng {
 /// A stateless hash of integer coordinates to [0, 1), for textures that must stay fixed
 /// to the world (asphalt grain, lit windows) from frame to frame.
 pub fn hash_unit(seed: u64, a: i64, b: i64) -> f32 {
-    let h =
-        mix64(seed ^ mix64((a as u64).wrapping_mul(0x1000_0000_01B3) ^ (b as u64).rotate_left(32)));
+    let h = mix64(seed ^ mix64((a as u64).wrapping_mul(0x1000_0000_01B3) ^ (b as u64).rotate_left(32)));
     (h >> 40) as f32 / (1u64 << 24) as f32
 }
 

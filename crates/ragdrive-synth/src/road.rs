@@ -44,10 +44,7 @@ impl Approach {
     }
     /// The junction whose stop line is at `stop_line_s`.
     pub fn with_stop_line(stop_line_s: f32, crosswalk: bool) -> Approach {
-        Approach {
-            junction_s: stop_line_s + 5.0,
-            crosswalk,
-        }
+        Approach { junction_s: stop_line_s + 5.0, crosswalk }
     }
 }
 
@@ -62,11 +59,7 @@ impl Road {
     }
     /// Outer edge of the driving lanes on one side (`side` = +1 right, -1 left), unsigned.
     pub fn lanes_edge(&self, side: f32) -> f32 {
-        let lanes = if side > 0.0 {
-            self.lanes_fwd
-        } else {
-            self.lanes_back
-        };
+        let lanes = if side > 0.0 { self.lanes_fwd } else { self.lanes_back };
         lanes as f32 * LANE_WIDTH
     }
     /// Outer edge of the carriageway (lanes and parking), unsigned.

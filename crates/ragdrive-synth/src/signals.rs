@@ -79,10 +79,7 @@ mod tests {
 
     #[test]
     fn heading_change_wraps() {
-        assert!(
-            (heading_change_deg(3.1, -3.1) - (std::f32::consts::TAU - 6.2).to_degrees()).abs()
-                < 0.01
-        );
+        assert!((heading_change_deg(3.1, -3.1) - (std::f32::consts::TAU - 6.2).to_degrees()).abs() < 0.01);
         assert!((heading_change_deg(0.0, 0.1) - 5.7296).abs() < 0.001);
     }
 }

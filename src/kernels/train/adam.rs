@@ -68,6 +68,12 @@ pub fn adam_step(rec: &mut Recorder, adam: &Adam, t: u64, n: usize, bufs: AdamBu
         eps: adam.eps as f32,
         _pad: 0,
     };
-    rec.dispatch(&shaders::ADAM, "adam_step", &params, &[(1, grad), (2, param), (3, m), (4, v)], grid(n.div_ceil(256) as u32));
+    rec.dispatch(
+        &shaders::ADAM,
+        "adam_step",
+        &params,
+        &[(1, grad), (2, param), (3, m), (4, v)],
+        grid(n.div_ceil(256) as u32),
+    );
     Ok(())
 }

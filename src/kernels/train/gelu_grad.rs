@@ -39,6 +39,12 @@ pub fn gelu_backward(rec: &mut Recorder, n: usize, x: Span, dy: Span, dx: Span) 
         width: 0,
         _pad: [0; 2],
     };
-    rec.dispatch(&shaders::ELEMENTWISE_GRAD, "gelu_backward", &params, &[(1, x.buf), (2, dy.buf), (3, dx.buf)], grid(n.div_ceil(256) as u32));
+    rec.dispatch(
+        &shaders::ELEMENTWISE_GRAD,
+        "gelu_backward",
+        &params,
+        &[(1, x.buf), (2, dy.buf), (3, dx.buf)],
+        grid(n.div_ceil(256) as u32),
+    );
     Ok(())
 }

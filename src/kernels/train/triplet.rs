@@ -25,13 +25,25 @@ struct Params {
 /// `d(x, y) = ||x - y + 1e-6||_2`, and `grad` [3 * triplets, width] = the gradient of
 /// `mean_i loss[i]` (torch's default reduction) with respect to `embeddings`. A hinge at
 /// or below zero passes no gradient.
-pub fn triplet_margin(rec: &mut Recorder, embeddings: &GpuBuffer, triplets: usize, width: usize, margin: f32, loss: &GpuBuffer, grad: &GpuBuffer) -> Result<()> {
+pub fn triplet_margin(
+    rec: &mut Recorder,
+    embeddings: &GpuBuffer,
+    triplets: usize,
+    width: usize,
+    margin: f32,
+    loss: &GpuBuffer,
+    grad: &GpuBuffer,
+) -> Result<()> {
     if triplets == 0 || width == 0 {
         bail!("triplet loss: empty batch {triplets} x {width}");
     }
     let values = 3 * triplets * width;
     if embeddings.len < values || grad.len < values {
-        bail!("triplet loss: embeddings/gradient buffers hold {} / {} values, {values} needed", embeddings.len, grad.len);
+        bail!(
+            "triplet loss: embeddings/gradient buffers hold {} / {} values, {values} needed",
+            embeddings.len,
+            grad.len
+        );
     }
     if loss.len < triplets {
         bail!("triplet loss: loss buffer holds {} values, {triplets} needed", loss.len);
@@ -44,6 +56,12 @@ pub fn triplet_margin(rec: &mut Recorder, embeddings: &GpuBuffer, triplets: usiz
         grad_scale: 1.0 / triplets as f32,
         _pad: [0; 3],
     };
-    rec.dispatch(&shaders::TRIPLET, "triplet_margin", &params, &[(1, embeddings), (2, loss), (3, grad)], grid(params.triplets));
+    rec.dispatch(
+        &shaders::TRIPLET,
+        "triplet_margin",
+        &params,
+        &[(1, embeddings), (2, loss), (3, grad)],
+        grid(params.triplets),
+    );
     Ok(())
 }

@@ -25,7 +25,10 @@ pub struct LlamaConfig {
 
 fn usize_field(cfg: &Value, name: &str, default: Option<usize>) -> Result<usize> {
     match cfg.get(name) {
-        Some(v) => v.as_u64().map(|x| x as usize).ok_or_else(|| anyhow!("config field `{name}` must be a non-negative integer, got {v}")),
+        Some(v) => v
+            .as_u64()
+            .map(|x| x as usize)
+            .ok_or_else(|| anyhow!("config field `{name}` must be a non-negative integer, got {v}")),
         None => default.ok_or_else(|| anyhow!("config field `{name}` is missing")),
     }
 }
@@ -43,7 +46,9 @@ pub(crate) fn ids_field(v: Option<&Value>) -> Vec<u32> {
 pub fn text_config(root: &Value) -> Result<&Value> {
     match root.get("model_type").and_then(Value::as_str) {
         Some("llama") | Some("llava") | Some("llava_llama") | None => Ok(root),
-        Some("video_llava") | Some("llava_next_video") => root.get("text_config").ok_or_else(|| anyhow!("config field `text_config` is missing")),
+        Some("video_llava") | Some("llava_next_video") => {
+            root.get("text_config").ok_or_else(|| anyhow!("config field `text_config` is missing"))
+        }
         Some(other) => bail!("config field `model_type` = `{other}` is not supported (llama, video_llava, llava)"),
     }
 }

@@ -23,7 +23,8 @@ fn eos_ids(dir: &Path, cfg: &LlamaConfig) -> Result<Vec<u32>> {
     let path = dir.join("generation_config.json");
     if path.exists() {
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        let json: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        let json: serde_json::Value =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
         let ids = ids_field(json.get("eos_token_id"));
         if !ids.is_empty() {
             return Ok(ids);
@@ -53,7 +54,9 @@ impl LanguageModel {
         let store = WeightStore::open_dir(dir)?;
         let tensors = 3 + 9 * cfg.num_layers as u64;
         let bar = if tensors > 40 {
-            ProgressBar::new(tensors).with_style(ProgressStyle::with_template("loading {bar:30} {pos}/{len} {msg}").expect("static template"))
+            ProgressBar::new(tensors).with_style(
+                ProgressStyle::with_template("loading {bar:30} {pos}/{len} {msg}").expect("static template"),
+            )
         } else {
             ProgressBar::hidden()
         };
@@ -72,7 +75,9 @@ impl LanguageModel {
     }
 
     pub fn tokenizer(&self) -> Result<&tokenizers::Tokenizer> {
-        self.tokenizer.as_ref().ok_or_else(|| anyhow!("the model directory has no tokenizer.json; pass --ids instead of --prompt"))
+        self.tokenizer
+            .as_ref()
+            .ok_or_else(|| anyhow!("the model directory has no tokenizer.json; pass --ids instead of --prompt"))
     }
 
     /// Tokenizes text; `bos` controls whether the tokenizer's special tokens (BOS) are added.

@@ -75,7 +75,13 @@ struct Scratch {
 impl Llama {
     /// Loads the language model from a checkpoint. `progress` is called with each tensor
     /// name as it is uploaded.
-    pub fn load(ctx: &GpuContext, store: &WeightStore, cfg: LlamaConfig, format: WeightFormat, progress: &dyn Fn(&str)) -> Result<Self> {
+    pub fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        cfg: LlamaConfig,
+        format: WeightFormat,
+        progress: &dyn Fn(&str),
+    ) -> Result<Self> {
         let names = TensorNames::detect(|n| store.contains(n))?;
         let (h, i, v) = (cfg.hidden_size, cfg.intermediate_size, cfg.vocab_size);
         let matrix = |name: String, rows: usize, cols: usize| -> Result<Matrix> {
@@ -132,7 +138,13 @@ impl Llama {
 
     /// Bytes of weights on the GPU (for bandwidth estimates).
     pub fn weight_bytes(&self) -> u64 {
-        let l: u64 = self.layers.iter().map(|l| l.q.bytes() + l.k.bytes() + l.v.bytes() + l.o.bytes() + l.gate.bytes() + l.up.bytes() + l.down.bytes()).sum();
+        let l: u64 = self
+            .layers
+            .iter()
+            .map(|l| {
+                l.q.bytes() + l.k.bytes() + l.v.bytes() + l.o.bytes() + l.gate.bytes() + l.up.bytes() + l.down.bytes()
+            })
+            .sum();
         l + self.lm_head.as_ref().unwrap_or(&self.embed).bytes()
     }
 
@@ -141,7 +153,14 @@ impl Llama {
     }
 
     /// Records the embedding lookup of `n` token ids stored at `ids[offset..]` into `out`.
-    pub fn embed_ids(&self, rec: &mut Recorder, ids: &GpuBuffer, offset: usize, n: usize, out: &GpuBuffer) -> Result<()> {
+    pub fn embed_ids(
+        &self,
+        rec: &mut Recorder,
+        ids: &GpuBuffer,
+        offset: usize,
+        n: usize,
+        out: &GpuBuffer,
+    ) -> Result<()> {
         embedding(rec, ids, offset, n, &self.embed, out)
     }
 
@@ -156,7 +175,14 @@ impl Llama {
     /// Records the decoder over `n` new rows of input embeddings `x` [n, hidden] (modified in
     /// place: on return it holds the final hidden states before the last norm), appending
     /// their keys and values to the cache. Errors if the cache would overflow.
-    pub fn record_layers(&self, ctx: &GpuContext, rec: &mut Recorder, x: &GpuBuffer, n: usize, cache: &mut KvCache) -> Result<()> {
+    pub fn record_layers(
+        &self,
+        ctx: &GpuContext,
+        rec: &mut Recorder,
+        x: &GpuBuffer,
+        n: usize,
+        cache: &mut KvCache,
+    ) -> Result<()> {
         let cfg = &self.cfg;
         let pos0 = cache.len;
         if pos0 + n > cache.context {
@@ -216,10 +242,25 @@ impl Llama {
 
     /// Records logits [rows, vocab] for `rows` rows of hidden states starting at row `first`
     /// of `x` (final norm + LM head) into `logits`.
-    pub fn record_logits(&self, ctx: &GpuContext, rec: &mut Recorder, x: &GpuBuffer, first: usize, rows: usize, logits: &GpuBuffer) -> Result<()> {
+    pub fn record_logits(
+        &self,
+        ctx: &GpuContext,
+        rec: &mut Recorder,
+        x: &GpuBuffer,
+        first: usize,
+        rows: usize,
+        logits: &GpuBuffer,
+    ) -> Result<()> {
         let h = self.cfg.hidden_size;
         let normed = ctx.scratch(rows * h)?;
-        rms_norm(rec, Rows { buf: x, offset: first * h, rows, stride: h }, h, &self.norm, self.cfg.rms_norm_eps, &normed)?;
+        rms_norm(
+            rec,
+            Rows { buf: x, offset: first * h, rows, stride: h },
+            h,
+            &self.norm,
+            self.cfg.rms_norm_eps,
+            &normed,
+        )?;
         linear(rec, Rows::dense(&normed, rows, h), self.head(), None, Rows::dense(logits, rows, self.cfg.vocab_size))
     }
 }

@@ -14,7 +14,10 @@ use crate::kernels::argmax::argmax;
 pub enum Segment<'a> {
     Tokens(&'a [u32]),
     /// `rows` rows of hidden_size values already on the GPU (e.g. projected video rows).
-    Embeddings { buf: &'a GpuBuffer, rows: usize },
+    Embeddings {
+        buf: &'a GpuBuffer,
+        rows: usize,
+    },
 }
 
 impl Segment<'_> {
@@ -60,7 +63,8 @@ impl Rng {
 /// Samples from logits with temperature and top-p (ties in probability broken by index).
 fn sample(logits: &[f32], temperature: f32, top_p: f32, rng: &mut Rng) -> u32 {
     let max = logits.iter().cloned().fold(f32::MIN, f32::max) as f64;
-    let mut probs: Vec<(f64, usize)> = logits.iter().enumerate().map(|(i, &l)| (((l as f64 - max) / temperature as f64).exp(), i)).collect();
+    let mut probs: Vec<(f64, usize)> =
+        logits.iter().enumerate().map(|(i, &l)| (((l as f64 - max) / temperature as f64).exp(), i)).collect();
     let total: f64 = probs.iter().map(|p| p.0).sum();
     probs.iter_mut().for_each(|p| p.0 /= total);
     probs.sort_by(|a, b| b.0.partial_cmp(&a.0).unwrap_or(std::cmp::Ordering::Equal).then(a.1.cmp(&b.1)));
@@ -237,7 +241,13 @@ impl<'m> Session<'m> {
 
     /// Generates up to `max_new` tokens, stopping after a token in `stop_ids` (which is
     /// included) or when `stop` returns true for the ids so far. Calls `on_token` per token.
-    pub fn generate(&mut self, max_new: usize, stop_ids: &[u32], stop: &dyn Fn(&[u32]) -> bool, on_token: &mut dyn FnMut(u32)) -> Result<Vec<u32>> {
+    pub fn generate(
+        &mut self,
+        max_new: usize,
+        stop_ids: &[u32],
+        stop: &dyn Fn(&[u32]) -> bool,
+        on_token: &mut dyn FnMut(u32),
+    ) -> Result<Vec<u32>> {
         let mut out = Vec::new();
         while out.len() < max_new {
             if self.cache.len >= self.cache.context {

@@ -42,7 +42,14 @@ fn default_activation() -> String {
 impl RetrieverConfig {
     /// RAG-Driver's public layout for a given video embedding width.
     pub fn with_dims(video_dim: usize, signal_dim: usize, dims: Vec<usize>, layer_norm: bool) -> Self {
-        Self { video_dim, signal_dim, dims, layer_norm, layer_norm_eps: default_layer_norm_eps(), activation: default_activation() }
+        Self {
+            video_dim,
+            signal_dim,
+            dims,
+            layer_norm,
+            layer_norm_eps: default_layer_norm_eps(),
+            activation: default_activation(),
+        }
     }
 
     /// Width of one input row: the video embedding, then the signals.

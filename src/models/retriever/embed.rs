@@ -49,7 +49,10 @@ impl Retriever {
         let layers = (0..config.dims.len())
             .map(|i| {
                 let (w, b) = params.linear(i);
-                Ok((Matrix::upload(ctx, w, config.dims[i], config.layer_input_dim(i), WeightFormat::F32)?, ctx.upload(b)?))
+                Ok((
+                    Matrix::upload(ctx, w, config.dims[i], config.layer_input_dim(i), WeightFormat::F32)?,
+                    ctx.upload(b)?,
+                ))
             })
             .collect::<Result<_>>()?;
         Ok(Self { config, norm, layers })
@@ -78,7 +81,15 @@ impl Retriever {
         let mut h = x;
         if let Some((gamma, beta)) = &self.norm {
             let normed = ctx.scratch(rows * in_dim)?;
-            layer_norm(&mut rec, Rows::dense(&h, rows, in_dim), in_dim, gamma, beta, self.config.layer_norm_eps as f32, &normed)?;
+            layer_norm(
+                &mut rec,
+                Rows::dense(&h, rows, in_dim),
+                in_dim,
+                gamma,
+                beta,
+                self.config.layer_norm_eps as f32,
+                &normed,
+            )?;
             h = normed;
         }
         let last = self.layers.len() - 1;

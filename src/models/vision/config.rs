@@ -123,7 +123,10 @@ impl VisionConfig {
         self.select = match top.opt_str("vision_feature_select_strategy")?.unwrap_or("default") {
             "default" => ConfigSelect::Patches,
             "full" => ConfigSelect::ClsAndPatches,
-            other => bail!("{}: unsupported value `{other}` (supported: default, full)", top.name("vision_feature_select_strategy")),
+            other => bail!(
+                "{}: unsupported value `{other}` (supported: default, full)",
+                top.name("vision_feature_select_strategy")
+            ),
         };
         self.check_feature_layer(&top.name("vision_feature_layer"))?;
         Ok(self)
@@ -136,7 +139,10 @@ impl VisionConfig {
         self.select = match top.opt_str("mm_vision_select_feature")?.unwrap_or("patch") {
             "patch" => ConfigSelect::Patches,
             "cls_patch" => ConfigSelect::ClsAndPatches,
-            other => bail!("{}: unsupported value `{other}` (supported: patch, cls_patch)", top.name("mm_vision_select_feature")),
+            other => bail!(
+                "{}: unsupported value `{other}` (supported: patch, cls_patch)",
+                top.name("mm_vision_select_feature")
+            ),
         };
         self.check_feature_layer(&top.name("mm_vision_select_layer"))?;
         Ok(self)
@@ -145,7 +151,11 @@ impl VisionConfig {
     fn check_feature_layer(&self, field: &str) -> Result<()> {
         let n = self.num_layers as i64 + 1;
         if self.feature_layer >= n || self.feature_layer < -n {
-            bail!("{field}: {} is outside the {n} hidden states of a {}-layer tower", self.feature_layer, self.num_layers);
+            bail!(
+                "{field}: {} is outside the {n} hidden states of a {}-layer tower",
+                self.feature_layer,
+                self.num_layers
+            );
         }
         Ok(())
     }

@@ -35,11 +35,13 @@ pub struct VisionModel {
 
 /// The first prefix under which the tower's class embedding is stored.
 fn tower_prefix(store: &WeightStore, candidates: &[&'static str], dir: &Path) -> Result<&'static str> {
-    candidates
-        .iter()
-        .copied()
-        .find(|p| store.contains(&format!("{p}embeddings.class_embedding")))
-        .with_context(|| format!("{}: no video tower weights (looked for {})", dir.display(), candidates.iter().map(|p| format!("`{p}embeddings.class_embedding`")).collect::<Vec<_>>().join(", ")))
+    candidates.iter().copied().find(|p| store.contains(&format!("{p}embeddings.class_embedding"))).with_context(|| {
+        format!(
+            "{}: no video tower weights (looked for {})",
+            dir.display(),
+            candidates.iter().map(|p| format!("`{p}embeddings.class_embedding`")).collect::<Vec<_>>().join(", ")
+        )
+    })
 }
 
 /// The original layout's tower directory: `override_dir`, else `mm_video_tower` as a path.
@@ -71,10 +73,15 @@ impl VisionModel {
         let is_hf = top.opt_str("model_type")? == Some("video_llava");
         let is_original = top.has("mm_video_tower") || top.has("mm_projector_type");
         if video_tower.is_some() && !is_original {
-            bail!("--video-tower applies to original Video-LLaVA directories only; {} is not one (no `mm_video_tower`)", dir.display());
+            bail!(
+                "--video-tower applies to original Video-LLaVA directories only; {} is not one (no `mm_video_tower`)",
+                dir.display()
+            );
         }
         if is_hf {
-            let vision = top.object("vision_config")?.with_context(|| format!("{}: required object is missing", top.name("vision_config")))?;
+            let vision = top
+                .object("vision_config")?
+                .with_context(|| format!("{}: required object is missing", top.name("vision_config")))?;
             let cfg = VisionConfig::from_tower_fields(&vision)?.with_hf_selection(&top)?;
             let store = WeightStore::open_dir(dir)?;
             let prefix = tower_prefix(&store, &["video_tower.vision_model.", "video_tower."], dir)?;
@@ -87,7 +94,13 @@ impl VisionModel {
             let cfg = VisionConfig::from_tower_dir(&tower_dir)?.with_llava_selection(&top)?;
             let projector_cfg = ProjectorConfig::from_llava(&top)?;
             if projector_cfg.in_width != cfg.hidden_size {
-                bail!("{}: {} but the tower in {} is {} wide", top.name("mm_hidden_size"), projector_cfg.in_width, tower_dir.display(), cfg.hidden_size);
+                bail!(
+                    "{}: {} but the tower in {} is {} wide",
+                    top.name("mm_hidden_size"),
+                    projector_cfg.in_width,
+                    tower_dir.display(),
+                    cfg.hidden_size
+                );
             }
             let tower_store = WeightStore::open_dir(&tower_dir)?;
             let prefix = tower_prefix(&tower_store, &["vision_model."], &tower_dir)?;

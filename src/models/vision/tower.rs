@@ -161,7 +161,15 @@ impl SelfAttention {
     }
 
     /// out [F*N, D] = out_proj(attention(q(x), k(x), v(x))) over `seq` sequences.
-    fn forward(&self, rec: &mut Recorder, x: &GpuBuffer, s: &Shape, seq: Sequences, tmp: &Scratch, out: &GpuBuffer) -> Result<()> {
+    fn forward(
+        &self,
+        rec: &mut Recorder,
+        x: &GpuBuffer,
+        s: &Shape,
+        seq: Sequences,
+        tmp: &Scratch,
+        out: &GpuBuffer,
+    ) -> Result<()> {
         let (rows, d) = (s.rows(), s.width);
         self.q.forward(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.q, rows, d))?;
         self.k.forward(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.k, rows, d))?;
@@ -172,7 +180,9 @@ impl SelfAttention {
         // (clip, token) sequences are not evenly strided.
         let (groups, group_stride, batches, seq_len, seq_stride, batch_stride) = match seq {
             Sequences::TokensOfFrame => (1, 0, s.frames(), s.tokens, d, s.tokens * d),
-            Sequences::FramesAtToken => (s.clips, s.frames_per_clip * s.tokens * d, s.tokens, s.frames_per_clip, s.tokens * d, d),
+            Sequences::FramesAtToken => {
+                (s.clips, s.frames_per_clip * s.tokens * d, s.tokens, s.frames_per_clip, s.tokens * d, d)
+            }
         };
         for g in 0..groups {
             let view = |buf| Strided { buf, offset: g * group_stride, seq_stride, batch_stride };
@@ -209,7 +219,13 @@ impl Mlp {
 }
 
 impl EncoderLayer {
-    fn load(ctx: &GpuContext, store: &WeightStore, prefix: &str, cfg: &VisionConfig, format: WeightFormat) -> Result<Self> {
+    fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        prefix: &str,
+        cfg: &VisionConfig,
+        format: WeightFormat,
+    ) -> Result<Self> {
         let (d, eps) = (cfg.hidden_size, cfg.layer_norm_eps);
         let temporal = match cfg.temporal_frames {
             Some(t) => Some(Temporal::load(ctx, store, prefix, cfg, t, format)?),
@@ -251,10 +267,18 @@ impl EncoderLayer {
 }
 
 impl Temporal {
-    fn load(ctx: &GpuContext, store: &WeightStore, prefix: &str, cfg: &VisionConfig, frames: usize, format: WeightFormat) -> Result<Self> {
+    fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        prefix: &str,
+        cfg: &VisionConfig,
+        frames: usize,
+        format: WeightFormat,
+    ) -> Result<Self> {
         let (d, n) = (cfg.hidden_size, cfg.tokens());
         let table = store.f32(&format!("{prefix}temporal_embedding"), &[1, frames, d])?;
-        let embedding: Vec<f32> = table.chunks_exact(d).flat_map(|row| row.iter().copied().cycle().take(n * d)).collect();
+        let embedding: Vec<f32> =
+            table.chunks_exact(d).flat_map(|row| row.iter().copied().cycle().take(n * d)).collect();
         Ok(Self {
             embedding: ctx.upload(&embedding)?,
             norm: LayerNorm::load(ctx, store, &format!("{prefix}temporal_layer_norm1"), d, cfg.layer_norm_eps)?,
@@ -266,7 +290,13 @@ impl Temporal {
     /// h += temporal_embedding[t] (frame t, every token);
     /// h = h + temporal_attn(temporal_layer_norm1(h)) over the frames at each token position.
     fn forward(&self, rec: &mut Recorder, h: &GpuBuffer, s: &Shape, tmp: &Scratch) -> Result<()> {
-        add_broadcast_inplace(rec, s.values(), s.frames_per_clip * s.tokens * s.width, Span::of(&self.embedding), Span::of(h))?;
+        add_broadcast_inplace(
+            rec,
+            s.values(),
+            s.frames_per_clip * s.tokens * s.width,
+            Span::of(&self.embedding),
+            Span::of(h),
+        )?;
         self.norm.forward(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
         self.attn.forward(rec, &tmp.normed, s, Sequences::FramesAtToken, tmp, &tmp.block_out)?;
         add_inplace(rec, s.values(), Span::of(&tmp.block_out), Span::of(h))
@@ -274,7 +304,13 @@ impl Temporal {
 }
 
 impl Embeddings {
-    fn load(ctx: &GpuContext, store: &WeightStore, prefix: &str, cfg: &VisionConfig, format: WeightFormat) -> Result<Self> {
+    fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        prefix: &str,
+        cfg: &VisionConfig,
+        format: WeightFormat,
+    ) -> Result<Self> {
         let (d, c, p, n) = (cfg.hidden_size, cfg.num_channels, cfg.patch_size, cfg.tokens());
         let conv = format!("{prefix}embeddings.patch_embedding");
         if store.contains(&format!("{conv}.bias")) {
@@ -291,7 +327,15 @@ impl Embeddings {
 
     /// pixels [F, C, S, S] -> out [F, N, D], via `patches` [F * grid^2, C*P*P]. `out` must
     /// be zero-filled: CLS rows stay zero until the base is added.
-    fn forward(&self, rec: &mut Recorder, g: PatchGeometry, pixels: &GpuBuffer, patches: &GpuBuffer, s: &Shape, out: &GpuBuffer) -> Result<()> {
+    fn forward(
+        &self,
+        rec: &mut Recorder,
+        g: PatchGeometry,
+        pixels: &GpuBuffer,
+        patches: &GpuBuffer,
+        s: &Shape,
+        out: &GpuBuffer,
+    ) -> Result<()> {
         let (patches_per_frame, k, d) = (g.patches_per_frame(), g.row_len(), s.width);
         im2col(rec, g, pixels, patches)?;
         // Patch rows of frame f go to tokens 1..N of that frame.
@@ -308,7 +352,13 @@ impl VisionTower {
     /// Loads the tower's tensors under `prefix` (e.g. `vision_model.`), checking every shape
     /// against `cfg`. Linear and conv weights are stored in `format`; norms, biases and
     /// embeddings stay f32.
-    pub fn load(ctx: &GpuContext, store: &WeightStore, prefix: &str, cfg: VisionConfig, format: WeightFormat) -> Result<Self> {
+    pub fn load(
+        ctx: &GpuContext,
+        store: &WeightStore,
+        prefix: &str,
+        cfg: VisionConfig,
+        format: WeightFormat,
+    ) -> Result<Self> {
         cfg.feature_index()?;
         let (d, eps) = (cfg.hidden_size, cfg.layer_norm_eps);
         let layers = (0..cfg.num_layers)
@@ -340,7 +390,13 @@ impl VisionTower {
 
     /// `clips` videos of `frames_per_clip` frames each: pixels [clips * frames, C, S, S],
     /// clip-major. Frames of different clips never attend to each other.
-    pub fn forward_clips(&self, ctx: &GpuContext, pixels: &[f32], clips: usize, frames_per_clip: usize) -> Result<VisionOutput> {
+    pub fn forward_clips(
+        &self,
+        ctx: &GpuContext,
+        pixels: &[f32],
+        clips: usize,
+        frames_per_clip: usize,
+    ) -> Result<VisionOutput> {
         let cfg = &self.cfg;
         if clips == 0 || frames_per_clip == 0 {
             bail!("video tower: no frames given");
@@ -364,7 +420,13 @@ impl VisionTower {
             );
         }
         let feature_index = cfg.feature_index()?;
-        let geometry = PatchGeometry { frames: s.frames(), channels: cfg.num_channels, height: cfg.image_size, width: cfg.image_size, patch: cfg.patch_size };
+        let geometry = PatchGeometry {
+            frames: s.frames(),
+            channels: cfg.num_channels,
+            height: cfg.image_size,
+            width: cfg.image_size,
+            patch: cfg.patch_size,
+        };
         let pixels = ctx.upload(pixels)?;
         let patches = ctx.scratch(s.frames() * geometry.patches_per_frame() * geometry.row_len())?;
         let embedded = ctx.zeros(s.values())?;

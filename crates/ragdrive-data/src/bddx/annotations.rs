@@ -45,8 +45,7 @@ pub struct CsvSkips {
 /// Reads the annotation CSV. A missing `Input.Video` column or an unreadable row is an
 /// error naming the line; incomplete segments are skipped and reported in [`CsvSkips`].
 pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)> {
-    let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read annotation CSV {}", path.display()))?;
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read annotation CSV {}", path.display()))?;
     // 1-based line where a record starting at `byte` begins: the reader may stop between
     // `\r` and `\n` of the previous terminator, so line breaks at `byte` are skipped.
     let line_of = |byte: u64| {
@@ -56,20 +55,13 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)>
         }
         1 + bytes[..start].iter().filter(|b| **b == b'\n').count() as u64
     };
-    let mut reader = csv::ReaderBuilder::new()
-        .flexible(true)
-        .from_reader(bytes.as_slice());
-    let headers = reader
-        .headers()
-        .with_context(|| format!("{}: cannot read the header line", path.display()))?
-        .clone();
+    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(bytes.as_slice());
+    let headers = reader.headers().with_context(|| format!("{}: cannot read the header line", path.display()))?.clone();
     let column = |name: &str| headers.iter().position(|h| h.trim() == name);
-    let video_col = column("Input.Video")
-        .with_context(|| format!("{}: no `Input.Video` column in the header", path.display()))?;
+    let video_col =
+        column("Input.Video").with_context(|| format!("{}: no `Input.Video` column in the header", path.display()))?;
     let segment_cols: Vec<[Option<usize>; 4]> = (1..=MAX_SEGMENTS)
-        .map(|k| {
-            ["start", "end", "action", "justification"].map(|f| column(&format!("Answer.{k}{f}")))
-        })
+        .map(|k| ["start", "end", "action", "justification"].map(|f| column(&format!("Answer.{k}{f}"))))
         .collect();
 
     let mut videos = Vec::new();
@@ -79,15 +71,13 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)>
     let mut record = csv::StringRecord::new();
     loop {
         let line = line_of(record_start);
-        let more = reader
-            .read_record(&mut record)
-            .with_context(|| format!("{}:{line}: malformed CSV row", path.display()))?;
+        let more =
+            reader.read_record(&mut record).with_context(|| format!("{}:{line}: malformed CSV row", path.display()))?;
         if !more {
             break;
         }
         record_start = reader.position().byte();
-        let field =
-            |col: Option<usize>| col.and_then(|c| record.get(c)).map(str::trim).unwrap_or("");
+        let field = |col: Option<usize>| col.and_then(|c| record.get(c)).map(str::trim).unwrap_or("");
         let url = field(Some(video_col));
         if url.is_empty() {
             skips.rows_without_video += 1;
@@ -97,19 +87,12 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)>
         for (index, cols) in segment_cols.iter().enumerate() {
             let k = index + 1;
             let [start, end, action, justification] = cols.map(field);
-            let present = [start, end, action, justification]
-                .iter()
-                .filter(|v| !v.is_empty())
-                .count();
+            let present = [start, end, action, justification].iter().filter(|v| !v.is_empty()).count();
             if present == 0 {
                 continue;
             }
             if present < 4 {
-                skips.bad_segments.push((
-                    line,
-                    k,
-                    "some of start/end/action/justification are empty".into(),
-                ));
+                skips.bad_segments.push((line, k, "some of start/end/action/justification are empty".into()));
                 continue;
             }
             match (parse_seconds(start), parse_seconds(end)) {
@@ -120,21 +103,12 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)>
                     action: action.to_string(),
                     justification: justification.to_string(),
                 }),
-                (Ok(s), Ok(e)) => {
-                    skips
-                        .bad_segments
-                        .push((line, k, format!("end {e} is not after start {s}")))
-                }
+                (Ok(s), Ok(e)) => skips.bad_segments.push((line, k, format!("end {e} is not after start {s}"))),
                 (Err(e), _) | (_, Err(e)) => skips.bad_segments.push((line, k, format!("{e:#}"))),
             }
         }
         let video_name = video_name(url).with_context(|| format!("{}:{line}", path.display()))?;
-        videos.push(VideoAnnotation {
-            line,
-            url: url.to_string(),
-            video_name,
-            segments,
-        });
+        videos.push(VideoAnnotation { line, url: url.to_string(), video_name, segments });
     }
     Ok((videos, skips))
 }
@@ -142,12 +116,7 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)>
 /// Seconds as a number (`12`, `3.5`) or `m:ss`.
 fn parse_seconds(text: &str) -> Result<f64> {
     let value = match text.split_once(':') {
-        Some((m, s)) => m
-            .trim()
-            .parse::<f64>()
-            .ok()
-            .zip(s.trim().parse::<f64>().ok())
-            .map(|(m, s)| m * 60.0 + s),
+        Some((m, s)) => m.trim().parse::<f64>().ok().zip(s.trim().parse::<f64>().ok()).map(|(m, s)| m * 60.0 + s),
         None => text.parse::<f64>().ok(),
     };
     match value {
@@ -175,9 +144,6 @@ mod tests {
         assert_eq!(parse_seconds("1:05").unwrap(), 65.0);
         assert!(parse_seconds("soon").is_err());
         assert!(parse_seconds("-1").is_err());
-        assert_eq!(
-            video_name("https://host/bucket/06d501fd-a9ffc960.mov").unwrap(),
-            "06d501fd-a9ffc960"
-        );
+        assert_eq!(video_name("https://host/bucket/06d501fd-a9ffc960.mov").unwrap(), "06d501fd-a9ffc960");
     }
 }

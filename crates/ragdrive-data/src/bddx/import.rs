@@ -72,27 +72,18 @@ impl ImportSummary {
 /// as found in the media directory, or frame lists) with the import summary. Only an unreadable CSV is an error.
 pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
     let (videos, csv_skips) = read_annotations(&paths.csv)?;
-    let mut summary = ImportSummary {
-        rows: videos.len() + csv_skips.rows_without_video,
-        ..Default::default()
-    };
+    let mut summary = ImportSummary { rows: videos.len() + csv_skips.rows_without_video, ..Default::default() };
     for _ in 0..csv_skips.rows_without_video {
         summary.skip("row without Input.Video", paths.csv.display().to_string());
     }
     for (line, k, reason) in &csv_skips.bad_segments {
-        summary.skip(
-            "bad segment",
-            format!("{}:{line} segment {k}: {reason}", paths.csv.display()),
-        );
+        summary.skip("bad segment", format!("{}:{line} segment {k}: {reason}", paths.csv.display()));
     }
     let mut seen = HashSet::new();
     let mut clips = Vec::new();
     for video in &videos {
         if !seen.insert(video.video_name.clone()) {
-            summary.skip(
-                "repeated video row",
-                format!("line {}: {}", video.line, video.video_name),
-            );
+            summary.skip("repeated video row", format!("line {}: {}", video.line, video.video_name));
             continue;
         }
         if video.segments.is_empty() {
@@ -102,19 +93,8 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
         let track = match read_track(&info_path) {
             Ok(t) => t,
             Err(e) => {
-                let reason = if info_path.exists() {
-                    "bad info file"
-                } else {
-                    "missing info file"
-                };
-                summary.skip(
-                    reason,
-                    format!(
-                        "line {}: {e:#} ({} segments)",
-                        video.line,
-                        video.segments.len()
-                    ),
-                );
+                let reason = if info_path.exists() { "bad info file" } else { "missing info file" };
+                summary.skip(reason, format!("line {}: {e:#} ({} segments)", video.line, video.segments.len()));
                 continue;
             }
         };
@@ -141,21 +121,12 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
             },
         };
         for segment in &video.segments {
-            let detail = || {
-                format!(
-                    "line {} {} segment {}",
-                    video.line, video.video_name, segment.number
-                )
-            };
+            let detail = || format!("line {} {} segment {}", video.line, video.video_name, segment.number);
             let track_end = track.time[track.time.len() - 1];
             if segment.start >= track_end {
                 summary.skip(
                     "segment after the track ends",
-                    format!(
-                        "{}: starts at {} s, track ends at {track_end} s",
-                        detail(),
-                        segment.start
-                    ),
+                    format!("{}: starts at {} s, track ends at {track_end} s", detail(), segment.start),
                 );
                 continue;
             }
@@ -168,7 +139,10 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
             }
             match clip_for_segment(video, segment, &track, &media) {
                 Some(clip) => clips.push(clip),
-                None => summary.skip("segment outside the extracted frames", format!("{}: {} - {} s", detail(), segment.start, segment.end)),
+                None => summary.skip(
+                    "segment outside the extracted frames",
+                    format!("{}: {} - {} s", detail(), segment.start, segment.end),
+                ),
             }
         }
     }
@@ -180,11 +154,7 @@ fn find_video(dir: &Path, video: &VideoAnnotation) -> Option<PathBuf> {
     let url_file = video.url.rsplit('/').next().map(|f| dir.join(f));
     url_file
         .into_iter()
-        .chain(
-            VIDEO_EXTENSIONS
-                .iter()
-                .map(|ext| dir.join(format!("{}.{ext}", video.video_name))),
-        )
+        .chain(VIDEO_EXTENSIONS.iter().map(|ext| dir.join(format!("{}.{ext}", video.video_name))))
         .find(|p| p.is_file())
 }
 
@@ -195,18 +165,11 @@ enum VideoMedia {
 }
 
 /// The clip of one segment; `None` when no extracted frame falls in it.
-fn clip_for_segment(
-    video: &VideoAnnotation,
-    segment: &Segment,
-    track: &Track,
-    media: &VideoMedia,
-) -> Option<Clip> {
+fn clip_for_segment(video: &VideoAnnotation, segment: &Segment, track: &Track, media: &VideoMedia) -> Option<Clip> {
     let source = match media {
-        VideoMedia::File(path) => ClipSource::Video {
-            path: path.clone(),
-            start: Some(segment.start),
-            end: Some(segment.end),
-        },
+        VideoMedia::File(path) => {
+            ClipSource::Video { path: path.clone(), start: Some(segment.start), end: Some(segment.end) }
+        }
         VideoMedia::Frames { frames, fps } => {
             // Frame i is shown at i / fps: the clip takes those with start <= i / fps <= end.
             let first = (segment.start * fps).ceil().max(0.0) as usize;
@@ -229,21 +192,11 @@ fn clip_for_segment(
 
 /// The 8-value series of `[start, end]` (see the module documentation).
 pub fn segment_signals(track: &Track, start: f64, end: f64) -> Signals {
-    let times: Vec<f64> = linspace(start, end, RESAMPLED_LEN)
-        .into_iter()
-        .step_by(STRIDE)
-        .collect();
-    let sample = |series: &[f64]| -> [f64; SERIES_LEN] {
-        std::array::from_fn(|i| interp(times[i], &track.time, series))
-    };
+    let times: Vec<f64> = linspace(start, end, RESAMPLED_LEN).into_iter().step_by(STRIDE).collect();
+    let sample =
+        |series: &[f64]| -> [f64; SERIES_LEN] { std::array::from_fn(|i| interp(times[i], &track.time, series)) };
     let heading = sample(&track.course);
-    let course = std::array::from_fn(|i| {
-        if i == 0 {
-            0.0
-        } else {
-            wrap_degrees(heading[i] - heading[i - 1])
-        }
-    });
+    let course = std::array::from_fn(|i| if i == 0 { 0.0 } else { wrap_degrees(heading[i] - heading[i - 1]) });
     Signals {
         speed: sample(&track.speed),
         curvature: sample(&track.curvature),

@@ -13,8 +13,7 @@ pub fn gradient(values: &[f64], coords: Option<&[f64]>) -> Vec<f64> {
     out[n - 1] = (values[n - 1] - values[n - 2]) / (x(n - 1) - x(n - 2));
     for i in 1..n - 1 {
         let (hp, hn) = (x(i) - x(i - 1), x(i + 1) - x(i));
-        out[i] = (hp * hp * values[i + 1] - hn * hn * values[i - 1]
-            + (hn * hn - hp * hp) * values[i])
+        out[i] = (hp * hp * values[i + 1] - hn * hn * values[i - 1] + (hn * hn - hp * hp) * values[i])
             / (hp * hn * (hp + hn));
     }
     out
@@ -40,15 +39,7 @@ pub fn interp(at: f64, xs: &[f64], ys: &[f64]) -> f64 {
 /// `np.linspace(start, stop, count)` (count >= 2), last value exactly `stop`.
 pub fn linspace(start: f64, stop: f64, count: usize) -> Vec<f64> {
     let step = (stop - start) / (count - 1) as f64;
-    (0..count)
-        .map(|i| {
-            if i == count - 1 {
-                stop
-            } else {
-                start + i as f64 * step
-            }
-        })
-        .collect()
+    (0..count).map(|i| if i == count - 1 { stop } else { start + i as f64 * step }).collect()
 }
 
 /// An angle difference in degrees wrapped to `[-180, 180)`.
@@ -67,10 +58,7 @@ mod tests {
         // np.gradient([1, 4, 9, 16], [0, 1, 3, 4]) = [3, 2.8333.., 5.5, 7]
         let g = gradient(&[1.0, 4.0, 9.0, 16.0], Some(&[0.0, 1.0, 3.0, 4.0]));
         let expected = [3.0, 17.0 / 6.0, 5.5, 7.0];
-        assert!(
-            g.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-12),
-            "{g:?}"
-        );
+        assert!(g.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-12), "{g:?}");
     }
 
     #[test]

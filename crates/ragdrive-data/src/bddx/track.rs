@@ -51,52 +51,37 @@ struct Location {
 
 /// Reads and derives the track of one info JSON file.
 pub fn read_track(path: &Path) -> Result<Track> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read info file {}", path.display()))?;
-    let info: InfoFile = serde_json::from_str(&text)
-        .with_context(|| format!("info file {} is malformed", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read info file {}", path.display()))?;
+    let info: InfoFile =
+        serde_json::from_str(&text).with_context(|| format!("info file {} is malformed", path.display()))?;
     track_from_locations(&info).with_context(|| format!("info file {}", path.display()))
 }
 
 fn track_from_locations(info: &InfoFile) -> Result<Track> {
     let locations = &info.locations;
     if locations.len() < 2 {
-        bail!(
-            "track too short: {} location(s), need at least 2",
-            locations.len()
-        );
+        bail!("track too short: {} location(s), need at least 2", locations.len());
     }
     let t0 = info.start_time.unwrap_or(locations[0].timestamp);
-    let time: Vec<f64> = locations
-        .iter()
-        .map(|l| (l.timestamp - t0) / 1000.0)
-        .collect();
+    let time: Vec<f64> = locations.iter().map(|l| (l.timestamp - t0) / 1000.0).collect();
     if let Some(i) = (1..time.len()).find(|&i| time[i] <= time[i - 1]) {
         bail!("location timestamps are not increasing at locations[{i}]");
     }
-    if let Some((i, _)) = locations.iter().enumerate().find(|(_, l)| {
-        ![l.latitude, l.longitude, l.course, l.speed]
-            .iter()
-            .all(|v| v.is_finite())
-    }) {
+    if let Some((i, _)) = locations
+        .iter()
+        .enumerate()
+        .find(|(_, l)| ![l.latitude, l.longitude, l.course, l.speed].iter().all(|v| v.is_finite()))
+    {
         bail!("locations[{i}] has a non-finite value");
     }
     let speed: Vec<f64> = locations.iter().map(|l| l.speed).collect();
     let acceleration = gradient(&speed, Some(&time));
     let course = unwrap_course(locations.iter().map(|l| l.course));
     let (lat0, lon0) = (locations[0].latitude, locations[0].longitude);
-    let (xs, ys): (Vec<f64>, Vec<f64>) = locations
-        .iter()
-        .map(|l| lla2flat(l.latitude, l.longitude, lat0, lon0))
-        .unzip();
+    let (xs, ys): (Vec<f64>, Vec<f64>) =
+        locations.iter().map(|l| lla2flat(l.latitude, l.longitude, lat0, lon0)).unzip();
     let curvature = path_curvature(&xs, &ys);
-    Ok(Track {
-        time,
-        speed,
-        course,
-        acceleration,
-        curvature,
-    })
+    Ok(Track { time, speed, course, acceleration, curvature })
 }
 
 /// `preprocess_course`: whenever consecutive headings jump by more than 180 degrees, the
@@ -152,10 +137,7 @@ fn path_curvature(xs: &[f64], ys: &[f64]) -> Vec<f64> {
     let px: Vec<f64> = steps.iter().map(|d| interp(*d, &cumulative, xs)).collect();
     let py: Vec<f64> = steps.iter().map(|d| interp(*d, &cumulative, ys)).collect();
     let raw = compute_curvature(&px, &py);
-    cumulative
-        .iter()
-        .map(|d| interp(*d, &steps, &raw))
-        .collect()
+    cumulative.iter().map(|d| interp(*d, &steps, &raw)).collect()
 }
 
 /// ADAPT's `compute_curvature`: `(x' y'' - x'' y') / |v|^3` with `np.gradient` over the
@@ -188,29 +170,23 @@ mod tests {
     #[test]
     fn densely_sampled_circle_has_curvature_one_over_radius() {
         // Radius 50 m sampled every 0.5 degrees (0.44 m chords), anticlockwise in (x, y).
-        let (xs, ys): (Vec<f64>, Vec<f64>) = (0..200)
-            .map(|i| (i as f64 * 0.5).to_radians())
-            .map(|a| (50.0 * a.cos(), 50.0 * a.sin()))
-            .unzip();
+        let (xs, ys): (Vec<f64>, Vec<f64>) =
+            (0..200).map(|i| (i as f64 * 0.5).to_radians()).map(|a| (50.0 * a.cos(), 50.0 * a.sin())).unzip();
         let k = path_curvature(&xs, &ys);
         for v in &k[10..k.len() - 10] {
             assert!((v - 0.02).abs() < 1e-3, "{v}");
         }
         // Straight line: zero curvature.
         let line: Vec<f64> = (0..10).map(|i| i as f64 * 7.0).collect();
-        assert!(path_curvature(&line, &[0.0; 10])
-            .iter()
-            .all(|v| v.abs() < 1e-9));
+        assert!(path_curvature(&line, &[0.0; 10]).iter().all(|v| v.abs() < 1e-9));
     }
 
     #[test]
     fn coarse_samples_concentrate_the_turn_at_the_vertices_as_adapt_does() {
         // 5 degree turns every 4.4 m: the 1 m resampling puts the whole turn at the
         // vertices, where the value is 1.6 to 2.2 times the geometric 0.02.
-        let (xs, ys): (Vec<f64>, Vec<f64>) = (0..40)
-            .map(|i| (i as f64 * 5.0).to_radians())
-            .map(|a| (50.0 * a.cos(), 50.0 * a.sin()))
-            .unzip();
+        let (xs, ys): (Vec<f64>, Vec<f64>) =
+            (0..40).map(|i| (i as f64 * 5.0).to_radians()).map(|a| (50.0 * a.cos(), 50.0 * a.sin())).unzip();
         let k = path_curvature(&xs, &ys);
         assert!(k[3..37].iter().all(|v| (0.03..0.045).contains(v)), "{k:?}");
     }

@@ -22,16 +22,10 @@ pub fn decode_frame(path: &Path) -> Result<RgbFrame> {
     if reader.format().is_none() {
         bail!("frame {} is not a PNG or JPEG image", path.display());
     }
-    let image = reader
-        .decode()
-        .with_context(|| format!("frame {} is corrupt or unsupported", path.display()))?;
+    let image = reader.decode().with_context(|| format!("frame {} is corrupt or unsupported", path.display()))?;
     let (width, height) = (image.width() as usize, image.height() as usize);
     if width == 0 || height == 0 {
         bail!("frame {} has zero size ({width}x{height})", path.display());
     }
-    Ok(RgbFrame {
-        height,
-        width,
-        rgb: image.into_rgb8().into_raw(),
-    })
+    Ok(RgbFrame { height, width, rgb: image.into_rgb8().into_raw() })
 }

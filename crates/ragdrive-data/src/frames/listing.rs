@@ -18,12 +18,10 @@ pub fn is_frame_file(path: &Path) -> bool {
 /// `f10.png`). Other files and subdirectories are ignored; a directory without frames
 /// is an error.
 pub fn list_frame_dir(dir: &Path) -> Result<Vec<PathBuf>> {
-    let entries = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read frame directory {}", dir.display()))?;
+    let entries = std::fs::read_dir(dir).with_context(|| format!("cannot read frame directory {}", dir.display()))?;
     let mut frames = Vec::new();
     for entry in entries {
-        let entry =
-            entry.with_context(|| format!("cannot read frame directory {}", dir.display()))?;
+        let entry = entry.with_context(|| format!("cannot read frame directory {}", dir.display()))?;
         let path = entry.path();
         if path.is_file() && is_frame_file(&path) {
             frames.push(path);
@@ -41,9 +39,7 @@ pub fn list_frame_dir(dir: &Path) -> Result<Vec<PathBuf>> {
 }
 
 fn file_name(path: &Path) -> String {
-    path.file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default()
+    path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
 }
 
 /// Natural order: runs of ASCII digits compare as numbers, other runs as text; equal
@@ -84,11 +80,7 @@ fn chunks(s: &str) -> Vec<Chunk<'_>> {
         }
         // Digit runs are ASCII, so these are char boundaries.
         let piece = &s[start..end];
-        out.push(if digit {
-            Chunk::Number(piece)
-        } else {
-            Chunk::Text(piece)
-        });
+        out.push(if digit { Chunk::Number(piece) } else { Chunk::Text(piece) });
         start = end;
     }
     out
@@ -102,10 +94,7 @@ mod tests {
     fn natural_order_compares_numbers_by_value() {
         let mut names = vec!["f10.png", "f2.png", "f1.png", "f02.png", "g.png", "f0.png"];
         names.sort_by(|a, b| natural_cmp(a, b));
-        assert_eq!(
-            names,
-            ["f0.png", "f1.png", "f02.png", "f2.png", "f10.png", "g.png"]
-        );
+        assert_eq!(names, ["f0.png", "f1.png", "f02.png", "f2.png", "f10.png", "g.png"]);
     }
 
     #[test]
@@ -115,11 +104,7 @@ mod tests {
             std::fs::write(dir.path().join(name), b"").unwrap();
         }
         std::fs::create_dir(dir.path().join("5.png")).unwrap();
-        let names: Vec<_> = list_frame_dir(dir.path())
-            .unwrap()
-            .iter()
-            .map(|p| file_name(p))
-            .collect();
+        let names: Vec<_> = list_frame_dir(dir.path()).unwrap().iter().map(|p| file_name(p)).collect();
         assert_eq!(names, ["1.jpeg", "9.JPG", "10.png"]);
         let empty = tempfile::tempdir().unwrap();
         let err = format!("{:#}", list_frame_dir(empty.path()).unwrap_err());

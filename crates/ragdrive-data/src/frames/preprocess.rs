@@ -38,12 +38,7 @@ pub struct PreprocessConfig {
 
 impl Default for PreprocessConfig {
     fn default() -> Self {
-        PreprocessConfig {
-            num_frames: 8,
-            size: 224,
-            mean: CLIP_MEAN,
-            std: CLIP_STD,
-        }
+        PreprocessConfig { num_frames: 8, size: 224, mean: CLIP_MEAN, std: CLIP_STD }
     }
 }
 
@@ -59,10 +54,7 @@ impl PreprocessConfig {
             bail!("preprocessing: std values must be positive, got {s}");
         }
         if self.mean.iter().any(|m| !m.is_finite()) {
-            bail!(
-                "preprocessing: mean values must be finite, got {:?}",
-                self.mean
-            );
+            bail!("preprocessing: mean values must be finite, got {:?}", self.mean);
         }
         Ok(())
     }
@@ -145,17 +137,10 @@ impl PreprocessedClip {
 
 /// Scales, crops and stores already decoded frames (all of one size). `frames` are the
 /// T picked frames, in order.
-pub fn preprocess_frames(
-    frames: &[RgbFrame],
-    config: &PreprocessConfig,
-) -> Result<PreprocessedClip> {
+pub fn preprocess_frames(frames: &[RgbFrame], config: &PreprocessConfig) -> Result<PreprocessedClip> {
     config.validate()?;
     if frames.len() != config.num_frames {
-        bail!(
-            "preprocessing: got {} frames, expected {}",
-            frames.len(),
-            config.num_frames
-        );
+        bail!("preprocessing: got {} frames, expected {}", frames.len(), config.num_frames);
     }
     let (height, width) = (frames[0].height, frames[0].width);
     let geometry = ScaleCrop::new(height, width, config.size);
@@ -163,10 +148,7 @@ pub fn preprocess_frames(
     for frame in frames {
         frames_f32.extend(scale_and_crop(&frame.rgb, height, width, &geometry));
     }
-    let frames_u8 = frames_f32
-        .iter()
-        .map(|v| v.round().clamp(0.0, 255.0) as u8)
-        .collect();
+    let frames_u8 = frames_f32.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect();
     Ok(PreprocessedClip {
         num_frames: config.num_frames,
         size: config.size,
@@ -184,9 +166,7 @@ pub fn load_clip(source: &ClipSource, config: &PreprocessConfig) -> Result<Prepr
     let frames = match source {
         ClipSource::FrameDir(dir) => decode_picked(&list_frame_dir(dir)?, config.num_frames)?,
         ClipSource::FrameFiles(files) => decode_picked(files, config.num_frames)?,
-        ClipSource::Video { path, start, end } => {
-            crate::video::decode_frames(path, *start, *end, config.num_frames)?
-        }
+        ClipSource::Video { path, start, end } => crate::video::decode_frames(path, *start, *end, config.num_frames)?,
     };
     preprocess_frames(&frames, config)
 }
@@ -227,9 +207,7 @@ mod tests {
     use std::path::Path;
 
     fn write_png(path: &Path, width: u32, height: u32, value: u8) {
-        image::RgbImage::from_pixel(width, height, image::Rgb([value, value / 2, 255 - value]))
-            .save(path)
-            .unwrap();
+        image::RgbImage::from_pixel(width, height, image::Rgb([value, value / 2, 255 - value])).save(path).unwrap();
     }
 
     #[test]
@@ -238,11 +216,7 @@ mod tests {
         for i in 0..10u8 {
             write_png(&dir.path().join(format!("frame{i}.png")), 40, 30, i * 20);
         }
-        let config = PreprocessConfig {
-            num_frames: 8,
-            size: 16,
-            ..Default::default()
-        };
+        let config = PreprocessConfig { num_frames: 8, size: 16, ..Default::default() };
         let clip = load_clip(&ClipSource::FrameDir(dir.path().to_path_buf()), &config).unwrap();
         // linspace(0, 9, 8) -> 0 1 2 3 5 6 7 9; each frame is flat so any pixel tells.
         let firsts: Vec<u8> = (0..8).map(|t| clip.frames_u8()[t * 16 * 16 * 3]).collect();
@@ -257,84 +231,47 @@ mod tests {
     #[test]
     fn bad_frames_give_clear_errors() {
         let dir = tempfile::tempdir().unwrap();
-        let config = PreprocessConfig {
-            num_frames: 2,
-            size: 8,
-            ..Default::default()
-        };
+        let config = PreprocessConfig { num_frames: 2, size: 8, ..Default::default() };
         let a = dir.path().join("a.png");
         let b = dir.path().join("b.png");
         write_png(&a, 20, 10, 0);
         write_png(&b, 21, 10, 0);
-        let err = format!(
-            "{:#}",
-            load_clip(&ClipSource::FrameFiles(vec![a.clone(), b]), &config).unwrap_err()
-        );
-        assert!(
-            err.contains("frames differ in size") && err.contains("b.png is 21x10"),
-            "{err}"
-        );
+        let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![a.clone(), b]), &config).unwrap_err());
+        assert!(err.contains("frames differ in size") && err.contains("b.png is 21x10"), "{err}");
 
         let corrupt = dir.path().join("c.png");
         std::fs::write(&corrupt, b"\x89PNG\r\n\x1a\nnot really").unwrap();
-        let err = format!(
-            "{:#}",
-            load_clip(&ClipSource::FrameFiles(vec![a.clone(), corrupt]), &config).unwrap_err()
-        );
+        let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![a.clone(), corrupt]), &config).unwrap_err());
         assert!(err.contains("c.png is corrupt"), "{err}");
 
         let text = dir.path().join("d.jpg");
         std::fs::write(&text, b"hello").unwrap();
-        let err = format!(
-            "{:#}",
-            load_clip(&ClipSource::FrameFiles(vec![text]), &config).unwrap_err()
-        );
+        let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![text]), &config).unwrap_err());
         assert!(err.contains("d.jpg is corrupt or unsupported"), "{err}");
 
         let unknown = dir.path().join("e.bin");
         std::fs::write(&unknown, b"hello").unwrap();
-        let err = format!(
-            "{:#}",
-            load_clip(&ClipSource::FrameFiles(vec![unknown]), &config).unwrap_err()
-        );
+        let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![unknown]), &config).unwrap_err());
         assert!(err.contains("e.bin is not a PNG or JPEG"), "{err}");
 
         let missing = dir.path().join("missing.png");
-        let err = format!(
-            "{:#}",
-            load_clip(&ClipSource::FrameFiles(vec![missing]), &config).unwrap_err()
-        );
-        assert!(
-            err.contains("cannot open frame") && err.contains("missing.png"),
-            "{err}"
-        );
+        let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![missing]), &config).unwrap_err());
+        assert!(err.contains("cannot open frame") && err.contains("missing.png"), "{err}");
 
-        let err = format!(
-            "{:#}",
-            load_clip(&ClipSource::FrameFiles(vec![]), &config).unwrap_err()
-        );
+        let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![]), &config).unwrap_err());
         assert!(err.contains("no frame files"), "{err}");
 
-        let bad_config = PreprocessConfig {
-            num_frames: 0,
-            ..Default::default()
-        };
+        let bad_config = PreprocessConfig { num_frames: 0, ..Default::default() };
         assert!(load_clip(&ClipSource::FrameFiles(vec![a]), &bad_config).is_err());
     }
 
     #[test]
     fn stored_bytes_round_trip_and_sizes_are_checked() {
-        let config = PreprocessConfig {
-            num_frames: 1,
-            size: 2,
-            ..Default::default()
-        };
+        let config = PreprocessConfig { num_frames: 1, size: 2, ..Default::default() };
         let clip = PreprocessedClip::from_u8(vec![255; 12], &config).unwrap();
         let norm = clip.normalised();
         assert!((norm[0] - (1.0 - CLIP_MEAN[0]) / CLIP_STD[0]).abs() < 1e-6);
-        let err = PreprocessedClip::from_u8(vec![0; 11], &config)
-            .unwrap_err()
-            .to_string();
+        let err = PreprocessedClip::from_u8(vec![0; 11], &config).unwrap_err().to_string();
         assert!(err.contains("11 bytes, expected 12"), "{err}");
     }
 }

@@ -28,14 +28,9 @@ impl ScaleCrop {
     /// Geometry for an image of `height` x `width` (both > 0) scaled so its short side is
     /// `size`, then centre-cropped to `size` x `size`.
     pub fn new(height: usize, width: usize, size: usize) -> Self {
-        let scaled_long = |long: usize, short: usize| {
-            ((long as f64 / short as f64) * size as f64).floor() as usize
-        };
-        let (scaled_height, scaled_width) = if width < height {
-            (scaled_long(height, width), size)
-        } else {
-            (size, scaled_long(width, height))
-        };
+        let scaled_long = |long: usize, short: usize| ((long as f64 / short as f64) * size as f64).floor() as usize;
+        let (scaled_height, scaled_width) =
+            if width < height { (scaled_long(height, width), size) } else { (size, scaled_long(width, height)) };
         ScaleCrop {
             scaled_height,
             scaled_width,
@@ -74,12 +69,7 @@ fn axis_taps(in_len: usize, out_len: usize, offset: usize, count: usize) -> Vec<
             let i0 = (src as usize).min(in_len - 1);
             let i1 = if i0 < in_len - 1 { i0 + 1 } else { i0 };
             let w1 = src - i0 as f32;
-            Tap {
-                i0,
-                i1,
-                w0: 1.0 - w1,
-                w1,
-            }
+            Tap { i0, i1, w0: 1.0 - w1, w1 }
         })
         .collect()
 }
@@ -113,13 +103,7 @@ mod tests {
         // 1280x720 -> 398x224, crop at x = 87
         assert_eq!(
             ScaleCrop::new(720, 1280, 224),
-            ScaleCrop {
-                scaled_height: 224,
-                scaled_width: 398,
-                top: 0,
-                left: 87,
-                size: 224
-            }
+            ScaleCrop { scaled_height: 224, scaled_width: 398, top: 0, left: 87, size: 224 }
         );
         // 300 wide x 500 high -> 224x373; (373 - 224) / 2 = 74.5 rounds to 74 (even)
         assert_eq!(ScaleCrop::new(500, 300, 224).top, 74);
@@ -146,13 +130,7 @@ mod tests {
         let rgb = [0u8, 0, 0, 10, 10, 10, 20, 20, 20, 30, 30, 30];
         let taps = axis_taps(4, 2, 0, 2);
         assert_eq!((taps[0].i0, taps[0].i1), (0, 1));
-        let g = ScaleCrop {
-            scaled_height: 1,
-            scaled_width: 2,
-            top: 0,
-            left: 0,
-            size: 1,
-        };
+        let g = ScaleCrop { scaled_height: 1, scaled_width: 2, top: 0, left: 0, size: 1 };
         let out = scale_and_crop(&rgb, 1, 4, &g);
         assert_eq!(out, [5.0, 5.0, 5.0]);
     }

@@ -7,24 +7,13 @@
 ///
 /// Panics if `available == 0` or `count == 0`; callers check both first.
 pub fn linspace_indices(available: usize, count: usize) -> Vec<usize> {
-    assert!(
-        available > 0 && count > 0,
-        "linspace over {available} frames for {count} picks"
-    );
+    assert!(available > 0 && count > 0, "linspace over {available} frames for {count} picks");
     if count == 1 {
         return vec![0];
     }
     let last = available - 1;
     let step = last as f64 / (count - 1) as f64;
-    (0..count)
-        .map(|i| {
-            if i == count - 1 {
-                last
-            } else {
-                (i as f64 * step) as usize
-            }
-        })
-        .collect()
+    (0..count).map(|i| if i == count - 1 { last } else { (i as f64 * step) as usize }).collect()
 }
 
 #[cfg(test)]

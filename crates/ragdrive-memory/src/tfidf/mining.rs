@@ -43,11 +43,7 @@ pub struct MiningConfig {
 
 impl Default for MiningConfig {
     fn default() -> Self {
-        MiningConfig {
-            positive_ranks: 1..4,
-            negative_ranks: 200..3000,
-            max_negatives: 1000,
-        }
+        MiningConfig { positive_ranks: 1..4, negative_ranks: 200..3000, max_negatives: 1000 }
     }
 }
 
@@ -55,12 +51,7 @@ impl MiningConfig {
     /// The negative band actually used for `m` candidates (see the module doc).
     pub fn negative_band(&self, m: usize) -> Range<usize> {
         let start = self.negative_ranks.start.min(m / 4);
-        let end = self
-            .negative_ranks
-            .end
-            .min(start.saturating_add(self.max_negatives))
-            .min(m / 2)
-            .max(start);
+        let end = self.negative_ranks.end.min(start.saturating_add(self.max_negatives)).min(m / 2).max(start);
         start..end
     }
 
@@ -80,11 +71,7 @@ pub struct MinedExamples {
 
 /// Mines positives and negatives for every sample of `matrix`. `progress` advances by
 /// one per anchor.
-pub fn mine(
-    matrix: &TfidfMatrix,
-    config: &MiningConfig,
-    progress: Option<&ProgressBar>,
-) -> Vec<MinedExamples> {
+pub fn mine(matrix: &TfidfMatrix, config: &MiningConfig, progress: Option<&ProgressBar>) -> Vec<MinedExamples> {
     let n = matrix.len();
     let m = n.saturating_sub(1);
     let positive_band = config.positive_band(m);
@@ -102,10 +89,7 @@ pub fn mine(
             if let Some(bar) = progress {
                 bar.inc(1);
             }
-            MinedExamples {
-                positives,
-                negatives,
-            }
+            MinedExamples { positives, negatives }
         })
         .collect()
 }
@@ -155,24 +139,10 @@ mod tests {
 
     #[test]
     fn positives_skip_the_top_rank_and_exclude_the_anchor() {
-        let docs = [
-            "car stops red light",
-            "car stops red light",
-            "car stops light",
-            "car stops",
-            "car",
-            "road clear",
-        ];
-        let mined = mine(
-            &TfidfMatrix::fit_transform(&docs),
-            &MiningConfig::default(),
-            None,
-        );
+        let docs = ["car stops red light", "car stops red light", "car stops light", "car stops", "car", "road clear"];
+        let mined = mine(&TfidfMatrix::fit_transform(&docs), &MiningConfig::default(), None);
         // Anchor 0: doc 1 is the top rank (identical), skipped; then 2, 3, 4.
         assert_eq!(mined[0].positives, vec![2, 3, 4]);
-        assert!(mined
-            .iter()
-            .enumerate()
-            .all(|(i, e)| !e.positives.contains(&i)));
+        assert!(mined.iter().enumerate().all(|(i, e)| !e.positives.contains(&i)));
     }
 }

@@ -94,26 +94,15 @@ impl TfidfMatrix {
             }
         }
         let vocabulary: Vec<String> = df.keys().map(|t| t.to_string()).collect();
-        let index: HashMap<&str, u32> = vocabulary
-            .iter()
-            .enumerate()
-            .map(|(i, t)| (t.as_str(), i as u32))
-            .collect();
+        let index: HashMap<&str, u32> = vocabulary.iter().enumerate().map(|(i, t)| (t.as_str(), i as u32)).collect();
         let n = docs.len() as f64 + 1.0;
-        let idf: Vec<f64> = df
-            .values()
-            .map(|&d| (n / (d as f64 + 1.0)).ln() + 1.0)
-            .collect();
+        let idf: Vec<f64> = df.values().map(|&d| (n / (d as f64 + 1.0)).ln() + 1.0).collect();
         let rows: Vec<SparseRow> = counts
             .iter()
             .map(|doc| {
                 // BTreeMap iteration is in term order, which is vocabulary order.
                 let terms: Vec<u32> = doc.keys().map(|t| index[t.as_str()]).collect();
-                let values = doc
-                    .values()
-                    .zip(&terms)
-                    .map(|(&c, &t)| c as f64 * idf[t as usize])
-                    .collect();
+                let values = doc.values().zip(&terms).map(|(&c, &t)| c as f64 * idf[t as usize]).collect();
                 let mut row = SparseRow { terms, values };
                 row.normalize_l2();
                 row
@@ -133,13 +122,7 @@ impl TfidfMatrix {
                 postings[t as usize].push((doc as u32, v));
             }
         }
-        TfidfMatrix {
-            vocabulary,
-            idf,
-            rows,
-            postings,
-            unit_rows,
-        }
+        TfidfMatrix { vocabulary, idf, rows, postings, unit_rows }
     }
 
     /// Number of documents.
@@ -164,10 +147,7 @@ impl TfidfMatrix {
     /// Row `doc` of the TF-IDF matrix as (column, value) pairs, ascending columns.
     pub fn row(&self, doc: usize) -> impl Iterator<Item = (usize, f64)> + '_ {
         let r = &self.rows[doc];
-        r.terms
-            .iter()
-            .map(|&t| t as usize)
-            .zip(r.values.iter().copied())
+        r.terms.iter().map(|&t| t as usize).zip(r.values.iter().copied())
     }
 
     /// Row `doc` of `cosine_similarity(X)` into `out` (length `len()`); the diagonal
@@ -200,10 +180,7 @@ mod tests {
 
     #[test]
     fn tokens_are_runs_of_two_or_more_word_chars() {
-        assert_eq!(
-            tokenize("The car's I-95 a_b x Café, 2nd!"),
-            vec!["the", "car", "95", "a_b", "café", "2nd"]
-        );
+        assert_eq!(tokenize("The car's I-95 a_b x Café, 2nd!"), vec!["the", "car", "95", "a_b", "café", "2nd"]);
         assert!(tokenize("a b . ,").is_empty());
     }
 

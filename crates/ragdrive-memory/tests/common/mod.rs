@@ -84,31 +84,18 @@ pub fn entry_with(id: &str, seed: u64, g: FrameGeometry) -> MemoryEntry {
         id: id.to_string(),
         embedding: unit(seed, DIM as usize),
         retrieval_input: values(seed + 1, INPUT_DIM as usize),
-        signals: Signals {
-            speed: series(0),
-            curvature: series(1),
-            acceleration: series(2),
-            course: series(3),
-        },
+        signals: Signals { speed: series(0), curvature: series(1), acceleration: series(2), course: series(3) },
         action: format!("The car slows down ({seed})"),
         justification: format!("because the light is red ({seed})"),
         source: format!("videos/{id}.mp4"),
-        frames: Frames {
-            t: g.t,
-            h: g.h,
-            w: g.w,
-            data: (0..g.byte_len()).map(|i| (i * 31 + seed) as u8).collect(),
-        },
+        frames: Frames { t: g.t, h: g.h, w: g.w, data: (0..g.byte_len()).map(|i| (i * 31 + seed) as u8).collect() },
     }
 }
 
 /// Every file directly in `dir` (names).
 pub fn file_names(dir: &Path) -> Vec<String> {
-    let mut names: Vec<String> = std::fs::read_dir(dir)
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .collect();
+    let mut names: Vec<String> =
+        std::fs::read_dir(dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
     names.sort();
     names
 }

@@ -57,7 +57,10 @@ pub fn tokenize_segments(segments: &[CaptionSegment]) -> Vec<(String, Vec<String
 
 /// BLEU-1..4, ROUGE_L and CIDEr-D (and METEOR when `meteor_jar` is given)
 /// of already tokenized segments.
-pub fn score_tokenized(tokenized: &[(String, Vec<String>)], meteor_jar: Option<&meteor::JarLocation>) -> Result<CaptionScores> {
+pub fn score_tokenized(
+    tokenized: &[(String, Vec<String>)],
+    meteor_jar: Option<&meteor::JarLocation>,
+) -> Result<CaptionScores> {
     let segments: Vec<(&str, Vec<&str>)> =
         tokenized.iter().map(|(h, r)| (h.as_str(), r.iter().map(String::as_str).collect())).collect();
     let meteor = match meteor_jar {

@@ -37,12 +37,7 @@ pub(crate) struct Lexeme<'r, A> {
 
 fn compile(pattern: &str) -> Result<DFA, String> {
     DFA::builder()
-        .configure(
-            DFA::config()
-                .match_kind(MatchKind::All)
-                .minimum_cache_clear_count(None)
-                .cache_capacity(8 << 20),
-        )
+        .configure(DFA::config().match_kind(MatchKind::All).minimum_cache_clear_count(None).cache_capacity(8 << 20))
         .syntax(syntax::Config::new().unicode(true).utf8(true))
         .thompson(thompson::Config::new().utf8(true))
         .build(pattern)

@@ -60,7 +60,10 @@ pub(crate) enum Action {
 
 /// Named sub-expressions, referenced as `{NAME}` (JFlex macros).
 const MACROS: &[(&str, &str)] = &[
-    ("SGML1", r#"<(?:[!?][A-Za-z\-][^>\r\n]*|[A-Za-z][A-Za-z0-9_:.\-]*(?:[ ]+(?:[A-Za-z][A-Za-z0-9_:.\-]*|[A-Za-z][A-Za-z0-9_:.\-]*[ ]*=[ ]*(?:'[^']*'|"[^"]*"|[A-Za-z][A-Za-z0-9_:.\-]*)))*[ ]*/?|/[A-Za-z][A-Za-z0-9_:.\-]*)[ ]*>"#),
+    (
+        "SGML1",
+        r#"<(?:[!?][A-Za-z\-][^>\r\n]*|[A-Za-z][A-Za-z0-9_:.\-]*(?:[ ]+(?:[A-Za-z][A-Za-z0-9_:.\-]*|[A-Za-z][A-Za-z0-9_:.\-]*[ ]*=[ ]*(?:'[^']*'|"[^"]*"|[A-Za-z][A-Za-z0-9_:.\-]*)))*[ ]*/?|/[A-Za-z][A-Za-z0-9_:.\-]*)[ ]*>"#,
+    ),
     ("SPMDASH", r"&(?i:MD|mdash|ndash);|[\x{0096}\x{0097}\x{2013}\x{2014}\x{2015}]"),
     ("SPAMP", r"&(?i:amp);"),
     ("SPPUNC", r"&(?:(?i:HT|TL|UR|LR|QC|QL|QR|odq|cdq)|#[0-9]+);"),
@@ -77,12 +80,21 @@ const MACROS: &[(&str, &str)] = &[
     // 3.4.1 still lets a number start with a colon (`:10:10`), as in 2009.
     ("NUM", r"{DIGIT}+|{DIGIT}*(?:[.:,\x{00AD}\x{066B}\x{066C}]{DIGIT}+)+"),
     ("NUMBER", r"[\-+]?(?:{NUM})"),
-    ("SUBSUPNUM", r"[\x{207A}\x{207B}\x{208A}\x{208B}]?(?:[\x{2070}\x{00B9}\x{00B2}\x{00B3}\x{2074}-\x{2079}]+|[\x{2080}-\x{2089}]+)"),
+    (
+        "SUBSUPNUM",
+        r"[\x{207A}\x{207B}\x{208A}\x{208B}]?(?:[\x{2070}\x{00B9}\x{00B2}\x{00B3}\x{2074}-\x{2079}]+|[\x{2080}-\x{2089}]+)",
+    ),
     ("FRAC", r"(?:{DIGIT}{1,4}[\- \x{00A0}])?{DIGIT}{1,4}(?:\\?/|\x{2044}){DIGIT}{1,4}"),
     ("FRAC2", r"[\x{00BC}\x{00BD}\x{00BE}\x{2153}-\x{215E}]"),
     ("DOLSIGN", r"[A-Z]*\$|#"),
-    ("DOLSIGN2", r"[\x{00A2}\x{00A3}\x{00A4}\x{00A5}\x{0080}\x{20A0}\x{20AA}\x{20AC}\x{20B9}\x{060B}\x{0E3F}\x{20A4}\x{FFE0}\x{FFE1}\x{FFE5}\x{FFE6}]"),
-    ("LETTER", r"[\p{L}\x{00AD}\x{0237}-\x{024F}\x{02C2}-\x{02C5}\x{02D2}-\x{02DF}\x{02E5}-\x{02FF}\x{0300}-\x{036F}\x{0370}-\x{037D}\x{0384}\x{0385}\x{03CF}\x{03F6}\x{03FC}-\x{03FF}\x{0483}-\x{0487}\x{04CF}\x{04F6}-\x{04FF}\x{0510}-\x{0525}\x{055A}-\x{055F}\x{0591}-\x{05BD}\x{05BF}\x{05C1}\x{05C2}\x{05C4}\x{05C5}\x{05C7}\x{0615}-\x{061A}\x{063B}-\x{063F}\x{064B}-\x{065E}\x{0670}\x{06D6}-\x{06EF}\x{06FA}-\x{06FF}\x{070F}\x{0711}\x{0730}-\x{074F}\x{0750}-\x{077F}\x{07A6}-\x{07B1}\x{07CA}-\x{07F5}\x{07FA}\x{0900}-\x{0903}\x{093C}\x{093E}-\x{094E}\x{0951}-\x{0955}\x{0962}-\x{0963}\x{0981}-\x{0983}\x{09BC}-\x{09C4}\x{09C7}\x{09C8}\x{09CB}-\x{09CD}\x{09D7}\x{09E2}\x{09E3}\x{0A01}-\x{0A03}\x{0A3C}\x{0A3E}-\x{0A4F}\x{0A81}-\x{0A83}\x{0ABC}-\x{0ACF}\x{0B82}\x{0BBE}-\x{0BC2}\x{0BC6}-\x{0BC8}\x{0BCA}-\x{0BCD}\x{0C01}-\x{0C03}\x{0C3E}-\x{0C56}\x{0D3E}-\x{0D44}\x{0D46}-\x{0D48}\x{0E30}-\x{0E3A}\x{0E47}-\x{0E4E}\x{0EB1}-\x{0EBC}\x{0EC8}-\x{0ECD}]|{SPLET}"),
+    (
+        "DOLSIGN2",
+        r"[\x{00A2}\x{00A3}\x{00A4}\x{00A5}\x{0080}\x{20A0}\x{20AA}\x{20AC}\x{20B9}\x{060B}\x{0E3F}\x{20A4}\x{FFE0}\x{FFE1}\x{FFE5}\x{FFE6}]",
+    ),
+    (
+        "LETTER",
+        r"[\p{L}\x{00AD}\x{0237}-\x{024F}\x{02C2}-\x{02C5}\x{02D2}-\x{02DF}\x{02E5}-\x{02FF}\x{0300}-\x{036F}\x{0370}-\x{037D}\x{0384}\x{0385}\x{03CF}\x{03F6}\x{03FC}-\x{03FF}\x{0483}-\x{0487}\x{04CF}\x{04F6}-\x{04FF}\x{0510}-\x{0525}\x{055A}-\x{055F}\x{0591}-\x{05BD}\x{05BF}\x{05C1}\x{05C2}\x{05C4}\x{05C5}\x{05C7}\x{0615}-\x{061A}\x{063B}-\x{063F}\x{064B}-\x{065E}\x{0670}\x{06D6}-\x{06EF}\x{06FA}-\x{06FF}\x{070F}\x{0711}\x{0730}-\x{074F}\x{0750}-\x{077F}\x{07A6}-\x{07B1}\x{07CA}-\x{07F5}\x{07FA}\x{0900}-\x{0903}\x{093C}\x{093E}-\x{094E}\x{0951}-\x{0955}\x{0962}-\x{0963}\x{0981}-\x{0983}\x{09BC}-\x{09C4}\x{09C7}\x{09C8}\x{09CB}-\x{09CD}\x{09D7}\x{09E2}\x{09E3}\x{0A01}-\x{0A03}\x{0A3C}\x{0A3E}-\x{0A4F}\x{0A81}-\x{0A83}\x{0ABC}-\x{0ACF}\x{0B82}\x{0BBE}-\x{0BC2}\x{0BC6}-\x{0BC8}\x{0BCA}-\x{0BCD}\x{0C01}-\x{0C03}\x{0C3E}-\x{0C56}\x{0D3E}-\x{0D44}\x{0D46}-\x{0D48}\x{0E30}-\x{0E3A}\x{0E47}-\x{0E4E}\x{0EB1}-\x{0EBC}\x{0EC8}-\x{0ECD}]|{SPLET}",
+    ),
     ("WORD", r"(?:{LETTER})(?:{LETTER}|{DIGIT})*(?:[.!?](?:{LETTER})(?:{LETTER}|{DIGIT})*)*"),
     // 3.4.1 still has the 2009 THING: no numbers with decimals around hyphens.
     ("THING", r"(?:[dDoOlL]{APOSETCETERA}{ALNUM})?{ALNUM}+(?:{HYPHEN}(?:[dDoOlL]{APOSETCETERA}{ALNUM})?{ALNUM}+)*"),
@@ -94,30 +106,60 @@ const MACROS: &[(&str, &str)] = &[
     ("REDAUX", r"{APOS}(?:[msdMSD]|(?i:re|ve|ll))"),
     ("SWORD", r"[A-Za-z\x{00AD}]*[A-MO-Za-mo-z]\x{00AD}*"),
     ("SREDAUX", r"(?i:n){APOSETCETERA}(?i:t)"),
-    ("APOWORD", r"{APOS}(?i:n)(?:{APOS})?|[lLdDjJ]{APOS}|(?i:dunkin){APOS}|(?i:somethin){APOS}|(?i:ol){APOS}|{APOS}(?i:em)|(?i:diff){APOSETCETERA}(?i:rent)|[A-HJ-XZn]{APOSETCETERA}\p{L}{2}\p{L}*|{APOS}[2-9]0(?i:s)|{APOS}(?i:till?)|\p{L}\p{L}*[aeiouyAEIOUY]{APOSETCETERA}[aeiouA-Z]\p{L}*|{APOS}(?i:cause)|(?i:cont'd)\.?|(?i:nor'easter|c'mon|e'er|s'mores|ev'ry|li'l|nat'l)|(?i:o){APOSETCETERA}(?i:o)"),
+    (
+        "APOWORD",
+        r"{APOS}(?i:n)(?:{APOS})?|[lLdDjJ]{APOS}|(?i:dunkin){APOS}|(?i:somethin){APOS}|(?i:ol){APOS}|{APOS}(?i:em)|(?i:diff){APOSETCETERA}(?i:rent)|[A-HJ-XZn]{APOSETCETERA}\p{L}{2}\p{L}*|{APOS}[2-9]0(?i:s)|{APOS}(?i:till?)|\p{L}\p{L}*[aeiouyAEIOUY]{APOSETCETERA}[aeiouA-Z]\p{L}*|{APOS}(?i:cause)|(?i:cont'd)\.?|(?i:nor'easter|c'mon|e'er|s'mores|ev'ry|li'l|nat'l)|(?i:o){APOSETCETERA}(?i:o)",
+    ),
     ("APOWORD2", r"(?i:y){APOS}"),
     ("FULLURL", r#"(?i:https?)://[^ \t\n\f\r"<>|()]+[^ \t\n\f\r"<>|.!?(){},\-]"#),
-    ("LIKELYURL", r#"(?:(?:(?i:www)\.(?:[^ \t\n\f\r"<>|.!?(){},]+\.)+[a-zA-Z]{2,4})|(?:(?:[^ \t\n\f\r"`'<>|.!?(){}\x{2C}-\x{5F}$]+\.)+(?i:com|net|org|edu)))(?:/[^ \t\n\f\r"<>|()]+[^ \t\n\f\r"<>|.!?(){},\-])?"#),
+    (
+        "LIKELYURL",
+        r#"(?:(?:(?i:www)\.(?:[^ \t\n\f\r"<>|.!?(){},]+\.)+[a-zA-Z]{2,4})|(?:(?:[^ \t\n\f\r"`'<>|.!?(){}\x{2C}-\x{5F}$]+\.)+(?i:com|net|org|edu)))(?:/[^ \t\n\f\r"<>|()]+[^ \t\n\f\r"<>|.!?(){},\-])?"#,
+    ),
     // The 3.4.1 EMAIL: anything up to `@`, then a loose domain.
-    ("EMAIL", r#"(?:&(?i:lt);|<)?[a-zA-Z0-9][^ \t\n\f\r"<>|()\x{00A0}{}]*@(?:[^ \t\n\f\r"<>|(){}.\x{00A0}]+\.)*[^ \t\n\f\r"<>|(){}\[\].,\x{00A0}]+(?:&(?i:gt);|>)?"#),
-    ("TWITTER", r"[@\x{FF20}][a-zA-Z_][a-zA-Z_0-9]*|[#\x{FF03}](?:{LETTER})(?:{LETTER}|{DIGIT}|_)*(?:{LETTER}|{DIGIT})"),
+    (
+        "EMAIL",
+        r#"(?:&(?i:lt);|<)?[a-zA-Z0-9][^ \t\n\f\r"<>|()\x{00A0}{}]*@(?:[^ \t\n\f\r"<>|(){}.\x{00A0}]+\.)*[^ \t\n\f\r"<>|(){}\[\].,\x{00A0}]+(?:&(?i:gt);|>)?"#,
+    ),
+    (
+        "TWITTER",
+        r"[@\x{FF20}][a-zA-Z_][a-zA-Z_0-9]*|[#\x{FF03}](?:{LETTER})(?:{LETTER}|{DIGIT}|_)*(?:{LETTER}|{DIGIT})",
+    ),
     ("ABMONTH", r"(?i:Jan|Feb|Mar|Apr|Jun|Jul|Aug|Sep|Sept|Oct|Nov|Dec)"),
     ("ABDAYS", r"(?i:Mon|Tue|Tues|Wed|Thu|Thurs|Fri)"),
-    ("ABSTATE", r"(?i:Ala|Ariz)|[A](?i:z)|[A](?i:rk)|(?i:Calif|Colo|Conn|Ct|Dak)|[D](?i:el)|(?i:Fla|Ga)|[I](?i:ll)|(?i:Ind|Kans?|Ky)|[L](?i:a)|[M](?i:ass)|(?i:Md|Mich|Minn)|[M](?i:iss)|(?i:Mo|Mont|Neb|Nev|Okla)|[O](?i:re)|[P](?i:a)|(?i:Penn|Tenn)|[T](?i:ex)|(?i:Va|Vt)|[W](?i:ash)|(?i:Wisc?|Wyo)"),
+    (
+        "ABSTATE",
+        r"(?i:Ala|Ariz)|[A](?i:z)|[A](?i:rk)|(?i:Calif|Colo|Conn|Ct|Dak)|[D](?i:el)|(?i:Fla|Ga)|[I](?i:ll)|(?i:Ind|Kans?|Ky)|[L](?i:a)|[M](?i:ass)|(?i:Md|Mich|Minn)|[M](?i:iss)|(?i:Mo|Mont|Neb|Nev|Okla)|[O](?i:re)|[P](?i:a)|(?i:Penn|Tenn)|[T](?i:ex)|(?i:Va|Vt)|[W](?i:ash)|(?i:Wisc?|Wyo)",
+    ),
     ("ABCOMP", r"(?i:Inc|Cos?|Corp|Pp?t[ye]s?|Ltd|Plc|Rt|Bancorp|Bhd|Assn|Univ|Intl|Sys)"),
     ("ABNUM", r"(?i:tel|est|ext|sq)"),
     ("ABPTIT", r"(?i:Jr|Sr|Bros|(?:Ed|Ph)\.D|Blvd|Rd|Esq)"),
     ("ABBREV1", r"(?:{ABMONTH}|{ABDAYS}|{ABSTATE}|{ABCOMP}|{ABNUM}|{ABPTIT}|(?i:etc|al|seq|Bldg))\."),
-    ("ACRO", r"[A-Za-z](?:\.[A-Za-z])*|(?i:Canada|Sino|Korean|EU|Japan|non)-(?i:U\.S)|(?i:U\.S\.-)(?i:U\.K|U\.S\.S\.R)"),
-    ("ACRO2", r"[A-Za-z](?:\.[A-Za-z])+|(?i:Canada|Sino|Korean|EU|Japan|non)-(?i:U\.S)|(?i:U\.S\.-)(?i:U\.K|U\.S\.S\.R)"),
-    ("ABTITLE", r"(?i:Mr|Mrs|Ms|Mx)|[M](?i:iss)|(?i:Drs?|Profs?|Sens?|Reps?|Attys?|Lt|Col|Gen|Messrs|Govs?|Adm|Rev|Maj|Sgt|Cpl|Pvt|Capt|Ste?|Ave|Pres|Lieut|Rt|Hon|Brig|Co?mdr|Pfc|Spc|Supts?|Det|Mt|Ft|Adj|Adv|Asst|Assoc|Ens|Insp|Mlle|Mme|Msgr|Sfc)"),
+    (
+        "ACRO",
+        r"[A-Za-z](?:\.[A-Za-z])*|(?i:Canada|Sino|Korean|EU|Japan|non)-(?i:U\.S)|(?i:U\.S\.-)(?i:U\.K|U\.S\.S\.R)",
+    ),
+    (
+        "ACRO2",
+        r"[A-Za-z](?:\.[A-Za-z])+|(?i:Canada|Sino|Korean|EU|Japan|non)-(?i:U\.S)|(?i:U\.S\.-)(?i:U\.K|U\.S\.S\.R)",
+    ),
+    (
+        "ABTITLE",
+        r"(?i:Mr|Mrs|Ms|Mx)|[M](?i:iss)|(?i:Drs?|Profs?|Sens?|Reps?|Attys?|Lt|Col|Gen|Messrs|Govs?|Adm|Rev|Maj|Sgt|Cpl|Pvt|Capt|Ste?|Ave|Pres|Lieut|Rt|Hon|Brig|Co?mdr|Pfc|Spc|Supts?|Det|Mt|Ft|Adj|Adv|Asst|Assoc|Ens|Insp|Mlle|Mme|Msgr|Sfc)",
+    ),
     ("ABCOMP2", r"(?i:Invt|Elec|Natl|M[ft]g|Dept)"),
     ("ABBREV4", r"{ABTITLE}|(?i:vs)|[v]|(?i:Alex|Wm|Jos|Cie|a\.k\.a|cf|TREAS|Ph)|{ACRO}|{ABCOMP2}"),
     ("ABBREV2", r"(?:{ABBREV4})\."),
     ("ACRONYM", r"(?:{ACRO})\."),
     ("ABBREV3", r"(?i:ca|figs?|prop|nos?|sect?s?|arts?|paras?|bldg|pp|op|rs)\.|[P][t]\."),
-    ("SENTFINAL_WORDS", r"[A](?i:bout)|[A](?i:ccording)|[A](?i:dditionally)|[A](?i:fter)|[A](?i:n)|[A]|[A](?i:s)|[A](?i:t)|[B](?i:ut)|[E](?i:arlier)|[H](?i:e)|[H](?i:er)|[H](?i:ere)|[H](?i:owever)|[I](?i:f)|[I](?i:n)|[I](?i:t)|[L](?i:ast)|[M](?i:any)|[M](?i:ore)|[M](?i:r)\.|[M](?i:s)\.|[N](?i:ow)|[O](?i:nce)|[O](?i:ne)|[O](?i:ther)|[O](?i:ur)|[S](?i:he)|[S](?i:ince)|[S](?i:o)|[S](?i:ome)|[S](?i:uch)|[T](?i:hat)|[T](?i:he)|[T](?i:hen)|[T](?i:here)|[T](?i:hese)|[T](?i:hey)|[T](?i:his)|[W](?i:e)|[W](?i:hen)|[W](?i:hile)|[W](?i:hat)|[Y](?i:et)|[Y](?i:ou)"),
-    ("PHONE", r"(?:\([0-9]{2,3}\)[ \x{00A0}]?|(?:\+\+?)?(?:[0-9]{2,4}[\- \x{00A0}])?[0-9]{2,4}[\- \x{00A0}])[0-9]{3,4}[\- \x{00A0}]?[0-9]{3,5}|(?:(?:\+\+?)?[0-9]{2,4}\.)?[0-9]{2,4}\.[0-9]{3,4}\.[0-9]{3,5}"),
+    (
+        "SENTFINAL_WORDS",
+        r"[A](?i:bout)|[A](?i:ccording)|[A](?i:dditionally)|[A](?i:fter)|[A](?i:n)|[A]|[A](?i:s)|[A](?i:t)|[B](?i:ut)|[E](?i:arlier)|[H](?i:e)|[H](?i:er)|[H](?i:ere)|[H](?i:owever)|[I](?i:f)|[I](?i:n)|[I](?i:t)|[L](?i:ast)|[M](?i:any)|[M](?i:ore)|[M](?i:r)\.|[M](?i:s)\.|[N](?i:ow)|[O](?i:nce)|[O](?i:ne)|[O](?i:ther)|[O](?i:ur)|[S](?i:he)|[S](?i:ince)|[S](?i:o)|[S](?i:ome)|[S](?i:uch)|[T](?i:hat)|[T](?i:he)|[T](?i:hen)|[T](?i:here)|[T](?i:hese)|[T](?i:hey)|[T](?i:his)|[W](?i:e)|[W](?i:hen)|[W](?i:hile)|[W](?i:hat)|[Y](?i:et)|[Y](?i:ou)",
+    ),
+    (
+        "PHONE",
+        r"(?:\([0-9]{2,3}\)[ \x{00A0}]?|(?:\+\+?)?(?:[0-9]{2,4}[\- \x{00A0}])?[0-9]{2,4}[\- \x{00A0}])[0-9]{3,4}[\- \x{00A0}]?[0-9]{3,5}|(?:(?:\+\+?)?[0-9]{2,4}\.)?[0-9]{2,4}\.[0-9]{3,4}\.[0-9]{3,5}",
+    ),
     ("HYPHEN", r"[\-_\x{058A}\x{2010}\x{2011}]"),
     ("LDOTS", r"\.\.\.+|[\x{0085}\x{2026}]"),
     ("SPACEDLDOTS", r"\.[ \x{00A0}](?:\.[ \x{00A0}])+\."),
@@ -126,10 +168,16 @@ const MACROS: &[(&str, &str)] = &[
     ("INSENTP", r"[,;:\x{3001}]"),
     ("QUOTES", r"{APOS}|[`\x{2018}-\x{201F}\x{0082}\x{0084}\x{0091}-\x{0094}\x{2039}\x{203A}\x{00AB}\x{00BB}]{1,2}"),
     ("DBLQUOT", r#""|&(?i:quot);|[`'\x{0091}\x{0092}\x{2018}\x{2019}]'"#),
-    ("TBSPEC", r"-(?i:RRB|LRB|RCB|LCB|RSB|LSB)-|(?i:C\.D\.s|pro-|anti-|S&P-500|S&amp;P-500|S&Ls|S&amp;Ls)|(?i:Cap){APOS}(?i:n)|(?i:c){APOS}(?i:est)"),
+    (
+        "TBSPEC",
+        r"-(?i:RRB|LRB|RCB|LCB|RSB|LSB)-|(?i:C\.D\.s|pro-|anti-|S&P-500|S&amp;P-500|S&Ls|S&amp;Ls)|(?i:Cap){APOS}(?i:n)|(?i:c){APOS}(?i:est)",
+    ),
     ("TBSPEC2", r"{APOS}[0-9][0-9]"),
     ("SMILEY", r"[<>]?[:;=][\-o*']?[()DPdpO\\{@|\[\]]"),
-    ("MISCSYMBOL", r"[+%&~\^|\\\x{00A6}\x{00A7}\x{00A8}\x{00A9}\x{00AC}\x{00AE}\x{00AF}\x{00B0}-\x{00B3}\x{00B4}-\x{00BA}\x{00D7}\x{00F7}\x{0387}\x{05BE}\x{05C0}\x{05C3}\x{05C6}\x{05F3}\x{05F4}\x{0600}-\x{0603}\x{0606}-\x{060A}\x{060C}\x{0614}\x{061B}\x{061E}\x{066A}\x{066D}\x{0703}-\x{070D}\x{07F6}\x{07F7}\x{07F8}\x{0964}\x{0965}\x{0E4F}\x{1FBD}\x{2016}\x{2017}\x{2020}-\x{2025}\x{2030}-\x{2038}\x{203B}\x{203C}\x{2043}\x{203E}-\x{2042}\x{2044}\x{207A}-\x{207F}\x{208A}-\x{208E}\x{2100}-\x{214F}\x{2190}-\x{21FF}\x{2200}-\x{2BFF}\x{3001}-\x{3006}\x{3008}-\x{3020}\x{30FB}\x{FF01}-\x{FF0F}\x{FF1A}-\x{FF20}\x{FF3B}-\x{FF40}\x{FF5B}-\x{FF65}]"),
+    (
+        "MISCSYMBOL",
+        r"[+%&~\^|\\\x{00A6}\x{00A7}\x{00A8}\x{00A9}\x{00AC}\x{00AE}\x{00AF}\x{00B0}-\x{00B3}\x{00B4}-\x{00BA}\x{00D7}\x{00F7}\x{0387}\x{05BE}\x{05C0}\x{05C3}\x{05C6}\x{05F3}\x{05F4}\x{0600}-\x{0603}\x{0606}-\x{060A}\x{060C}\x{0614}\x{061B}\x{061E}\x{066A}\x{066D}\x{0703}-\x{070D}\x{07F6}\x{07F7}\x{07F8}\x{0964}\x{0965}\x{0E4F}\x{1FBD}\x{2016}\x{2017}\x{2020}-\x{2025}\x{2030}-\x{2038}\x{203B}\x{203C}\x{2043}\x{203E}-\x{2042}\x{2044}\x{207A}-\x{207F}\x{208A}-\x{208E}\x{2100}-\x{214F}\x{2190}-\x{21FF}\x{2200}-\x{2BFF}\x{3001}-\x{3006}\x{3008}-\x{3020}\x{30FB}\x{FF01}-\x{FF0F}\x{FF1A}-\x{FF20}\x{FF3B}-\x{FF40}\x{FF5B}-\x{FF65}]",
+    ),
 ];
 
 /// `(head, trailing context, action)` in JFlex rule order.
@@ -225,8 +273,12 @@ fn expand(pattern: &str) -> Result<String, String> {
         let escape = out.ends_with("\\p") || out.ends_with("\\P") || out.ends_with("\\x");
         match name {
             // `\p{L}` and `\x{00A0}` are regex syntax, not macro references.
-            Some(n) if !escape
-                && !n.is_empty() && n.chars().all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || c == '_') && n.starts_with(|c: char| c.is_ascii_uppercase()) => {
+            Some(n)
+                if !escape
+                    && !n.is_empty()
+                    && n.chars().all(|c| c.is_ascii_uppercase() || c.is_ascii_digit() || c == '_')
+                    && n.starts_with(|c: char| c.is_ascii_uppercase()) =>
+            {
                 let body = MACROS
                     .iter()
                     .find(|(k, _)| *k == n)

@@ -118,7 +118,10 @@ mod tests {
     #[test]
     fn contractions_and_possessives() {
         assert_eq!(tok("The car's slowing down, because it's red."), "the car 's slowing down because it 's red");
-        assert_eq!(tok("I don't know. It can't go! Won't stop? Cannot."), "i do n't know it ca n't go wo n't stop can not");
+        assert_eq!(
+            tok("I don't know. It can't go! Won't stop? Cannot."),
+            "i do n't know it ca n't go wo n't stop can not"
+        );
         assert_eq!(tok("the cars' lights"), "the cars lights");
     }
 

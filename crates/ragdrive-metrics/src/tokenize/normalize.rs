@@ -63,7 +63,10 @@ fn replace_ignore_ascii_case(s: &str, from: &str, to: &str) -> String {
     let mut out = String::with_capacity(s.len());
     let mut i = 0;
     while i < s.len() {
-        if s[i..].len() >= from.len() && s.is_char_boundary(i + from.len()) && s[i..i + from.len()].eq_ignore_ascii_case(from) {
+        if s[i..].len() >= from.len()
+            && s.is_char_boundary(i + from.len())
+            && s[i..i + from.len()].eq_ignore_ascii_case(from)
+        {
             out.push_str(to);
             i += from.len();
         } else {

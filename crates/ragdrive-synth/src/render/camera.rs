@@ -23,13 +23,7 @@ pub struct Camera {
 impl Camera {
     pub fn new(pose: Pose, size: usize) -> Self {
         let s = size as f32;
-        Camera {
-            pose,
-            size,
-            focal: FOCAL * s,
-            cx: 0.5 * s,
-            cy: HORIZON * s,
-        }
+        Camera { pose, size, focal: FOCAL * s, cx: 0.5 * s, cy: HORIZON * s }
     }
 
     /// Forward distance of the road seen at row `v`, if the row is below the horizon.
@@ -49,10 +43,7 @@ impl Camera {
     /// Lateral offset and forward distance of a world point in the camera frame.
     pub fn camera_offset(&self, p: Vec2) -> (f32, f32) {
         let rel = p - self.pose.pos;
-        (
-            rel.dot(Vec2::right_of(self.pose.heading)),
-            rel.dot(Vec2::heading(self.pose.heading)),
-        )
+        (rel.dot(Vec2::right_of(self.pose.heading)), rel.dot(Vec2::heading(self.pose.heading)))
     }
 
     /// Pixel column of lateral offset `x` at forward distance `z`.

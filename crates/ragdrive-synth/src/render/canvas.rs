@@ -10,10 +10,7 @@ pub struct Canvas {
 
 impl Canvas {
     pub fn new(size: usize) -> Self {
-        Canvas {
-            size,
-            pixels: vec![[0.0; 3]; size * size],
-        }
+        Canvas { size, pixels: vec![[0.0; 3]; size * size] }
     }
 
     pub fn at(&mut self, u: usize, v: usize) -> &mut Rgb {
@@ -39,8 +36,7 @@ impl Canvas {
                 let sx = if mirror { out - 1 - ox } else { ox };
                 let mut sum = [0.0f32; 3];
                 for y in oy * factor..(oy + 1) * factor {
-                    let row = &self.pixels
-                        [y * self.size + sx * factor..y * self.size + (sx + 1) * factor];
+                    let row = &self.pixels[y * self.size + sx * factor..y * self.size + (sx + 1) * factor];
                     for p in row {
                         for c in 0..3 {
                             sum[c] += p[c].clamp(0.0, 1.0);
@@ -57,11 +53,7 @@ impl Canvas {
 }
 
 pub fn mix(a: Rgb, b: Rgb, t: f32) -> Rgb {
-    [
-        a[0] + (b[0] - a[0]) * t,
-        a[1] + (b[1] - a[1]) * t,
-        a[2] + (b[2] - a[2]) * t,
-    ]
+    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
 }
 
 pub fn scale(a: Rgb, k: f32) -> Rgb {

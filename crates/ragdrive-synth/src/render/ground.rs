@@ -43,42 +43,24 @@ enum Surface {
 impl Ground<'_> {
     /// The terms of a ground row at forward distance `z`.
     pub fn row(&self, z: f32) -> Row {
-        Row {
-            z,
-            fog: 1.0 - (-z / self.style.fog_distance).exp(),
-            headlights: (-z / 20.0).exp(),
-        }
+        Row { z, fog: 1.0 - (-z / self.style.fog_distance).exp(), headlights: (-z / 20.0).exp() }
     }
 
     /// Colour of world point `p` in ground row `row`, at lateral offset `x`.
     pub fn shade(&self, p: Vec2, row: &Row, x: f32) -> Rgb {
         let style = self.style;
-        let grain = hash_unit(
-            self.texture_seed,
-            (p.x * 3.0).floor() as i64,
-            (p.y * 3.0).floor() as i64,
-        ) - 0.5;
+        let grain = hash_unit(self.texture_seed, (p.x * 3.0).floor() as i64, (p.y * 3.0).floor() as i64) - 0.5;
         let (base, retroreflective) = match self.surface(p) {
-            Surface::Asphalt {
-                marking: Some(colour),
-            } => (colour, true),
+            Surface::Asphalt { marking: Some(colour) } => (colour, true),
             Surface::Asphalt { marking: None } => (scale(style.asphalt, 1.0 + 0.07 * grain), false),
             Surface::Kerb => (style.kerb, false),
             Surface::Sidewalk => {
-                let slab = hash_unit(
-                    self.texture_seed ^ 1,
-                    (p.x * 0.7).floor() as i64,
-                    (p.y * 0.7).floor() as i64,
-                );
+                let slab = hash_unit(self.texture_seed ^ 1, (p.x * 0.7).floor() as i64, (p.y * 0.7).floor() as i64);
                 (scale(style.sidewalk, 0.94 + 0.1 * slab), false)
             }
             Surface::Verge => (scale(style.verge, 1.0 + 0.25 * grain), false),
         };
-        let light = if style.night {
-            self.night_light(p, row, x, retroreflective)
-        } else {
-            1.0
-        };
+        let light = if style.night { self.night_light(p, row, x, retroreflective) } else { 1.0 };
         mix(scale(base, light), style.haze, row.fog)
     }
 
@@ -96,11 +78,7 @@ impl Ground<'_> {
         if let Some(i) = first_on {
             let (s, d) = located[i];
             // Inside a junction box the asphalt is plain.
-            let marking = if on_count > 1 {
-                None
-            } else {
-                marking(&self.roads[i], self.style, s, d)
-            };
+            let marking = if on_count > 1 { None } else { marking(&self.roads[i], self.style, s, d) };
             return Surface::Asphalt { marking };
         }
         let mut best = Surface::Verge;
@@ -121,11 +99,7 @@ impl Ground<'_> {
     fn night_light(&self, p: Vec2, row: &Row, x: f32, retroreflective: bool) -> f32 {
         let beam_half_width = 0.35 * row.z + 1.2;
         let across = (x.abs() - beam_half_width).max(0.0);
-        let headlights = if across > 0.0 {
-            row.headlights * (-across * across / 2.0).exp()
-        } else {
-            row.headlights
-        };
+        let headlights = if across > 0.0 { row.headlights * (-across * across / 2.0).exp() } else { row.headlights };
         // Lamp pools: a smooth bump of radius LAMP_REACH around each lamp.
         let lamps: f32 = self
             .lamps
@@ -173,22 +147,14 @@ fn marking(road: &Road, style: &Style, s: f32, d: f32) -> Option<Rgb> {
         return centre;
     }
     let side = if d >= 0.0 { 1.0 } else { -1.0 };
-    let lanes = if side > 0.0 {
-        road.lanes_fwd
-    } else {
-        road.lanes_back
-    };
+    let lanes = if side > 0.0 { road.lanes_fwd } else { road.lanes_back };
     let a = d.abs();
     if (a - road.lanes_edge(side)).abs() < LINE_HALF + 0.02 {
         return Some(white);
     }
     let lane_pos = a / LANE_WIDTH;
     let nearest = lane_pos.round();
-    if nearest >= 1.0
-        && nearest < lanes as f32
-        && (a - nearest * LANE_WIDTH).abs() < LINE_HALF
-        && dashed(s, 3.0, 8.0)
-    {
+    if nearest >= 1.0 && nearest < lanes as f32 && (a - nearest * LANE_WIDTH).abs() < LINE_HALF && dashed(s, 3.0, 8.0) {
         return Some(white);
     }
     None

@@ -28,25 +28,12 @@ fn supersampling(size: usize) -> usize {
 }
 
 /// Renders frame `frame` of `scene` seen from `pose` as `size` x `size` RGB8 bytes.
-pub fn render_frame(
-    scene: &Scene,
-    style: &Style,
-    frame: usize,
-    pose: Pose,
-    size: usize,
-) -> Vec<u8> {
-    assert!(
-        scene.roads.len() <= MAX_ROADS,
-        "a scene has at most {MAX_ROADS} roads"
-    );
+pub fn render_frame(scene: &Scene, style: &Style, frame: usize, pose: Pose, size: usize) -> Vec<u8> {
+    assert!(scene.roads.len() <= MAX_ROADS, "a scene has at most {MAX_ROADS} roads");
     let factor = supersampling(size);
     let cam = Camera::new(pose, size * factor);
     let t = frame as f32 * FRAME_INTERVAL;
-    let states: Vec<ActorState> = scene
-        .actors
-        .iter()
-        .map(|a| a.motion.state_at(t, &scene.roads))
-        .collect();
+    let states: Vec<ActorState> = scene.actors.iter().map(|a| a.motion.state_at(t, &scene.roads)).collect();
     let ground = Ground {
         roads: &scene.roads,
         style,
@@ -64,12 +51,7 @@ pub fn render_frame(
 }
 
 /// Lit street lamps close enough to light the visible ground.
-fn nearby_lamps(
-    scene: &Scene,
-    states: &[ActorState],
-    cam: &Camera,
-    style: &Style,
-) -> Vec<crate::geom::Vec2> {
+fn nearby_lamps(scene: &Scene, states: &[ActorState], cam: &Camera, style: &Style) -> Vec<crate::geom::Vec2> {
     if !style.lamps_lit {
         return Vec::new();
     }
@@ -88,9 +70,8 @@ fn nearby_lamps(
 
 fn background(canvas: &mut Canvas, cam: &Camera, ground: &Ground, style: &Style, seed: u64) {
     let clouds = sky::clouds(style, seed);
-    let columns: Vec<sky::Column> = (0..cam.size)
-        .map(|u| sky::column(style, seed, &clouds, cam.azimuth(u as f32 + 0.5)))
-        .collect();
+    let columns: Vec<sky::Column> =
+        (0..cam.size).map(|u| sky::column(style, seed, &clouds, cam.azimuth(u as f32 + 0.5))).collect();
     for v in 0..cam.size {
         let vc = v as f32 + 0.5;
         let ground_row = cam.ground_distance(vc).map(|z| ground.row(z));
@@ -116,14 +97,7 @@ fn surface_light(style: &Style, x: f32, z: f32) -> f32 {
     style.ambient + 1.6 * (-z / 25.0).exp() * (-across * across / 2.0).exp()
 }
 
-fn draw_props(
-    canvas: &mut Canvas,
-    cam: &Camera,
-    scene: &Scene,
-    states: &[ActorState],
-    style: &Style,
-    frame: usize,
-) {
+fn draw_props(canvas: &mut Canvas, cam: &Camera, scene: &Scene, states: &[ActorState], style: &Style, frame: usize) {
     let mut visible: Vec<(f32, f32, usize)> = states
         .iter()
         .enumerate()
@@ -135,11 +109,7 @@ fn draw_props(
     visible.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.2.cmp(&b.2)));
     for (z, x, i) in visible {
         let actor = &scene.actors[i];
-        let look = Look {
-            style,
-            frame,
-            state: states[i],
-        };
+        let look = Look { style, frame, state: states[i] };
         draw_billboard(canvas, cam, &actor.prop, &look, x, z);
         for glow in sprites::glows(&actor.prop, &look) {
             draw_glow(canvas, cam, &glow, x, z, style.rain);
@@ -171,11 +141,7 @@ fn draw_billboard(canvas: &mut Canvas, cam: &Camera, prop: &Prop, look: &Look, x
                 continue;
             }
             if let Some(texel) = sprites::texel(prop, px, py, look) {
-                let (rgb, haze) = if texel.emissive {
-                    (texel.rgb, 0.4 * fog)
-                } else {
-                    (scale(texel.rgb, light), fog)
-                };
+                let (rgb, haze) = if texel.emissive { (texel.rgb, 0.4 * fog) } else { (scale(texel.rgb, light), fog) };
                 *canvas.at(u, v) = mix(rgb, style.haze, haze);
             }
         }
@@ -194,15 +160,7 @@ fn draw_glow(canvas: &mut Canvas, cam: &Camera, glow: &Glow, x: f32, z: f32, wet
     if wet && glow.height > 0.3 {
         let (top, bottom) = (cam.row(0.0, z), cam.row(-glow.height, z));
         let length = (bottom - top).max(1.0);
-        splat(
-            canvas,
-            uc,
-            top + 0.6 * length,
-            0.7 * sigma,
-            0.6 * length,
-            glow.colour,
-            0.3 * amplitude,
-        );
+        splat(canvas, uc, top + 0.6 * length, 0.7 * sigma, 0.6 * length, glow.colour, 0.3 * amplitude);
     }
 }
 
@@ -260,11 +218,7 @@ fn bonnet(canvas: &mut Canvas, cam: &Camera, style: &Style) {
         let c = (u as f32 + 0.5 - cam.cx) / cam.cx;
         let top = n * (0.93 + 0.04 * c * c);
         for v in (top as usize).min(cam.size)..cam.size {
-            let sheen = if (v as f32) < top + 0.01 * n {
-                1.6
-            } else {
-                1.0
-            };
+            let sheen = if (v as f32) < top + 0.01 * n { 1.6 } else { 1.0 };
             *canvas.at(u, v) = scale(colour, sheen);
         }
     }

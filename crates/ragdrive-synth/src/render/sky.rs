@@ -34,12 +34,7 @@ pub fn clouds(style: &Style, seed: u64) -> Vec<Puff> {
         let base = elev - rng.range(0.0, 0.01);
         for _ in 0..3 + rng.below(5) {
             let radius = rng.range(0.03, 0.07) * (1.0 + elev);
-            puffs.push(Puff {
-                az: az + rng.range(-0.12, 0.12),
-                elev: elev + rng.range(0.0, 0.025),
-                radius,
-                base,
-            });
+            puffs.push(Puff { az: az + rng.range(-0.12, 0.12), elev: elev + rng.range(0.0, 0.025), radius, base });
         }
     }
     puffs
@@ -61,9 +56,7 @@ pub fn column(style: &Style, seed: u64, clouds: &[Puff], az: f32) -> Column {
     let phase = (seed % 1000) as f32;
     let horizon_top = match style.roadside {
         Roadside::Houses => {
-            0.03 + 0.015 * (3.0 * az + phase).sin()
-                + 0.008 * (7.0 * az + 2.0 * phase).sin()
-                + 0.004 * (19.0 * az).sin()
+            0.03 + 0.015 * (3.0 * az + phase).sin() + 0.008 * (7.0 * az + 2.0 * phase).sin() + 0.004 * (19.0 * az).sin()
         }
         Roadside::Buildings => 0.04 + 0.22 * hash_unit(seed, (az / 0.05).floor() as i64, 0).powi(2),
     };
@@ -88,19 +81,14 @@ pub fn column(style: &Style, seed: u64, clouds: &[Puff], az: f32) -> Column {
 
 /// Colour of column `col` at elevation `elev` (tangent above the horizon, > 0).
 pub fn shade(style: &Style, seed: u64, col: &Column, elev: f32) -> Rgb {
-    let sky = mix(
-        style.sky_horizon,
-        style.sky_top,
-        (elev / 0.5).clamp(0.0, 1.0).sqrt(),
-    );
+    let sky = mix(style.sky_horizon, style.sky_top, (elev / 0.5).clamp(0.0, 1.0).sqrt());
     if elev < col.horizon_top {
         return match style.roadside {
             Roadside::Houses => mix(HILLS, style.haze, 0.35),
             Roadside::Buildings => {
                 let row = (elev / 0.012).floor() as i64;
-                let lit = !col.window_gap
-                    && (elev / 0.012).fract() > 0.4
-                    && hash_unit(seed ^ 7, col.window_col, row) > 0.82;
+                let lit =
+                    !col.window_gap && (elev / 0.012).fract() > 0.4 && hash_unit(seed ^ 7, col.window_col, row) > 0.82;
                 if lit {
                     FAR_WINDOW
                 } else {
@@ -115,9 +103,7 @@ pub fn shade(style: &Style, seed: u64, col: &Column, elev: f32) -> Rgb {
         .iter()
         .filter(|(lo, hi)| elev >= *lo && elev <= *hi)
         .map(|(lo, hi)| (elev - lo) / (hi - lo))
-        .fold(None, |best: Option<f32>, t| {
-            Some(best.map_or(t, |b| b.max(t)))
-        });
+        .fold(None, |best: Option<f32>, t| Some(best.map_or(t, |b| b.max(t))));
     match cover {
         Some(t) => mix(CLOUD_BASE, CLOUD, t.sqrt()),
         None => sky,

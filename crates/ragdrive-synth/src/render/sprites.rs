@@ -14,16 +14,10 @@ pub struct Texel {
 }
 
 fn lit(rgb: Rgb) -> Option<Texel> {
-    Some(Texel {
-        rgb,
-        emissive: true,
-    })
+    Some(Texel { rgb, emissive: true })
 }
 fn paint(rgb: Rgb) -> Option<Texel> {
-    Some(Texel {
-        rgb,
-        emissive: false,
-    })
+    Some(Texel { rgb, emissive: false })
 }
 
 /// Per-frame context of a prop's appearance.
@@ -65,25 +59,12 @@ struct CarLights {
 
 fn car_lights(usage: CarUse, look: &Look) -> CarLights {
     match usage {
-        CarUse::Parked => CarLights {
-            main: 0,
-            hazard: false,
-        },
-        CarUse::Hazard => CarLights {
-            main: 0,
-            hazard: look.frame.is_multiple_of(2),
-        },
+        CarUse::Parked => CarLights { main: 0, hazard: false },
+        CarUse::Hazard => CarLights { main: 0, hazard: look.frame.is_multiple_of(2) },
         CarUse::Traffic => {
             let braking = look.state.accel < -0.3 || look.state.speed < 0.1;
-            let main = if braking {
-                2
-            } else {
-                u8::from(look.style.night)
-            };
-            CarLights {
-                main,
-                hazard: false,
-            }
+            let main = if braking { 2 } else { u8::from(look.style.night) };
+            CarLights { main, hazard: false }
         }
     }
 }
@@ -111,23 +92,10 @@ fn lamp_row(state: LightState) -> f32 {
 pub fn texel(prop: &Prop, x: f32, y: f32, look: &Look) -> Option<Texel> {
     let (w, h) = prop.size();
     match *prop {
-        Prop::Car {
-            body,
-            view,
-            van,
-            usage,
-        } => car(
-            body,
-            view,
-            van,
-            car_lights(usage, look),
-            x / w + 0.5,
-            y / h,
-            look.style.night,
-        ),
-        Prop::Pedestrian { shirt, trousers } => {
-            pedestrian(shirt, trousers, x, y, look.state.stride)
+        Prop::Car { body, view, van, usage } => {
+            car(body, view, van, car_lights(usage, look), x / w + 0.5, y / h, look.style.night)
         }
+        Prop::Pedestrian { shirt, trousers } => pedestrian(shirt, trousers, x, y, look.state.stride),
         Prop::TrafficLight { states } => {
             if x.abs() > w / 2.0 - 0.02 {
                 return None;
@@ -138,11 +106,7 @@ pub fn texel(prop: &Prop, x: f32, y: f32, look: &Look) -> Option<Texel> {
                 let r2 = x * x + (y - cy) * (y - cy);
                 if r2 < SIGNAL_LAMP_RADIUS * SIGNAL_LAMP_RADIUS {
                     let c = light_colour(state);
-                    return if state == on {
-                        lit(c)
-                    } else {
-                        paint([c[0] * 0.18, c[1] * 0.18, c[2] * 0.18])
-                    };
+                    return if state == on { lit(c) } else { paint([c[0] * 0.18, c[1] * 0.18, c[2] * 0.18]) };
                 }
             }
             paint(look.style.light_housing)
@@ -154,65 +118,27 @@ pub fn texel(prop: &Prop, x: f32, y: f32, look: &Look) -> Option<Texel> {
                 if x.abs() > 0.38 {
                     return None;
                 }
-                return if y > 0.16 && look.style.lamps_lit {
-                    lit(LAMP)
-                } else {
-                    paint([0.25, 0.25, 0.27])
-                };
+                return if y > 0.16 && look.style.lamps_lit { lit(LAMP) } else { paint([0.25, 0.25, 0.27]) };
             }
-            (x.abs() < 0.07).then_some(Texel {
-                rgb: POLE,
-                emissive: false,
-            })
+            (x.abs() < 0.07).then_some(Texel { rgb: POLE, emissive: false })
         }
-        Prop::House {
-            wall,
-            roof,
-            width,
-            height,
-            seed,
-        } => house(wall, roof, width, height, seed, x, y),
-        Prop::Building {
-            wall,
-            width,
-            height,
-            seed,
-        } => building(wall, width, height, seed, x, y, look.style.night),
-        Prop::Tree {
-            width,
-            height,
-            seed,
-        } => tree(width, height, seed, x, y),
+        Prop::House { wall, roof, width, height, seed } => house(wall, roof, width, height, seed, x, y),
+        Prop::Building { wall, width, height, seed } => building(wall, width, height, seed, x, y, look.style.night),
+        Prop::Tree { width, height, seed } => tree(width, height, seed, x, y),
     }
 }
 
 /// A car seen from behind or in front; `a`, `b` in [0, 1] across and down.
-fn car(
-    body: Rgb,
-    view: View,
-    van: bool,
-    lights: CarLights,
-    a: f32,
-    b: f32,
-    night: bool,
-) -> Option<Texel> {
+fn car(body: Rgb, view: View, van: bool, lights: CarLights, a: f32, b: f32, night: bool) -> Option<Texel> {
     let c = (a - 0.5).abs();
     let roof_line = if van { 0.0 } else { 0.06 };
     let waist = if van { 0.5 } else { 0.42 };
     if b < waist {
-        let half = if van {
-            0.47
-        } else {
-            0.33 + 0.13 * ((b - roof_line) / (waist - roof_line)).max(0.0)
-        };
+        let half = if van { 0.47 } else { 0.33 + 0.13 * ((b - roof_line) / (waist - roof_line)).max(0.0) };
         if b < roof_line || c > half {
             return None;
         }
-        let window = if van {
-            b > 0.1 && b < 0.35 && c < 0.4
-        } else {
-            b > roof_line + 0.05 && c < half - 0.05
-        };
+        let window = if van { b > 0.1 && b < 0.35 && c < 0.4 } else { b > roof_line + 0.05 && c < half - 0.05 };
         let glass = if night { [0.05, 0.05, 0.07] } else { GLASS };
         return paint(if window { glass } else { body });
     }
@@ -267,10 +193,7 @@ fn pedestrian(shirt: Rgb, trousers: Rgb, x: f32, y: f32, stride: f32) -> Option<
     }
     if y > 0.25 && y < 0.92 {
         let arms = y < 0.85 && x.abs() < 0.28;
-        return (x.abs() < 0.19 || arms).then_some(Texel {
-            rgb: shirt,
-            emissive: false,
-        });
+        return (x.abs() < 0.19 || arms).then_some(Texel { rgb: shirt, emissive: false });
     }
     if y >= 0.92 {
         let swing = 0.22 * (stride * std::f32::consts::PI / 0.75).sin();
@@ -278,10 +201,7 @@ fn pedestrian(shirt: Rgb, trousers: Rgb, x: f32, y: f32, stride: f32) -> Option<
         let left = -0.07 - swing * t;
         let right = 0.07 + swing * t;
         let leg = (x - left).abs() < 0.065 || (x - right).abs() < 0.065;
-        return leg.then_some(Texel {
-            rgb: trousers,
-            emissive: false,
-        });
+        return leg.then_some(Texel { rgb: trousers, emissive: false });
     }
     None
 }
@@ -289,40 +209,22 @@ fn pedestrian(shirt: Rgb, trousers: Rgb, x: f32, y: f32, stride: f32) -> Option<
 /// A stop sign at `u`, `v` in [-1, 1] from its centre.
 fn stop_sign(style: StopSignStyle, u: f32, v: f32) -> Option<Texel> {
     let r = match style {
-        StopSignStyle::Octagon => u
-            .abs()
-            .max(v.abs())
-            .max((u.abs() + v.abs()) / std::f32::consts::SQRT_2),
+        StopSignStyle::Octagon => u.abs().max(v.abs()).max((u.abs() + v.abs()) / std::f32::consts::SQRT_2),
         StopSignStyle::Disc => (u * u + v * v).sqrt(),
     };
     if r > 1.0 {
         return None;
     }
-    let rim = if style == StopSignStyle::Disc {
-        0.78
-    } else {
-        0.86
-    };
+    let rim = if style == StopSignStyle::Disc { 0.78 } else { 0.86 };
     let bar = v.abs() < 0.16 && u.abs() < 0.6;
     paint(if r > rim || bar { WHITE } else { SIGN_RED })
 }
 
-fn house(
-    wall: Rgb,
-    roof: Rgb,
-    width: f32,
-    height: f32,
-    seed: u64,
-    x: f32,
-    y: f32,
-) -> Option<Texel> {
+fn house(wall: Rgb, roof: Rgb, width: f32, height: f32, seed: u64, x: f32, y: f32) -> Option<Texel> {
     let roof_h = 0.4 * height;
     if y < roof_h {
         let half = (y / roof_h) * (width / 2.0 + 0.4);
-        return (x.abs() < half).then_some(Texel {
-            rgb: roof,
-            emissive: false,
-        });
+        return (x.abs() < half).then_some(Texel { rgb: roof, emissive: false });
     }
     if x.abs() > width / 2.0 - 0.3 {
         return None;
@@ -340,15 +242,7 @@ fn house(
     paint(wall)
 }
 
-fn building(
-    wall: Rgb,
-    width: f32,
-    height: f32,
-    seed: u64,
-    x: f32,
-    y: f32,
-    night: bool,
-) -> Option<Texel> {
+fn building(wall: Rgb, width: f32, height: f32, seed: u64, x: f32, y: f32, night: bool) -> Option<Texel> {
     if x.abs() > width / 2.0 {
         return None;
     }
@@ -359,11 +253,7 @@ fn building(
         if shop {
             let tint = hash_unit(seed, (x / 5.0).floor() as i64, 99);
             let c = [0.9, 0.75 + 0.2 * tint, 0.5 + 0.4 * tint];
-            return if night {
-                lit(c)
-            } else {
-                paint([0.25, 0.3, 0.35])
-            };
+            return if night { lit(c) } else { paint([0.25, 0.3, 0.35]) };
         }
         return paint([wall[0] * 0.6, wall[1] * 0.6, wall[2] * 0.6]);
     }
@@ -373,11 +263,7 @@ fn building(
     let wy = wrap(y, 3.2);
     if y > 0.6 && wx > 0.5 && wx < 1.8 && wy > 0.9 && wy < 2.4 {
         let on = hash_unit(seed, col, row);
-        return if night && on > 0.5 {
-            lit([0.95, 0.8, 0.45 + 0.3 * (on - 0.5)])
-        } else {
-            paint(GLASS)
-        };
+        return if night && on > 0.5 { lit([0.95, 0.8, 0.45 + 0.3 * (on - 0.5)]) } else { paint(GLASS) };
     }
     paint(wall)
 }
@@ -389,15 +275,10 @@ fn tree(width: f32, height: f32, seed: u64, x: f32, y: f32) -> Option<Texel> {
     let angle = ny.atan2(nx);
     let bump = 0.85 + 0.15 * hash_unit(seed, ((angle + 4.0) * 3.0).floor() as i64, 0);
     if nx * nx + ny * ny < bump * bump {
-        let shade = 0.75
-            + 0.35 * hash_unit(seed, (x * 2.0).floor() as i64, (y * 2.0).floor() as i64)
-            - 0.2 * ny;
+        let shade = 0.75 + 0.35 * hash_unit(seed, (x * 2.0).floor() as i64, (y * 2.0).floor() as i64) - 0.2 * ny;
         return paint([0.16 * shade, 0.38 * shade, 0.12 * shade]);
     }
-    (y > crown_cy && x.abs() < 0.16).then_some(Texel {
-        rgb: [0.33, 0.22, 0.12],
-        emissive: false,
-    })
+    (y > crown_cy && x.abs() < 0.16).then_some(Texel { rgb: [0.33, 0.22, 0.12], emissive: false })
 }
 
 /// Light sources carried by a prop this frame.
@@ -417,30 +298,16 @@ pub fn glows(prop: &Prop, look: &Look) -> Vec<Glow> {
             }]
         }
         Prop::StreetLamp { height } if look.style.lamps_lit => {
-            vec![Glow {
-                x: 0.0,
-                height: height - 0.22,
-                radius: 0.9,
-                colour: LAMP,
-                intensity: 0.8,
-            }]
+            vec![Glow { x: 0.0, height: height - 0.22, radius: 0.9, colour: LAMP, intensity: 0.8 }]
         }
-        Prop::Car {
-            view, van, usage, ..
-        } => {
+        Prop::Car { view, van, usage, .. } => {
             let lights = car_lights(usage, look);
             let (w, h) = prop.size();
             let height = h * (1.0 - 0.54);
             let xs = [-0.38 * w, 0.38 * w];
             let mut out = Vec::new();
             if lights.hazard {
-                out.extend(xs.map(|x| Glow {
-                    x: x * 1.1,
-                    height,
-                    radius: 0.35,
-                    colour: AMBER_ON,
-                    intensity: 0.9,
-                }));
+                out.extend(xs.map(|x| Glow { x: x * 1.1, height, radius: 0.35, colour: AMBER_ON, intensity: 0.9 }));
             }
             let (colour, radius, intensity) = match (view, lights.main) {
                 (_, 0) => return out,
@@ -449,13 +316,7 @@ pub fn glows(prop: &Prop, look: &Look) -> Vec<Glow> {
                 (View::Front, _) => (HEADLIGHT, if van { 0.55 } else { 0.45 }, 1.0),
             };
             if night || lights.main == 2 {
-                out.extend(xs.map(|x| Glow {
-                    x,
-                    height,
-                    radius,
-                    colour,
-                    intensity,
-                }));
+                out.extend(xs.map(|x| Glow { x, height, radius, colour, intensity }));
             }
             out
         }

@@ -27,14 +27,7 @@ fn nose_at_end(plan: &Plan) -> f32 {
 
 /// Adds a vehicle ahead in the ego lane, pushing it further ahead until the gap over
 /// the clip never falls below `min` metres.
-fn add_lead(
-    plan: &mut Plan,
-    style: &Style,
-    rng: &mut Rng,
-    mut gap: f32,
-    profile: SpeedProfile,
-    min: f32,
-) -> usize {
+fn add_lead(plan: &mut Plan, style: &Style, rng: &mut Rng, mut gap: f32, profile: SpeedProfile, min: f32) -> usize {
     let base = plan.ego_s0 + EGO_NOSE + CAR_LENGTH / 2.0;
     while min_gap(plan, base + gap, &profile) < min {
         gap += 1.0;
@@ -50,15 +43,10 @@ pub fn accelerate(style: &Style, rng: &mut Rng) -> Plan {
     plan.facts.cue = match rng.below(3) {
         0 => {
             let change = 1 + rng.below(3);
-            let approach =
-                Approach::with_stop_line(EGO_NOSE + rng.range(0.3, 1.2), rng.chance(0.7));
+            let approach = Approach::with_stop_line(EGO_NOSE + rng.range(0.3, 1.2), rng.chance(0.7));
             add_junction(&mut plan, style, rng, approach);
-            add_traffic_light(
-                &mut plan,
-                light_sequence(LightState::Red, LightState::Green, change),
-            );
-            plan.ego_speed =
-                SpeedProfile::ramp(0.0, accel, frame_time(change) + rng.range(0.1, 0.4));
+            add_traffic_light(&mut plan, light_sequence(LightState::Red, LightState::Green, change));
+            plan.ego_speed = SpeedProfile::ramp(0.0, accel, frame_time(change) + rng.range(0.1, 0.4));
             Cue::GreenLight { changed: true }
         }
         1 => {
@@ -66,15 +54,10 @@ pub fn accelerate(style: &Style, rng: &mut Rng) -> Plan {
             Cue::ClearRoad
         }
         _ => {
-            let v0 = if rng.chance(0.4) {
-                0.0
-            } else {
-                rng.range(1.0, 5.0)
-            };
+            let v0 = if rng.chance(0.4) { 0.0 } else { rng.range(1.0, 5.0) };
             let t_start = if v0 == 0.0 { rng.range(0.3, 1.0) } else { 0.0 };
             plan.ego_speed = SpeedProfile::ramp(v0, accel, t_start);
-            let lead =
-                SpeedProfile::ramp(v0 + rng.range(0.5, 2.0), accel + rng.range(0.3, 0.8), 0.0);
+            let lead = SpeedProfile::ramp(v0 + rng.range(0.5, 2.0), accel + rng.range(0.3, 0.8), 0.0);
             let gap = rng.range(4.0, 9.0);
             add_lead(&mut plan, style, rng, gap, lead, 2.5);
             Cue::LeadMovingAway
@@ -89,15 +72,9 @@ pub fn decelerate(style: &Style, rng: &mut Rng) -> Plan {
     let v0 = rng.range(8.0, 14.0);
     let cue = rng.below(3);
     let change = 1 + rng.below(2);
-    let t_start = if cue == 1 {
-        frame_time(change) + rng.range(0.2, 0.4)
-    } else {
-        rng.range(0.0, 0.6)
-    };
+    let t_start = if cue == 1 { frame_time(change) + rng.range(0.2, 0.4) } else { rng.range(0.0, 0.6) };
     // Still moving at the end: at least 2.5 m/s.
-    let accel = rng
-        .range(-2.2, -1.0)
-        .max(-(v0 - 2.5) / (CLIP_SECONDS - t_start));
+    let accel = rng.range(-2.2, -1.0).max(-(v0 - 2.5) / (CLIP_SECONDS - t_start));
     plan.ego_speed = SpeedProfile::ramp(v0, accel, t_start);
     let clear_ahead = nose_at_end(&plan) + 8.0;
     plan.facts.cue = match cue {
@@ -114,10 +91,7 @@ pub fn decelerate(style: &Style, rng: &mut Rng) -> Plan {
             let stop_line = rng.range(35.0, 55.0).max(clear_ahead);
             let approach = Approach::with_stop_line(stop_line, rng.chance(0.6));
             add_junction(&mut plan, style, rng, approach);
-            add_traffic_light(
-                &mut plan,
-                light_sequence(LightState::Green, LightState::Yellow, change),
-            );
+            add_traffic_light(&mut plan, light_sequence(LightState::Green, LightState::Yellow, change));
             Cue::YellowLight
         }
         _ => {
@@ -132,14 +106,7 @@ pub fn decelerate(style: &Style, rng: &mut Rng) -> Plan {
             plan.actors.push(slowed(walker, rng.range(0.25, 0.5)));
             if rng.chance(0.5) {
                 let far_x = x_centre - main.carriageway_edge(-1.0) - KERB_WIDTH - 1.0;
-                plan.actors.push(crossing_pedestrian(
-                    style,
-                    rng,
-                    0.5 * (a + b) + 0.8,
-                    -1.0,
-                    far_x,
-                    1.0,
-                ));
+                plan.actors.push(crossing_pedestrian(style, rng, 0.5 * (a + b) + 0.8, -1.0, far_x, 1.0));
             }
             Cue::PedestrianNearRoad
         }
@@ -171,41 +138,27 @@ pub fn stop(style: &Style, rng: &mut Rng) -> Plan {
         0 => {
             let changed = !standing && rng.chance(0.6);
             let change = if changed { 1 + rng.below(2) } else { 0 };
-            let approach =
-                Approach::with_stop_line(stop_nose + rng.range(0.2, 1.0), rng.chance(0.6));
+            let approach = Approach::with_stop_line(stop_nose + rng.range(0.2, 1.0), rng.chance(0.6));
             add_junction(&mut plan, style, rng, approach);
-            add_traffic_light(
-                &mut plan,
-                light_sequence(LightState::Yellow, LightState::Red, change),
-            );
+            add_traffic_light(&mut plan, light_sequence(LightState::Yellow, LightState::Red, change));
             if rng.chance(0.6) {
                 add_cross_traffic(&mut plan, style, rng);
             }
             Cue::RedLight { changed }
         }
         1 => {
-            let approach =
-                Approach::with_stop_line(stop_nose + rng.range(0.2, 0.8), rng.chance(0.4));
+            let approach = Approach::with_stop_line(stop_nose + rng.range(0.2, 0.8), rng.chance(0.4));
             add_junction(&mut plan, style, rng, approach);
             let main = &plan.roads[MAIN];
             let corner_x = -ego_offset(&plan) + main.carriageway_edge(1.0) + KERB_WIDTH + 0.5;
             let y = approach.stop_line_s() - 0.3;
             plan.actors.push(Actor {
-                prop: Prop::Bar {
-                    width: 0.08,
-                    height: 2.4,
-                },
-                motion: Motion::Fixed {
-                    pos: Vec2::new(corner_x, y),
-                    elevation: 0.0,
-                },
+                prop: Prop::Bar { width: 0.08, height: 2.4 },
+                motion: Motion::Fixed { pos: Vec2::new(corner_x, y), elevation: 0.0 },
             });
             plan.actors.push(Actor {
                 prop: Prop::StopSign,
-                motion: Motion::Fixed {
-                    pos: Vec2::new(corner_x, y - 0.05),
-                    elevation: 1.7,
-                },
+                motion: Motion::Fixed { pos: Vec2::new(corner_x, y - 0.05), elevation: 1.7 },
             });
             Cue::StopSign
         }
@@ -218,11 +171,7 @@ pub fn stop(style: &Style, rng: &mut Rng) -> Plan {
             }
             let (a, b) = approach.crosswalk_span();
             let from_side = if rng.chance(0.5) { 1.0 } else { -1.0 };
-            let t_ref = if standing {
-                rng.range(0.5, 3.0)
-            } else {
-                t_stop * rng.range(0.7, 1.1)
-            };
+            let t_ref = if standing { rng.range(0.5, 3.0) } else { t_stop * rng.range(0.7, 1.1) };
             let (y, x) = (rng.range(a + 0.5, b - 0.5), rng.range(-1.0, 1.0));
             let walker = crossing_pedestrian(style, rng, y, from_side, x, t_ref);
             plan.actors.push(walker);
@@ -258,19 +207,8 @@ fn add_cross_traffic(plan: &mut Plan, style: &Style, rng: &mut Rng) {
     };
     let view = crate::actor::View::Rear;
     plan.actors.push(Actor {
-        prop: Prop::Car {
-            body: car_colour(style, rng),
-            view,
-            van: rng.chance(0.2),
-            usage: CarUse::Traffic,
-        },
-        motion: Motion::OnRoad {
-            road: cross_index,
-            offset,
-            s0,
-            profile: SpeedProfile::constant(speed),
-            reverse,
-        },
+        prop: Prop::Car { body: car_colour(style, rng), view, van: rng.chance(0.2), usage: CarUse::Traffic },
+        motion: Motion::OnRoad { road: cross_index, offset, s0, profile: SpeedProfile::constant(speed), reverse },
     });
 }
 
@@ -289,10 +227,7 @@ pub fn keep(style: &Style, rng: &mut Rng) -> Plan {
             let ahead = nose_at_end(&plan) + rng.range(6.0, 30.0);
             let approach = Approach::with_stop_line(ahead, rng.chance(0.5));
             add_junction(&mut plan, style, rng, approach);
-            add_traffic_light(
-                &mut plan,
-                light_sequence(LightState::Green, LightState::Green, 0),
-            );
+            add_traffic_light(&mut plan, light_sequence(LightState::Green, LightState::Green, 0));
             Cue::GreenLight { changed: false }
         }
     };
@@ -322,26 +257,16 @@ fn follow_curve(kind: Kind, style: &Style, rng: &mut Rng) -> Plan {
         Vec2::new(-d_ego, -lead_in),
         0.0,
         &[
-            Segment::Straight {
-                length: lead_in + bend_start,
-            },
-            Segment::Arc {
-                length: sweep * radius,
-                curvature: side / radius,
-            },
+            Segment::Straight { length: lead_in + bend_start },
+            Segment::Arc { length: sweep * radius, curvature: side / radius },
         ],
     );
     plan.ego_path = Path::new(
         Vec2::new(0.0, -lead_in),
         0.0,
         &[
-            Segment::Straight {
-                length: lead_in + bend_start,
-            },
-            Segment::Arc {
-                length: sweep * ego_radius,
-                curvature: side / ego_radius,
-            },
+            Segment::Straight { length: lead_in + bend_start },
+            Segment::Arc { length: sweep * ego_radius, curvature: side / ego_radius },
         ],
     );
     plan.ego_s0 = lead_in;
@@ -376,31 +301,18 @@ fn turn_at_junction(kind: Kind, style: &Style, rng: &mut Rng) -> Plan {
     let turn_start = rng.range(v * 0.3, v * 1.8);
     let y_end = turn_start + radius;
     let y_cross = y_end + dest_offset;
-    attach_cross_road(
-        &mut plan,
-        cross,
-        Approach {
-            junction_s: y_cross - near_edge,
-            crosswalk: rng.chance(0.5),
-        },
-    );
+    attach_cross_road(&mut plan, cross, Approach { junction_s: y_cross - near_edge, crosswalk: rng.chance(0.5) });
     plan.ego_path = Path::new(
         Vec2::new(0.0, 0.0),
         0.0,
         &[
             Segment::Straight { length: turn_start },
-            Segment::Arc {
-                length: radius * FRAC_PI_2,
-                curvature: side / radius,
-            },
+            Segment::Arc { length: radius * FRAC_PI_2, curvature: side / radius },
         ],
     );
     plan.ego_speed = SpeedProfile::constant(v);
     if rng.chance(0.5) {
-        add_traffic_light(
-            &mut plan,
-            light_sequence(LightState::Green, LightState::Green, 0),
-        );
+        add_traffic_light(&mut plan, light_sequence(LightState::Green, LightState::Green, 0));
     }
     plan.no_oncoming = side < 0.0;
     plan.facts.cue = Cue::IntersectionTurn;
@@ -424,29 +336,15 @@ pub fn change_lane(kind: Kind, style: &Style, rng: &mut Rng) -> Plan {
         0.0,
         &[
             Segment::Straight { length: start },
-            Segment::Arc {
-                length: arc,
-                curvature: side / radius,
-            },
-            Segment::Arc {
-                length: arc,
-                curvature: -side / radius,
-            },
+            Segment::Arc { length: arc, curvature: side / radius },
+            Segment::Arc { length: arc, curvature: -side / radius },
         ],
     );
     plan.ego_speed = SpeedProfile::constant(v);
     let (profile, usage, cue) = if rng.chance(0.5) {
-        (
-            SpeedProfile::constant(0.0),
-            CarUse::Hazard,
-            Cue::BlockedLane,
-        )
+        (SpeedProfile::constant(0.0), CarUse::Hazard, Cue::BlockedLane)
     } else {
-        (
-            SpeedProfile::constant(v * rng.range(0.35, 0.55)),
-            CarUse::Traffic,
-            Cue::SlowVehicle,
-        )
+        (SpeedProfile::constant(v * rng.range(0.35, 0.55)), CarUse::Traffic, Cue::SlowVehicle)
     };
     let mut gap = rng.range(8.0, 16.0);
     while !passes_clear(&plan, gap, &profile) {
@@ -471,8 +369,7 @@ fn passes_clear(plan: &Plan, gap: f32, profile: &SpeedProfile) -> bool {
         let ego = plan.ego_pose_at(t);
         let lead_y = lead_s0 + profile.distance(t);
         let nose = ego.pos.y + EGO_NOSE;
-        let overlapping =
-            nose > lead_y - CAR_LENGTH / 2.0 - 1.0 && nose - CAR_LENGTH < lead_y + CAR_LENGTH / 2.0;
+        let overlapping = nose > lead_y - CAR_LENGTH / 2.0 - 1.0 && nose - CAR_LENGTH < lead_y + CAR_LENGTH / 2.0;
         !overlapping || ego.pos.x.abs() > 2.3
     })
 }

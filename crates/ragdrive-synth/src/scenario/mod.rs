@@ -30,8 +30,7 @@ pub struct Scene {
 impl Scene {
     /// The camera's pose at time `t` (seconds from the first frame).
     pub fn ego_pose(&self, t: f32) -> Pose {
-        self.ego_path
-            .pose_at(self.ego_s0 + self.ego_speed.distance(t))
+        self.ego_path.pose_at(self.ego_s0 + self.ego_speed.distance(t))
     }
 }
 
@@ -72,8 +71,7 @@ struct Plan {
 
 impl Plan {
     fn ego_pose_at(&self, t: f32) -> Pose {
-        self.ego_path
-            .pose_at(self.ego_s0 + self.ego_speed.distance(t))
+        self.ego_path.pose_at(self.ego_s0 + self.ego_speed.distance(t))
     }
 }
 
@@ -89,10 +87,7 @@ mod tests {
     /// Position of `p` in the ego frame: (lateral, forward).
     fn ego_frame(ego: Pose, p: Vec2) -> (f32, f32) {
         let rel = p - ego.pos;
-        (
-            rel.dot(Vec2::right_of(ego.heading)),
-            rel.dot(Vec2::heading(ego.heading)),
-        )
+        (rel.dot(Vec2::right_of(ego.heading)), rel.dot(Vec2::heading(ego.heading)))
     }
 
     #[test]
@@ -105,29 +100,17 @@ mod tests {
                     for step in 0..=35 {
                         let t = CLIP_SECONDS * step as f32 / 35.0;
                         let ego = scene.ego_pose(t);
-                        let on_road = scene
-                            .roads
-                            .iter()
-                            .any(|r| r.on_carriageway(r.centre.locate(ego.pos).1));
-                        assert!(
-                            on_road,
-                            "{domain:?} {kind} seed {seed}: ego off the road at t={t}"
-                        );
+                        let on_road = scene.roads.iter().any(|r| r.on_carriageway(r.centre.locate(ego.pos).1));
+                        assert!(on_road, "{domain:?} {kind} seed {seed}: ego off the road at t={t}");
                         for actor in &scene.actors {
                             let (x, z) = ego_frame(ego, actor.motion.state_at(t, &scene.roads).pos);
                             let (half_width, behind, ahead) = match actor.prop {
                                 Prop::Car { .. } => (1.9, CAR_LENGTH, EGO_NOSE + CAR_LENGTH / 2.0),
-                                Prop::Pedestrian { .. } => {
-                                    (1.2, CAR_LENGTH - EGO_NOSE + 0.3, EGO_NOSE + 0.3)
-                                }
+                                Prop::Pedestrian { .. } => (1.2, CAR_LENGTH - EGO_NOSE + 0.3, EGO_NOSE + 0.3),
                                 _ => (1.0, CAR_LENGTH - EGO_NOSE, EGO_NOSE),
                             };
                             let hit = x.abs() < half_width && z > -behind && z < ahead;
-                            assert!(
-                                !hit,
-                                "{domain:?} {kind} seed {seed} t={t}: {:?} at ({x:.2}, {z:.2})",
-                                actor.prop
-                            );
+                            assert!(!hit, "{domain:?} {kind} seed {seed} t={t}: {:?} at ({x:.2}, {z:.2})", actor.prop);
                         }
                     }
                 }

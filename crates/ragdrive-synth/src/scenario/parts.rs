@@ -25,19 +25,8 @@ pub fn road(style: &Style, rng: &mut Rng, lanes_fwd: u8, centre: Path) -> Road {
 
 /// A plan on a straight main road along +y whose arc length equals `y`, the ego at
 /// the origin in forward lane `ego_lane`.
-pub fn straight_plan(
-    style: &Style,
-    rng: &mut Rng,
-    lanes_fwd: u8,
-    ego_lane: u8,
-    kind: Kind,
-) -> Plan {
-    let mut main = road(
-        style,
-        rng,
-        lanes_fwd,
-        Path::straight(Vec2::new(0.0, 0.0), 0.0),
-    );
+pub fn straight_plan(style: &Style, rng: &mut Rng, lanes_fwd: u8, ego_lane: u8, kind: Kind) -> Plan {
+    let mut main = road(style, rng, lanes_fwd, Path::straight(Vec2::new(0.0, 0.0), 0.0));
     let x_centre = -main.lane_offset(ego_lane);
     main.centre = Path::straight(Vec2::new(x_centre, 0.0), 0.0);
     Plan {
@@ -46,12 +35,7 @@ pub fn straight_plan(
         ego_s0: 0.0,
         ego_speed: SpeedProfile::constant(0.0),
         actors: Vec::new(),
-        facts: Facts {
-            kind,
-            cue: Cue::ClearRoad,
-            from_standstill: false,
-            standing: false,
-        },
+        facts: Facts { kind, cue: Cue::ClearRoad, from_standstill: false, standing: false },
         no_oncoming: false,
     }
 }
@@ -98,32 +82,17 @@ pub fn add_traffic_light(plan: &mut Plan, states: [LightState; FRAMES]) {
     let pole_x = x_centre + main.carriageway_edge(1.0) + KERB_WIDTH + 0.6;
     let arm_elevation = 5.6;
     plan.actors.push(Actor {
-        prop: Prop::Bar {
-            width: 0.22,
-            height: arm_elevation + 0.2,
-        },
-        motion: Motion::Fixed {
-            pos: Vec2::new(pole_x, y_far),
-            elevation: 0.0,
-        },
+        prop: Prop::Bar { width: 0.22, height: arm_elevation + 0.2 },
+        motion: Motion::Fixed { pos: Vec2::new(pole_x, y_far), elevation: 0.0 },
     });
     plan.actors.push(Actor {
-        prop: Prop::Bar {
-            width: pole_x - head_x,
-            height: 0.16,
-        },
-        motion: Motion::Fixed {
-            pos: Vec2::new(0.5 * (pole_x + head_x), y_far),
-            elevation: arm_elevation,
-        },
+        prop: Prop::Bar { width: pole_x - head_x, height: 0.16 },
+        motion: Motion::Fixed { pos: Vec2::new(0.5 * (pole_x + head_x), y_far), elevation: arm_elevation },
     });
     let (_, head_h) = Prop::TrafficLight { states }.size();
     plan.actors.push(Actor {
         prop: Prop::TrafficLight { states },
-        motion: Motion::Fixed {
-            pos: Vec2::new(head_x, y_far - 0.1),
-            elevation: arm_elevation - head_h + 0.1,
-        },
+        motion: Motion::Fixed { pos: Vec2::new(head_x, y_far - 0.1), elevation: arm_elevation - head_h + 0.1 },
     });
 }
 
@@ -143,13 +112,7 @@ pub fn car_colour(style: &Style, rng: &mut Rng) -> [f32; 3] {
 
 /// A vehicle driving in the ego's lane, its centre `gap` metres ahead of the ego's
 /// front bumper plus half a car length.
-pub fn lead_vehicle(
-    plan: &Plan,
-    style: &Style,
-    rng: &mut Rng,
-    gap: f32,
-    profile: SpeedProfile,
-) -> Actor {
+pub fn lead_vehicle(plan: &Plan, style: &Style, rng: &mut Rng, gap: f32, profile: SpeedProfile) -> Actor {
     let offset = ego_offset(plan);
     Actor {
         prop: Prop::Car {
@@ -174,33 +137,17 @@ pub fn min_gap(plan: &Plan, lead_s0: f32, lead: &SpeedProfile) -> f32 {
     (0..=70)
         .map(|i| {
             let t = CLIP_SECONDS * i as f32 / 70.0;
-            lead_s0 + lead.distance(t)
-                - CAR_LENGTH / 2.0
-                - (plan.ego_s0 + plan.ego_speed.distance(t) + EGO_NOSE)
+            lead_s0 + lead.distance(t) - CAR_LENGTH / 2.0 - (plan.ego_s0 + plan.ego_speed.distance(t) + EGO_NOSE)
         })
         .fold(f32::INFINITY, f32::min)
 }
 
 /// A pedestrian crossing the main road along `y`, from the right kerb (`from_side` =
 /// +1) or the left one (-1), who is `at_x` when the clip is `t_ref` seconds in.
-pub fn crossing_pedestrian(
-    style: &Style,
-    rng: &mut Rng,
-    y: f32,
-    from_side: f32,
-    at_x: f32,
-    t_ref: f32,
-) -> Actor {
+pub fn crossing_pedestrian(style: &Style, rng: &mut Rng, y: f32, from_side: f32, at_x: f32, t_ref: f32) -> Actor {
     let speed = rng.range(1.1, 1.6);
     Actor {
-        prop: Prop::Pedestrian {
-            shirt: *rng.pick(style.clothes),
-            trousers: *rng.pick(style.clothes),
-        },
-        motion: Motion::Walk {
-            at_ref: Vec2::new(at_x, y),
-            t_ref,
-            velocity: Vec2::new(-from_side * speed, 0.0),
-        },
+        prop: Prop::Pedestrian { shirt: *rng.pick(style.clothes), trousers: *rng.pick(style.clothes) },
+        motion: Motion::Walk { at_ref: Vec2::new(at_x, y), t_ref, velocity: Vec2::new(-from_side * speed, 0.0) },
     }
 }

@@ -49,12 +49,10 @@ impl TrainingSet {
     pub fn from_memory(dir: &Path) -> Result<Self> {
         let memory = ragdrive_memory::Memory::open(dir).with_context(|| format!("opening memory {}", dir.display()))?;
         let input_dim = memory.header().retrieval_input_dim as usize;
-        let texts = memory
-            .records()
-            .iter()
-            .map(|r| ragdrive_memory::tfidf::sample_text(&r.action, &r.justification))
-            .collect();
-        Self::new(memory.retrieval_inputs().to_vec(), input_dim, texts).with_context(|| format!("memory {}", dir.display()))
+        let texts =
+            memory.records().iter().map(|r| ragdrive_memory::tfidf::sample_text(&r.action, &r.justification)).collect();
+        Self::new(memory.retrieval_inputs().to_vec(), input_dim, texts)
+            .with_context(|| format!("memory {}", dir.display()))
     }
 
     /// `inputs`: a safetensors file with an f32/f16/bf16 tensor `input` [N, W]; `texts`: a
@@ -62,11 +60,13 @@ impl TrainingSet {
     pub fn from_files(inputs: &Path, texts: &Path) -> Result<Self> {
         let (values, n, width) = read_matrix(inputs, "input")?;
         let text = std::fs::read_to_string(texts).with_context(|| format!("reading {}", texts.display()))?;
-        let samples: Vec<SampleText> = serde_json::from_str(&text).with_context(|| format!("parsing {}", texts.display()))?;
+        let samples: Vec<SampleText> =
+            serde_json::from_str(&text).with_context(|| format!("parsing {}", texts.display()))?;
         if samples.len() != n {
             bail!("{} holds {} samples but {} has {n} input rows", texts.display(), samples.len(), inputs.display());
         }
-        let texts_of = samples.iter().map(|s| ragdrive_memory::tfidf::sample_text(&s.action, &s.justification)).collect();
+        let texts_of =
+            samples.iter().map(|s| ragdrive_memory::tfidf::sample_text(&s.action, &s.justification)).collect();
         Self::new(values, width, texts_of).with_context(|| format!("{}", inputs.display()))
     }
 }

@@ -112,12 +112,22 @@ fn options_config(set: &TrainingSet, options: &TrainOptions) -> Result<Retriever
     if !(options.objective.margin.is_finite() && options.objective.margin >= 0.0) {
         bail!("--margin must be a non-negative number, got {}", options.objective.margin);
     }
-    let config = RetrieverConfig::with_dims(set.input_dim - options.signal_dim, options.signal_dim, options.dims.clone(), options.layer_norm);
+    let config = RetrieverConfig::with_dims(
+        set.input_dim - options.signal_dim,
+        options.signal_dim,
+        options.dims.clone(),
+        options.layer_norm,
+    );
     config.validate()?;
     Ok(config)
 }
 
-fn held_out_loss(net: &TrainableRetriever, set: &TrainingSet, triplets: &[Triplet], batch: usize) -> Result<Option<f64>> {
+fn held_out_loss(
+    net: &TrainableRetriever,
+    set: &TrainingSet,
+    triplets: &[Triplet],
+    batch: usize,
+) -> Result<Option<f64>> {
     if triplets.is_empty() {
         return Ok(None);
     }
@@ -150,7 +160,8 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
     let mining = progress_bar(set.len() as u64, show_progress);
     mining.set_prefix("mining");
     let train_candidates = mine_subset(set, &train_ids, Some(&mining));
-    let held_candidates: Vec<Candidates> = if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, Some(&mining)) };
+    let held_candidates: Vec<Candidates> =
+        if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, Some(&mining)) };
     mining.finish_and_clear();
     let untrained = options.epochs == 0;
     if train_candidates.is_empty() && !untrained {
@@ -164,7 +175,12 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
     if untrained {
         // The weights a run with this seed and data starts from (the "before training"
         // baseline).
-        return Ok(TrainOutcome { params: initial, epochs: Vec::new(), train_anchors: train_candidates.len(), held_out_anchors: held_candidates.len() });
+        return Ok(TrainOutcome {
+            params: initial,
+            epochs: Vec::new(),
+            train_anchors: train_candidates.len(),
+            held_out_anchors: held_candidates.len(),
+        });
     }
     let mut net = TrainableRetriever::new(ctx, &initial, options.objective, options.adam)?;
     let steps_per_epoch = train_candidates.len().div_ceil(options.batch);
@@ -198,5 +214,10 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
         reports.push(report);
     }
     bar.finish_and_clear();
-    Ok(TrainOutcome { params: net.params()?, epochs: reports, train_anchors: train_candidates.len(), held_out_anchors: held_candidates.len() })
+    Ok(TrainOutcome {
+        params: net.params()?,
+        epochs: reports,
+        train_anchors: train_candidates.len(),
+        held_out_anchors: held_candidates.len(),
+    })
 }

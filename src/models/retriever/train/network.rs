@@ -62,7 +62,12 @@ impl TripletBatch {
             bail!("triplet batch: {} anchor values are not whole rows of {width}", anchor.len());
         }
         if positive.len() != anchor.len() || negative.len() != anchor.len() {
-            bail!("triplet batch: anchor, positive and negative hold {}, {} and {} values", anchor.len(), positive.len(), negative.len());
+            bail!(
+                "triplet batch: anchor, positive and negative hold {}, {} and {} values",
+                anchor.len(),
+                positive.len(),
+                negative.len()
+            );
         }
         Ok(Self { rows: [anchor, positive, negative].concat(), triplets: anchor.len() / width })
     }
@@ -80,7 +85,8 @@ struct GpuParam {
 
 impl GpuParam {
     fn new(ctx: &GpuContext, name: &str, data: &[f32], rows: usize, cols: usize) -> Result<Self> {
-        let value = Matrix::upload(ctx, data, rows, cols, WeightFormat::F32).with_context(|| format!("uploading `{name}`"))?;
+        let value =
+            Matrix::upload(ctx, data, rows, cols, WeightFormat::F32).with_context(|| format!("uploading `{name}`"))?;
         if value.chunks.len() != 1 {
             bail!("parameter `{name}` ({} bytes) does not fit one storage binding of this adapter; training needs each tensor in one", value.bytes());
         }
@@ -211,7 +217,13 @@ impl<'c> TrainableRetriever<'c> {
             let (w, b) = self.linear(i);
             let out_dim = w.value.rows;
             let z = ctx.scratch(rows * out_dim)?;
-            linear(rec, Rows::dense(fwd.layer_input(i), rows, w.value.cols), &w.value, Some(b.buf()), Rows::dense(&z, rows, out_dim))?;
+            linear(
+                rec,
+                Rows::dense(fwd.layer_input(i), rows, w.value.cols),
+                &w.value,
+                Some(b.buf()),
+                Rows::dense(&z, rows, out_dim),
+            )?;
             if i + 1 < layers {
                 let a = ctx.scratch(rows * out_dim)?;
                 unary(rec, Activation::Gelu, rows * out_dim, Span::of(&z), Span::of(&a))?;
@@ -253,7 +265,15 @@ impl<'c> TrainableRetriever<'c> {
             let (w, b) = self.linear(i);
             let (out_dim, in_dim) = (w.value.rows, w.value.cols);
             // dW = dZ^T H, db = column sums of dZ.
-            gemm(rec, out_dim, in_dim, rows, MatView::transposed(&dz, 0, out_dim), MatView::row_major(fwd.layer_input(i), 0, in_dim), Rows::dense(&w.grad, out_dim, in_dim))?;
+            gemm(
+                rec,
+                out_dim,
+                in_dim,
+                rows,
+                MatView::transposed(&dz, 0, out_dim),
+                MatView::row_major(fwd.layer_input(i), 0, in_dim),
+                Rows::dense(&w.grad, out_dim, in_dim),
+            )?;
             column_sums(rec, &dz, None, rows, out_dim, &b.grad)?;
             let norm = self.norm();
             if i == 0 && norm.is_none() {
@@ -261,7 +281,15 @@ impl<'c> TrainableRetriever<'c> {
             }
             // dH = dZ W.
             let dh = ctx.scratch(rows * in_dim)?;
-            gemm(rec, rows, in_dim, out_dim, MatView::row_major(&dz, 0, out_dim), MatView::row_major(w.buf(), 0, in_dim), Rows::dense(&dh, rows, in_dim))?;
+            gemm(
+                rec,
+                rows,
+                in_dim,
+                out_dim,
+                MatView::row_major(&dz, 0, out_dim),
+                MatView::row_major(w.buf(), 0, in_dim),
+                Rows::dense(&dh, rows, in_dim),
+            )?;
             if i > 0 {
                 let next = ctx.scratch(rows * in_dim)?;
                 gelu_backward(rec, rows * in_dim, Span::of(&fwd.pre[i - 1]), Span::of(&dh), Span::of(&next))?;
@@ -289,7 +317,13 @@ impl<'c> TrainableRetriever<'c> {
         let (losses, grad) = self.record_loss(&mut rec, &fwd, batch.triplets)?;
         self.record_backward(&mut rec, &fwd, grad, 3 * batch.triplets)?;
         for p in &self.params {
-            adam_step(&mut rec, &self.adam, self.steps, p.len, AdamBuffers { param: p.buf(), grad: &p.grad, m: &p.m, v: &p.v })?;
+            adam_step(
+                &mut rec,
+                &self.adam,
+                self.steps,
+                p.len,
+                AdamBuffers { param: p.buf(), grad: &p.grad, m: &p.m, v: &p.v },
+            )?;
         }
         rec.submit()?;
         self.mean_loss(&losses, batch.triplets)
