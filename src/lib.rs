@@ -6,5 +6,6 @@ pub mod io;
 pub mod kernels;
 pub mod models;
 pub mod pipeline;
+pub mod progress;
 pub mod retrieval;
 pub mod weights;

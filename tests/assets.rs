@@ -8,10 +8,10 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use ragdrive::gpu::WeightFormat;
+use ragdrive::models::fingerprint::retriever_fingerprint;
 use ragdrive::models::multimodal::MultimodalModel;
 use ragdrive::models::retriever::Retriever;
 use ragdrive::models::video_features::VideoTokenBudget;
-use ragdrive::retrieval::retriever_fingerprint;
 use ragdrive_memory::Memory;
 use serde_json::Value;
 

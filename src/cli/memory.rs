@@ -8,7 +8,7 @@
 //!   its retrieval input (pooled video ++ 28 signal values) and embedded by the retriever;
 //!   the entries (with their preprocessed u8 frames) are streamed into one atomic commit.
 //!   The header records the model's and the retriever's fingerprints
-//!   ([`crate::retrieval::model_fingerprint`], [`crate::retrieval::retriever_fingerprint`]).
+//!   ([`crate::models::fingerprint::model_fingerprint`], [`crate::models::fingerprint::retriever_fingerprint`]).
 //! - `add --memory MEM --data MORE.jsonl [--replace]`: the same pipeline; ids already in the
 //!   memory are refused (before anything is encoded) unless `--replace`. The model and
 //!   retriever are the ones the memory was built with (`MEM/sources.json`, written by
@@ -39,11 +39,12 @@ use serde::{Deserialize, Serialize};
 
 use super::WeightsArg;
 use crate::gpu::GpuContext;
+use crate::models::fingerprint::{model_fingerprint, retriever_fingerprint};
 use crate::models::retriever::Retriever;
 use crate::models::vision::VisionModel;
 use crate::retrieval::{
-    clips_per_forward, key_rows, memory_signals, model_fingerprint, pooled_embeddings, retrieval_input,
-    retriever_fingerprint, MemoryIndex, RetrievalKey, SIGNAL_KEY_LEN,
+    clips_per_forward, key_rows, memory_signals, pooled_embeddings, retrieval_input, MemoryIndex, RetrievalKey,
+    SIGNAL_KEY_LEN,
 };
 
 /// How clips are encoded: tower loading and batching.

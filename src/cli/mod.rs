@@ -12,6 +12,7 @@ pub mod probe_lm;
 pub mod probe_mllm;
 pub mod probe_topk;
 pub mod probe_vision;
+pub mod progress;
 pub mod prompt;
 pub mod query_input;
 pub mod ra_icl;

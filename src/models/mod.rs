@@ -1,4 +1,5 @@
 //! Model implementations on the engine's kernels.
+pub mod fingerprint;
 pub mod json_fields;
 pub mod layers;
 pub mod llama;

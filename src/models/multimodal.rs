@@ -18,7 +18,7 @@ use super::llama::{LanguageModel, Segment};
 use super::video_features::{VideoTokenBudget, VideoTokens};
 use super::vision::VisionModel;
 use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
-use crate::retrieval::model_fingerprint;
+use crate::models::fingerprint::model_fingerprint;
 
 /// One part of a multimodal prompt: token ids, or the rows of the `n`-th video.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -60,7 +60,7 @@ pub struct MultimodalModel {
     pub tokens: VideoTokens,
     /// HF port: the id whose runs receive video rows.
     pub video_token_index: Option<u32>,
-    /// `retrieval::model_fingerprint` of the tower and projector: what a memory built with
+    /// `fingerprint::model_fingerprint` of the tower and projector: what a memory built with
     /// this model records.
     pub fingerprint: String,
     /// Identifies the weights and the budget that produce a video's rows (the key of the
