@@ -1,8 +1,8 @@
 //! ragdrive-data: everything about clips that is not the model.
 //!
 //! - [`manifest`]: JSON Lines clip manifests (`Clip`, `ClipSource`, `read_manifest`,
-//!   `write_manifest_atomic`, `read_clip_file` for `--clip CLIP.json`), and [`signals`]
-//!   (`Signals::key28`, `target_speed`, `target_course`).
+//!   `write_manifest_atomic`, `read_clip_file` for `--clip CLIP.json`); the clips' control
+//!   signals are `ragdrive_core::signals::Signals`.
 //! - [`prompt`]: the RA-ICL conversation text, exactly as RAG-Driver builds it
 //!   (`Conversation::new(query, examples)`, `turn_prefix(turn)`, `full_text(answers)`,
 //!   `control_answer`), with Python float formatting from [`pyfmt`].
@@ -12,7 +12,7 @@
 //! - [`video`]: MP4/MOV probing; decoding H.264 is not available (clear error saying how
 //!   to extract frames), other codecs are named in the error.
 //! - [`bddx`]: BDD-X CSV + info JSON import (`import_bddx`).
-//! - [`cli`]: `ragdrive data` subcommands for the lead to wire in:
+//! - [`cli`]: the `ragdrive data` subcommands:
 //!   - `data import-bddx --csv ANNOTATIONS.csv --info INFO_DIR --videos VIDEO_DIR --out MANIFEST.jsonl [--verbose]`
 //!     ([`cli::DataCommand::ImportBddx`]): writes the manifest atomically, prints clip
 //!     count and skip counts per reason; fails if no clip could be imported.
@@ -21,7 +21,8 @@
 //!
 //!   Entry point: [`cli::run`]`(&DataCommand)`.
 
-pub mod atomic;
+/// The control signals of a clip (one type for every crate).
+pub use ragdrive_core::signals;
 pub mod bddx;
 pub mod cli;
 pub mod frames;
@@ -29,5 +30,4 @@ pub mod manifest;
 pub mod paths;
 pub mod prompt;
 pub mod pyfmt;
-pub mod signals;
 pub mod video;

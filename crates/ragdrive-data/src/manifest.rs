@@ -19,10 +19,10 @@
 //!
 //! Errors name the file, the line (for manifests) and the field.
 
-use crate::atomic::write_atomic;
 use crate::paths::{parent_dir, relative_to};
-use crate::signals::{Signals, SERIES_LEN, SERIES_NAMES};
 use anyhow::{bail, Context, Result};
+use ragdrive_core::atomic::write_atomic;
+use ragdrive_core::signals::{Signals, SERIES_LEN, SERIES_NAMES};
 use serde::Serialize;
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
@@ -91,7 +91,7 @@ pub fn write_manifest_atomic(path: &Path, clips: &[Clip]) -> Result<()> {
         out.push_str(&serde_json::to_string(&record).context("cannot serialise clip")?);
         out.push('\n');
     }
-    write_atomic(path, out.as_bytes())
+    Ok(write_atomic(path, out.as_bytes())?)
 }
 
 /// Parses one clip object from JSON text; relative paths are joined onto `base`.

@@ -29,7 +29,7 @@
 //! token stream; [`Conversation::full_text`] gives the training layout (one `</s>`).
 
 use crate::pyfmt::{py_float_repr, py_round2, py_rounded_list};
-use crate::signals::{Signals, OBSERVED_LEN};
+use ragdrive_core::signals::{Signals, OBSERVED_LEN};
 
 /// System text of conversation mode "driving".
 pub const SYSTEM: &str = "A chat between a curious user and an artificial intelligence assistant designed for autonomous driving. The assistant gives helpful, detailed, and polite answers to the user's questions including driving action justification and control signal.";

@@ -11,9 +11,9 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use crate::atomic::write_file_atomic;
 use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
 use crate::error::{MemoryError, Result};
+use ragdrive_core::atomic::write_atomic;
 
 const MAGIC: &[u8; 8] = b"RDMEMVID";
 const CACHE_DIR: &str = "cache";
@@ -72,7 +72,7 @@ impl VideoCache {
         let header_crc = crc32(&w.buf);
         w.u32(header_crc);
         w.buf.extend_from_slice(&payload);
-        write_file_atomic(&self.file_path(id, fingerprint), &w.buf)
+        Ok(write_atomic(&self.file_path(id, fingerprint), &w.buf)?)
     }
 
     /// Removes every cached encoding.

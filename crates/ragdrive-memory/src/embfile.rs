@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use crate::atomic::TempFile;
 use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
 use crate::error::{MemoryError, Result};
+use ragdrive_core::atomic::AtomicFile;
 
 const MAGIC: &[u8; 8] = b"RDMEMEMB";
 /// magic, version u32, dim u32, rows u64, payload CRC32 u32, header CRC32 u32.
@@ -23,7 +23,7 @@ pub(crate) fn write(dest: &Path, dim: u32, values: &[f32]) -> Result<u64> {
     h.u32(crc32(&payload));
     let header_crc = crc32(&h.buf);
     h.u32(header_crc);
-    let mut tmp = TempFile::create(dest)?;
+    let mut tmp = AtomicFile::create(dest)?;
     tmp.write_all(&h.buf)?;
     tmp.write_all(&payload)?;
     tmp.persist()?;

@@ -6,52 +6,13 @@ use serde::{Deserialize, Serialize};
 use crate::error::{MemoryError, Result};
 use crate::manifest::MemoryHeader;
 
-/// Values per control-signal series: 7 history values (prompt and retrieval key) and the
-/// 8th, the next-frame target (REFERENCE.md §3).
-pub const SIGNAL_STEPS: usize = 8;
-
-/// Number of f64 values of [`Signals`] on disk: four series of [`SIGNAL_STEPS`].
-pub const SIGNAL_VALUES: usize = 4 * SIGNAL_STEPS;
-
 /// How far an embedding's L2 norm may be from 1 before `append` refuses it.
 pub const NORM_TOLERANCE: f64 = 1e-3;
 
-/// The four control-signal series of a clip, each sub-sampled to 8 values. Kept in f64, as
-/// the manifests' JSON numbers are: the prompt prints them with Python's `round(x, 2)`, and
-/// an f32 copy would round some values (e.g. 1.845) the other way.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Signals {
-    /// m/s
-    pub speed: [f64; SIGNAL_STEPS],
-    pub curvature: [f64; SIGNAL_STEPS],
-    /// m/s^2
-    pub acceleration: [f64; SIGNAL_STEPS],
-    /// frame-to-frame heading change in degrees (first value 0)
-    pub course: [f64; SIGNAL_STEPS],
-}
-
-impl Signals {
-    /// speed x8, curvature x8, acceleration x8, course x8 (the on-disk order).
-    pub fn to_flat(&self) -> [f64; SIGNAL_VALUES] {
-        let mut out = [0.0; SIGNAL_VALUES];
-        for (k, series) in self.series().iter().enumerate() {
-            out[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS].copy_from_slice(&series[..]);
-        }
-        out
-    }
-
-    /// Inverse of [`Signals::to_flat`].
-    pub fn from_flat(flat: &[f64; SIGNAL_VALUES]) -> Signals {
-        let series = |k: usize| -> [f64; SIGNAL_STEPS] {
-            flat[k * SIGNAL_STEPS..(k + 1) * SIGNAL_STEPS].try_into().expect("SIGNAL_STEPS values")
-        };
-        Signals { speed: series(0), curvature: series(1), acceleration: series(2), course: series(3) }
-    }
-
-    fn series(&self) -> [&[f64; SIGNAL_STEPS]; 4] {
-        [&self.speed, &self.curvature, &self.acceleration, &self.course]
-    }
-}
+/// The control signals of an entry, kept in f64 as the manifests' JSON numbers are: the
+/// prompt prints them with Python's `round(x, 2)`, and an f32 copy would round some values
+/// (e.g. 1.845) the other way.
+pub use ragdrive_core::signals::Signals;
 
 /// Frame geometry of every entry of one memory: `t` frames of `h` x `w` RGB pixels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -74,3 +74,9 @@ impl MemoryError {
         MemoryError::Truncated { path: path.into(), detail: detail.into() }
     }
 }
+
+impl From<ragdrive_core::atomic::WriteError> for MemoryError {
+    fn from(e: ragdrive_core::atomic::WriteError) -> Self {
+        MemoryError::Io { path: e.path, source: e.source }
+    }
+}

@@ -42,7 +42,6 @@
 //!   them.
 
 mod action_kind;
-mod atomic;
 mod cache;
 pub mod cli;
 mod codec;
@@ -58,9 +57,7 @@ pub mod tfidf;
 
 pub use action_kind::classify as action_kind;
 pub use cache::{CachedVideo, VideoCache};
-pub use entry::{
-    EntryRecord, FrameGeometry, Frames, MemoryEntry, Signals, NORM_TOLERANCE, SIGNAL_STEPS, SIGNAL_VALUES,
-};
+pub use entry::{EntryRecord, FrameGeometry, Frames, MemoryEntry, Signals, NORM_TOLERANCE};
 pub use error::{MemoryError, Result};
 pub use manifest::MemoryHeader;
 pub use store::{AppendSummary, Appender, DiskUsage, DuplicatePolicy, Memory};

@@ -6,10 +6,10 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::atomic::write_file_atomic;
 use crate::codec::{check_magic, check_version, crc32, ByteReader, ByteWriter};
 use crate::entry::FrameGeometry;
 use crate::error::{MemoryError, Result};
+use ragdrive_core::atomic::write_atomic;
 
 pub(crate) const MANIFEST_NAME: &str = "MANIFEST";
 const MAGIC: &[u8; 8] = b"RDMEMMAN";
@@ -83,7 +83,7 @@ impl Manifest {
         w.u64(body.len() as u64);
         w.u32(crc32(&body));
         w.buf.extend_from_slice(&body);
-        write_file_atomic(&dir.join(MANIFEST_NAME), &w.buf)
+        Ok(write_atomic(&dir.join(MANIFEST_NAME), &w.buf)?)
     }
 
     pub(crate) fn read(dir: &Path) -> Result<Manifest> {

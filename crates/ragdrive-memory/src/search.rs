@@ -1,14 +1,7 @@
 //! CPU reference of the retrieval step: cosine top-k over the memory's embeddings.
 //! The engine runs the same search on the GPU; this is its oracle and fallback.
 
-/// One retrieved entry.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
-pub struct Hit {
-    /// Entry index in the memory.
-    pub index: usize,
-    /// Cosine similarity (dot product of L2-normalised vectors).
-    pub score: f32,
-}
+pub use ragdrive_core::Hit;
 
 /// The `k` entries of `embeddings` (`[N, dim]` row-major, rows L2-normalised) most
 /// similar to `query` (L2-normalised), best first; ties go to the lower index. `exclude`

@@ -6,9 +6,11 @@ use std::fs::File;
 use std::os::unix::fs::FileExt;
 use std::path::{Path, PathBuf};
 
-use crate::atomic::TempFile;
 use crate::codec::{check_magic, check_version, crc32, ByteReader, ByteWriter};
-use crate::entry::{EntryRecord, Frames, MemoryEntry, Signals, SIGNAL_VALUES};
+use ragdrive_core::atomic::AtomicFile;
+use ragdrive_core::signals::FLAT_LEN;
+
+use crate::entry::{EntryRecord, Frames, MemoryEntry, Signals};
 use crate::error::{MemoryError, Result};
 use crate::manifest::MemoryHeader;
 
@@ -37,7 +39,7 @@ pub(crate) struct SegmentRow {
 /// Streams entries into a new segment data file; nothing is visible until
 /// [`SegmentWriter::finish`] and the manifest commit that follows it.
 pub(crate) struct SegmentWriter {
-    tmp: TempFile,
+    tmp: AtomicFile,
     offset: u64,
     meta: ByteWriter,
     rows: u64,
@@ -45,7 +47,7 @@ pub(crate) struct SegmentWriter {
 
 impl SegmentWriter {
     pub(crate) fn create(dest: &Path) -> Result<SegmentWriter> {
-        let mut tmp = TempFile::create(dest)?;
+        let mut tmp = AtomicFile::create(dest)?;
         let mut preamble = ByteWriter::default();
         preamble.buf.extend_from_slice(MAGIC);
         preamble.u32(crate::FORMAT_VERSION);
@@ -182,7 +184,7 @@ impl SegmentFile {
             let action = r.str()?;
             let justification = r.str()?;
             let source = r.str()?;
-            let mut flat = [0f64; SIGNAL_VALUES];
+            let mut flat = [0f64; FLAT_LEN];
             r.f64s_into(&mut flat)?;
             let input_dim = r.u32()?;
             if input_dim != header.retrieval_input_dim {

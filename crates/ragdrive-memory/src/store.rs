@@ -10,13 +10,13 @@ use std::path::{Path, PathBuf};
 
 use indicatif::ProgressBar;
 
-use crate::atomic::TMP_PREFIX;
 use crate::embfile;
 use crate::entry::{check_unit_norm, EntryRecord, Frames, MemoryEntry};
 use crate::error::{MemoryError, Result};
 use crate::lock::WriteLock;
 use crate::manifest::{Manifest, MemoryHeader, SegmentRef, MANIFEST_NAME};
 use crate::segment::{FramesLocation, SegmentFile, SegmentWriter};
+use ragdrive_core::atomic::TMP_PREFIX;
 
 /// What `append` does with an id that is already in the memory.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

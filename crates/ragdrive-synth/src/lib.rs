@@ -56,7 +56,9 @@ pub use domain::Domain;
 pub use kind::Kind;
 
 use anyhow::{bail, Context, Result};
-use output::{encode_png, manifest_text, write_atomic, ClipRecord};
+use output::{encode_png, manifest_signals};
+use ragdrive_core::atomic::write_atomic;
+use ragdrive_data::manifest::{write_manifest_atomic, Clip, ClipSource};
 use rayon::prelude::*;
 use rng::{derive_seed, Rng};
 use std::collections::BTreeMap;
@@ -102,14 +104,15 @@ pub fn synth(opts: &SynthOptions) -> Result<SynthSummary> {
     }
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create output directory {}", opts.out.display()))?;
-    let records = (0..opts.clips).into_par_iter().map(|i| write_clip(opts, i)).collect::<Result<Vec<_>>>()?;
+    let written = (0..opts.clips).into_par_iter().map(|i| write_clip(opts, i)).collect::<Result<Vec<_>>>()?;
     let manifest = opts.out.join(MANIFEST_NAME);
-    write_atomic(&manifest, manifest_text(&records)?.as_bytes())?;
     let mut kinds = BTreeMap::new();
-    for r in &records {
-        *kinds.entry(r.kind).or_insert(0) += 1;
+    for (_, kind) in &written {
+        *kinds.entry(kind.name()).or_insert(0) += 1;
     }
-    Ok(SynthSummary { manifest, clips: records.len(), frames: records.len() * FRAMES, kinds })
+    let clips: Vec<Clip> = written.into_iter().map(|(clip, _)| clip).collect();
+    write_manifest_atomic(&manifest, &clips)?;
+    Ok(SynthSummary { manifest, clips: clips.len(), frames: clips.len() * FRAMES, kinds })
 }
 
 /// The behaviour of clip `index`: every block of `Kind::ALL.len()` consecutive clips
@@ -124,7 +127,7 @@ fn kind_of_clip(stream: u64, index: usize) -> Kind {
     order[index % order.len()]
 }
 
-fn write_clip(opts: &SynthOptions, index: usize) -> Result<ClipRecord> {
+fn write_clip(opts: &SynthOptions, index: usize) -> Result<(Clip, Kind)> {
     let style = opts.domain.style();
     let stream = derive_seed(opts.seed, opts.domain as u64 + 1);
     let kind = kind_of_clip(stream, index);
@@ -144,7 +147,15 @@ fn write_clip(opts: &SynthOptions, index: usize) -> Result<ClipRecord> {
         let rgb = render::render_frame(&scene, style, f, *pose, opts.size as usize);
         let name = format!("f{f}.png");
         write_atomic(&dir.join(&name), &encode_png(&rgb, opts.size)?)?;
-        frames.push(format!("{id}/{name}"));
+        frames.push(dir.join(&name));
     }
-    Ok(ClipRecord { id, frames, signals: (&signals).into(), action, justification, kind: kind.name() })
+    let clip = Clip {
+        id,
+        source: ClipSource::FrameFiles(frames),
+        signals: manifest_signals(&signals),
+        action: Some(action),
+        justification: Some(justification),
+        kind: Some(kind.name().to_string()),
+    };
+    Ok((clip, kind))
 }

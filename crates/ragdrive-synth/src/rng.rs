@@ -1,20 +1,11 @@
 //! A small, fully specified pseudo-random generator (SplitMix64), so that the same seed
 //! gives byte-identical output on every platform and with every dependency version.
 
-/// SplitMix64 (Steele, Lea & Flood 2014): 64-bit state, one multiply-xorshift per draw.
+use ragdrive_core::rng::{mix64, SplitMix64, GOLDEN_GAMMA};
+
+/// SplitMix64 with the draws the synthetic world uses (f32 units, multiply-shift ranges).
 #[derive(Debug, Clone)]
-pub struct Rng {
-    state: u64,
-}
-
-const GOLDEN_GAMMA: u64 = 0x9E37_79B9_7F4A_7C15;
-
-/// The SplitMix64 output function: a strong 64-bit mixer.
-pub fn mix64(mut z: u64) -> u64 {
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
+pub struct Rng(SplitMix64);
 
 /// Derives an independent stream seed from a parent seed and a label (e.g. a clip index).
 pub fn derive_seed(parent: u64, label: u64) -> u64 {
@@ -23,12 +14,11 @@ pub fn derive_seed(parent: u64, label: u64) -> u64 {
 
 impl Rng {
     pub fn new(seed: u64) -> Self {
-        Rng { state: seed }
+        Rng(SplitMix64::new(seed))
     }
 
     pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(GOLDEN_GAMMA);
-        mix64(self.state)
+        self.0.next_u64()
     }
 
     /// Uniform in [0, 1).

@@ -19,8 +19,8 @@ use super::numeric::{interp, linspace, wrap_degrees};
 use super::track::{read_track, Track};
 use crate::frames::listing::list_frame_dir;
 use crate::manifest::{Clip, ClipSource};
-use crate::signals::{Signals, SERIES_LEN};
 use anyhow::Result;
+use ragdrive_core::signals::{Signals, SERIES_LEN};
 use std::collections::{BTreeMap, HashSet};
 use std::path::{Path, PathBuf};
 

@@ -4,7 +4,6 @@ pub mod decode;
 pub mod listing;
 pub mod preprocess;
 pub mod resize;
-pub mod sampling;
 
 pub use decode::{decode_frame, RgbFrame};
 pub use preprocess::{load_clip, preprocess_frames, PreprocessConfig, PreprocessedClip};

@@ -15,9 +15,9 @@
 use super::decode::{decode_frame, RgbFrame};
 use super::listing::list_frame_dir;
 use super::resize::{scale_and_crop, ScaleCrop};
-use super::sampling::linspace_indices;
 use crate::manifest::ClipSource;
 use anyhow::{bail, Result};
+use ragdrive_core::sampling::linspace_indices;
 use std::path::PathBuf;
 
 /// CLIP (OpenAI) normalisation mean, REFERENCE.md §5.

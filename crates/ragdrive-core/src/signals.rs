@@ -1,4 +1,6 @@
-//! The four control-signal series of a clip (REFERENCE.md §3).
+//! The four control-signal series of a clip and the 28-value retrieval key (docs/signals.md).
+
+use serde::{Deserialize, Serialize};
 
 /// Values per series: 7 observed values (prompt and retrieval key) and the target.
 pub const SERIES_LEN: usize = 8;
@@ -13,13 +15,16 @@ pub const KEY_LEN: usize = 4 * OBSERVED_LEN;
 ///
 /// Units: speed m/s, curvature as computed from the GPS track (1/m), acceleration m/s^2,
 /// course: heading change in degrees between consecutive sampled frames (first value 0).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Signals {
     pub speed: [f64; SERIES_LEN],
     pub curvature: [f64; SERIES_LEN],
     pub acceleration: [f64; SERIES_LEN],
     pub course: [f64; SERIES_LEN],
 }
+
+/// Values of [`Signals`] flattened: four series of [`SERIES_LEN`] (the memory's on-disk order).
+pub const FLAT_LEN: usize = 4 * SERIES_LEN;
 
 /// Names of the series in key order, as spelled in manifests.
 pub const SERIES_NAMES: [&str; 4] = ["speed", "curvature", "acceleration", "course"];
@@ -42,6 +47,23 @@ impl Signals {
         key
     }
 
+    /// speed x8, curvature x8, acceleration x8, course x8.
+    pub fn to_flat(&self) -> [f64; FLAT_LEN] {
+        let mut out = [0.0; FLAT_LEN];
+        for (k, series) in self.series().iter().enumerate() {
+            out[k * SERIES_LEN..(k + 1) * SERIES_LEN].copy_from_slice(&series[..]);
+        }
+        out
+    }
+
+    /// Inverse of [`Signals::to_flat`].
+    pub fn from_flat(flat: &[f64; FLAT_LEN]) -> Signals {
+        let series = |k: usize| -> [f64; SERIES_LEN] {
+            flat[k * SERIES_LEN..(k + 1) * SERIES_LEN].try_into().expect("SERIES_LEN values")
+        };
+        Signals { speed: series(0), curvature: series(1), acceleration: series(2), course: series(3) }
+    }
+
     /// The 8th speed value: the control target for speed (m/s).
     pub fn target_speed(&self) -> f64 {
         self.speed[OBSERVED_LEN]
@@ -56,6 +78,14 @@ impl Signals {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn flat_round_trips() {
+        let s = Signals { speed: [1.5; 8], curvature: [0.01; 8], acceleration: [-2.0; 8], course: [3.0; 8] };
+        let flat = s.to_flat();
+        assert_eq!(flat[8], 0.01);
+        assert_eq!(Signals::from_flat(&flat), s);
+    }
 
     #[test]
     fn key_order_is_speed_curvature_acceleration_course_without_targets() {
