@@ -6,27 +6,15 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use clap::{Args, Subcommand};
+use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 
 use crate::action_kind::classify;
 use crate::cache::VideoCache;
 use crate::manifest::MemoryHeader;
-use crate::search::Hit;
+use ragdrive_core::Hit;
 use crate::store::{DiskUsage, Memory};
-
-#[derive(Debug, Subcommand)]
-pub enum MemoryCommand {
-    /// Build a new memory from a data manifest.
-    Build(BuildArgs),
-    /// Add entries to an existing memory.
-    Add(AddArgs),
-    /// Describe a memory.
-    Info(InfoArgs),
-    /// Retrieve the entries most similar to a clip or to an entry.
-    Search(SearchArgs),
-}
 
 #[derive(Debug, Args)]
 pub struct BuildArgs {

@@ -36,9 +36,7 @@
 //!   the engine's flags: `--key`, `--model`/`--retriever` for `add` and `search --clip`,
 //!   tower options), using [`Memory`], [`cli::progress_bar`] and
 //!   [`cli::print_search_hits`]; it also adds `memory reembed` and `memory neighbours`.
-//!   [`cli::MemoryCommand`] groups the four as a clap subcommand.
-//! - Fingerprints in the header are computed by the engine (`ragdrive::retrieval::
-//!   model_fingerprint` / `retriever_fingerprint`); this crate only stores and compares
+//! - Fingerprints in the header are computed by the engine (`ragdrive::models::fingerprint`); this crate only stores and compares
 //!   them.
 
 mod action_kind;

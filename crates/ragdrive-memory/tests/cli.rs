@@ -2,10 +2,19 @@
 
 mod common;
 
-use clap::Parser;
+use clap::{Parser, Subcommand};
 use common::*;
-use ragdrive_memory::cli::{run_info, InfoArgs, MemoryCommand};
+use ragdrive_memory::cli::{run_info, AddArgs, BuildArgs, InfoArgs, SearchArgs};
 use ragdrive_memory::{DuplicatePolicy, Memory};
+
+/// The four argument types as the `ragdrive memory` subcommands use them.
+#[derive(Debug, Subcommand)]
+enum MemoryCommand {
+    Build(BuildArgs),
+    Add(AddArgs),
+    Info(InfoArgs),
+    Search(SearchArgs),
+}
 
 #[derive(Parser)]
 struct TestCli {
