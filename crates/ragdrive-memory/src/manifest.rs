@@ -130,6 +130,25 @@ impl Manifest {
                     return Err(format!("segment file name {name:?} is not a plain file name"));
                 }
             }
+            // Every file a commit writes is numbered by that commit's generation, so a
+            // listed file numbered above the manifest's own generation means the manifest
+            // was rolled back or edited; a writer trusting it would reuse live names.
+            for (name, number) in [
+                (&seg.data_file, file_generation(&seg.data_file, ".data")),
+                (&seg.embeddings_file, file_generation(&seg.embeddings_file, "")),
+            ] {
+                match number {
+                    Some(n) if n <= self.generation => {}
+                    Some(n) => {
+                        return Err(format!(
+                            "generation {} is lower than that of the file it lists, {name} ({n}); \
+                             the manifest was rolled back or edited",
+                            self.generation
+                        ))
+                    }
+                    None => return Err(format!("segment file name {name:?} is not one a writer makes")),
+                }
+            }
             let ascending = seg.dead_rows.windows(2).all(|w| w[0] < w[1]);
             if !ascending || seg.dead_rows.last().is_some_and(|&r| r >= seg.rows) {
                 return Err(format!(
@@ -147,6 +166,17 @@ impl Manifest {
 }
 
 /// File names written by this crate: ASCII letters, digits, '-', '.', not starting with '.'.
+/// The commit number in a segment file name: `N` of `seg-N.data`, `G` of `seg-N.emb-G`
+/// (`suffix` is `.data` for data files, empty for embedding files).
+fn file_generation(name: &str, suffix: &str) -> Option<u64> {
+    let stem = name.strip_prefix("seg-")?;
+    let digits = if suffix.is_empty() { stem.split_once(".emb-")?.1 } else { stem.strip_suffix(suffix)? };
+    if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    digits.parse().ok()
+}
+
 fn is_plain_file_name(name: &str) -> bool {
     !name.is_empty()
         && !name.starts_with('.')

@@ -306,6 +306,12 @@ impl Memory {
         let lock = self.lock_for_write()?;
         let generation = self.manifest.generation + 1;
         let data_file = format!("seg-{generation:08}.data");
+        if self.manifest.segments.iter().any(|s| s.data_file == data_file) {
+            return Err(MemoryError::corrupt(
+                self.dir.join(MANIFEST_NAME),
+                format!("the next segment name {data_file} is already listed; refusing to overwrite it"),
+            ));
+        }
         let writer = SegmentWriter::create(&self.dir.join(&data_file))?;
         Ok(Appender {
             memory: self,

@@ -126,6 +126,26 @@ fn manifest_with_valid_checksum_but_bad_content_is_rejected() {
 }
 
 #[test]
+fn manifest_rolled_back_below_its_files_is_rejected_and_nothing_is_overwritten() {
+    let scratch = Scratch::new("manifest-rollback");
+    let dir = sample(&scratch);
+    let body = manifest_body(&dir);
+    assert!(body.contains("\"generation\": 2"), "{body}");
+    let rolled_back = body.replacen("\"generation\": 2", "\"generation\": 1", 1);
+    std::fs::write(dir.join("MANIFEST"), manifest_bytes(ragdrive_memory::FORMAT_VERSION, rolled_back.as_bytes()))
+        .unwrap();
+    let before: Vec<(String, Vec<u8>)> =
+        file_names(&dir).into_iter().map(|n| (n.clone(), std::fs::read(dir.join(&n)).unwrap())).collect();
+    let err = open_err(&dir);
+    assert!(matches!(err, MemoryError::Corrupt { .. }), "{err}");
+    assert!(err.to_string().contains("rolled back"), "{err}");
+    assert!(err.to_string().contains("seg-00000002.data"), "{err}");
+    let after: Vec<(String, Vec<u8>)> =
+        file_names(&dir).into_iter().map(|n| (n.clone(), std::fs::read(dir.join(&n)).unwrap())).collect();
+    assert_eq!(before, after, "a refused open must leave every file as it was");
+}
+
+#[test]
 fn segment_damage() {
     let scratch = Scratch::new("segment");
     let dir = sample(&scratch);
