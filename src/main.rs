@@ -114,7 +114,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Data(Data::Import(c)) => ragdrive_data::cli::run(c),
         Command::Memory(Memory::Build(a)) => ragdrive::cli::memory::run_build(a, adapter),
         Command::Memory(Memory::Add(a)) => ragdrive::cli::memory::run_add(a, adapter),
-        Command::Memory(Memory::Info(a)) => ragdrive_memory::cli::run_info(a),
+        Command::Memory(Memory::Info(a)) => ragdrive_memory::cli::run_info(a, &ragdrive::cli::progress::Bars::new(0)),
         Command::Memory(Memory::Search(a)) => ragdrive::cli::memory::run_search(a, adapter),
         Command::Memory(Memory::Reembed(a)) => ragdrive::cli::memory::run_reembed(a, adapter),
         Command::Memory(Memory::Neighbours(a)) => ragdrive::cli::memory::run_neighbours(a, adapter),

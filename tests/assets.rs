@@ -47,7 +47,7 @@ fn bundled_assets_load_and_fit_together() {
     let model =
         MultimodalModel::open(ctx(), &a.join("model"), None, WeightFormat::F16, VideoTokenBudget::default()).unwrap();
     let memory = Memory::open(a.join("memory")).unwrap();
-    memory.verify(None).unwrap();
+    memory.verify(&ragdrive::progress::Silent).unwrap();
     let header = memory.header();
     assert_eq!(header.model_fingerprint, model.fingerprint, "the memory was built with the bundled model");
     assert_eq!(header.retriever_fingerprint, retriever_fingerprint(&a.join("retriever")).unwrap());

@@ -240,7 +240,7 @@ fn write_training_memory(dir: &Path) -> PathBuf {
             frames: Frames { t: 1, h: 2, w: 2, data: vec![0; frames.byte_len() as usize] },
         })
         .collect();
-    memory.append(&entries, DuplicatePolicy::Refuse, None).unwrap();
+    memory.append(&entries, DuplicatePolicy::Refuse, &ragdrive::progress::Silent).unwrap();
     path
 }
 

@@ -33,7 +33,7 @@ use clap::Args;
 use ragdrive_data::frames::{load_clip, PreprocessConfig, PreprocessedClip};
 use ragdrive_data::manifest::{read_clip_file, read_manifest, Clip, ClipSource};
 use ragdrive_data::paths::relative_to;
-use ragdrive_memory::cli::{print_search_hits, progress_bar, AddArgs, BuildArgs, SearchArgs};
+use ragdrive_memory::cli::{print_search_hits, AddArgs, BuildArgs, SearchArgs};
 use ragdrive_memory::{AppendSummary, DuplicatePolicy, FrameGeometry, Frames, Memory, MemoryEntry, MemoryHeader};
 use serde::{Deserialize, Serialize};
 
@@ -332,6 +332,17 @@ impl ClipEncoder {
         bar.finish_and_clear();
         Ok(inputs)
     }
+}
+
+/// The progress bar style used by memory operations.
+fn progress_bar(len: u64, message: &'static str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    let style = indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
+        .expect("static template")
+        .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_message(message);
+    bar
 }
 
 fn bar(len: usize, message: &'static str, show: bool) -> indicatif::ProgressBar {
@@ -649,7 +660,7 @@ pub fn reembed(ctx: &GpuContext, memory_dir: &Path, retriever_dir: &Path) -> Res
     }
     bar.finish_and_clear();
     let fp = retriever_fingerprint(retriever_dir)?;
-    memory.replace_embeddings(d as u32, &rows, &fp, None)?;
+    memory.replace_embeddings(d as u32, &rows, &fp, &crate::progress::Silent)?;
     if let Some(mut sources) = Sources::read(memory_dir)? {
         sources.retriever = absolute(retriever_dir);
         sources.write(memory_dir)?;

@@ -2,6 +2,7 @@
 //! clip, crash-safe file writes, the seeded generator, a top-k hit and frame sampling.
 
 pub mod atomic;
+pub mod progress;
 pub mod rng;
 pub mod sampling;
 pub mod signals;

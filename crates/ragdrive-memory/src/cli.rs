@@ -7,14 +7,14 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use indicatif::{ProgressBar, ProgressStyle};
+use ragdrive_core::progress::Progress;
 use serde::Serialize;
 
 use crate::action_kind::classify;
 use crate::cache::VideoCache;
 use crate::manifest::MemoryHeader;
-use ragdrive_core::Hit;
 use crate::store::{DiskUsage, Memory};
+use ragdrive_core::Hit;
 
 #[derive(Debug, Args)]
 pub struct BuildArgs {
@@ -89,13 +89,14 @@ struct InfoReport<'a> {
     verified: bool,
 }
 
-/// `ragdrive memory info`.
-pub fn run_info(args: &InfoArgs) -> anyhow::Result<()> {
+/// `ragdrive memory info`; `progress` shows `--verify` reading every entry's frames.
+pub fn run_info(args: &InfoArgs, progress: &dyn Progress) -> anyhow::Result<()> {
     let memory = Memory::open(&args.memory)?;
     if args.verify {
-        let bar = progress_bar(memory.len() as u64, "verifying frames");
-        memory.verify(Some(&bar))?;
-        bar.finish_and_clear();
+        progress.start("verifying frames", memory.len() as u64);
+        let verified = memory.verify(progress);
+        progress.finish();
+        verified?;
     }
     let mut action_kinds = BTreeMap::new();
     for record in memory.records() {
@@ -188,17 +189,6 @@ pub fn print_search_hits(memory: &Memory, hits: &[Hit], json: bool) -> anyhow::R
         }
     }
     Ok(())
-}
-
-/// The progress bar style used by memory operations.
-pub fn progress_bar(len: u64, message: &'static str) -> ProgressBar {
-    let bar = ProgressBar::new(len);
-    let style = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({eta})")
-        .expect("static template")
-        .progress_chars("=> ");
-    bar.set_style(style);
-    bar.set_message(message);
-    bar
 }
 
 fn human_bytes(n: u64) -> String {

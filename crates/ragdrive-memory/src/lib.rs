@@ -34,7 +34,7 @@
 //!   CLIP.json | --id ID) [-k 2] [--json]` ([`cli::SearchArgs`]): argument types only;
 //!   the `ragdrive` binary runs them with the engine (`src/cli/memory.rs`, which adds
 //!   the engine's flags: `--key`, `--model`/`--retriever` for `add` and `search --clip`,
-//!   tower options), using [`Memory`], [`cli::progress_bar`] and
+//!   tower options), using [`Memory`] and
 //!   [`cli::print_search_hits`]; it also adds `memory reembed` and `memory neighbours`.
 //! - Fingerprints in the header are computed by the engine (`ragdrive::models::fingerprint`); this crate only stores and compares
 //!   them.

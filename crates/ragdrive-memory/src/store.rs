@@ -8,7 +8,7 @@ use std::collections::{HashMap, HashSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use indicatif::ProgressBar;
+use ragdrive_core::progress::Progress;
 
 use crate::embfile;
 use crate::entry::{check_unit_norm, EntryRecord, Frames, MemoryEntry};
@@ -271,12 +271,10 @@ impl Memory {
     }
 
     /// Checksums every entry's frames (everything else was checked by `open`).
-    pub fn verify(&self, progress: Option<&ProgressBar>) -> Result<()> {
+    pub fn verify(&self, progress: &dyn Progress) -> Result<()> {
         for i in 0..self.len() {
             self.frames(i)?;
-            if let Some(bar) = progress {
-                bar.inc(1);
-            }
+            progress.advance(1, "");
         }
         Ok(())
     }
@@ -331,14 +329,12 @@ impl Memory {
         &mut self,
         entries: &[MemoryEntry],
         policy: DuplicatePolicy,
-        progress: Option<&ProgressBar>,
+        progress: &dyn Progress,
     ) -> Result<AppendSummary> {
         let mut appender = self.begin_append(policy)?;
         for entry in entries {
             appender.push(entry)?;
-            if let Some(bar) = progress {
-                bar.inc(1);
-            }
+            progress.advance(1, "");
         }
         appender.commit()
     }
@@ -352,7 +348,7 @@ impl Memory {
         dim: u32,
         rows: &[f32],
         retriever_fingerprint: &str,
-        progress: Option<&ProgressBar>,
+        progress: &dyn Progress,
     ) -> Result<()> {
         let d = dim as usize;
         if d == 0 || rows.len() != self.len() * d {
@@ -384,9 +380,7 @@ impl Memory {
         for (seg, values) in manifest.segments.iter_mut().zip(&per_segment) {
             seg.embeddings_file = embeddings_file_name(&seg.data_file, manifest.generation);
             seg.embeddings_len = embfile::write(&self.dir.join(&seg.embeddings_file), dim, values)?;
-            if let Some(bar) = progress {
-                bar.inc(1);
-            }
+            progress.advance(1, "");
         }
         self.commit(manifest)
     }

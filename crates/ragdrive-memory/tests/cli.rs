@@ -4,6 +4,7 @@ mod common;
 
 use clap::{Parser, Subcommand};
 use common::*;
+use ragdrive_core::progress::Silent;
 use ragdrive_memory::cli::{run_info, AddArgs, BuildArgs, InfoArgs, SearchArgs};
 use ragdrive_memory::{DuplicatePolicy, Memory};
 
@@ -54,11 +55,12 @@ fn subcommands_parse() {
 fn info_runs_on_a_memory_and_fails_clearly_elsewhere() {
     let scratch = Scratch::new("cli");
     let mut mem = Memory::create(scratch.mem(), header()).unwrap();
-    mem.append(&[entry("a", 1), entry("b", 2)], DuplicatePolicy::Refuse, None).unwrap();
+    mem.append(&[entry("a", 1), entry("b", 2)], DuplicatePolicy::Refuse, &Silent).unwrap();
     for json in [false, true] {
         let args = InfoArgs { memory: scratch.mem(), json, verify: true };
-        run_info(&args).unwrap();
+        run_info(&args, &Silent).unwrap();
     }
-    let err = run_info(&InfoArgs { memory: scratch.path.join("absent"), json: false, verify: false }).unwrap_err();
+    let err =
+        run_info(&InfoArgs { memory: scratch.path.join("absent"), json: false, verify: false }, &Silent).unwrap_err();
     assert!(err.to_string().contains("not a ragdrive memory"), "{err}");
 }

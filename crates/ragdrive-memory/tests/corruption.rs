@@ -3,6 +3,7 @@
 
 mod common;
 
+use ragdrive_core::progress::Silent;
 use std::path::{Path, PathBuf};
 
 use common::*;
@@ -11,8 +12,8 @@ use ragdrive_memory::{DuplicatePolicy, Memory, MemoryError};
 /// A memory with two segments of two entries each.
 fn sample(scratch: &Scratch) -> PathBuf {
     let mut mem = Memory::create(scratch.mem(), header()).unwrap();
-    mem.append(&[entry("a", 1), entry("b", 2)], DuplicatePolicy::Refuse, None).unwrap();
-    mem.append(&[entry("c", 3), entry("d", 4)], DuplicatePolicy::Refuse, None).unwrap();
+    mem.append(&[entry("a", 1), entry("b", 2)], DuplicatePolicy::Refuse, &Silent).unwrap();
+    mem.append(&[entry("c", 3), entry("d", 4)], DuplicatePolicy::Refuse, &Silent).unwrap();
     scratch.mem()
 }
 
@@ -198,7 +199,7 @@ fn segment_damage() {
     let mem = Memory::open(&dir).unwrap();
     let err = mem.entry(0).unwrap_err();
     assert!(err.to_string().contains("frames of entry \"a\""), "{err}");
-    assert!(mem.verify(None).is_err());
+    assert!(mem.verify(&Silent).is_err());
     assert!(mem.entry(1).is_ok() && mem.entry(2).is_ok());
 }
 
@@ -226,7 +227,7 @@ fn embedding_file_damage() {
     assert!(open_err(&dir).to_string().contains("header checksum"));
 
     std::fs::write(&emb, &original).unwrap();
-    Memory::open(&dir).unwrap().verify(None).unwrap();
+    Memory::open(&dir).unwrap().verify(&Silent).unwrap();
 }
 
 #[test]

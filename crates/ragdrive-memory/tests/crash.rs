@@ -5,6 +5,7 @@
 
 mod common;
 
+use ragdrive_core::progress::Silent;
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -57,12 +58,12 @@ fn child_out_of_space() {
     };
     let mut mem = Memory::open(&dir).unwrap();
     let before = mem.len();
-    let err = mem.append(&big_batch(0), DuplicatePolicy::Refuse, None).unwrap_err();
+    let err = mem.append(&big_batch(0), DuplicatePolicy::Refuse, &Silent).unwrap_err();
     println!("APPEND FAILED: {err}");
     assert_eq!(Memory::open(&dir).unwrap().len(), before);
     assert!(!file_names(Path::new(&dir)).iter().any(|n| n.starts_with(".tmp-")));
     // A write that fits still works afterwards.
-    mem.append(&[entry_with("small", 5, BIG)], DuplicatePolicy::Refuse, None).unwrap();
+    mem.append(&[entry_with("small", 5, BIG)], DuplicatePolicy::Refuse, &Silent).unwrap();
     println!("STATE OK {}", Memory::open(&dir).unwrap().len());
 }
 
@@ -71,7 +72,7 @@ fn a_failing_write_mid_append_leaves_the_last_commit_intact() {
     let scratch = Scratch::new("nospace");
     let mut mem = Memory::create(scratch.mem(), header_with(BIG)).unwrap();
     let initial: Vec<_> = (0..INITIAL).map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG)).collect();
-    mem.append(&initial, DuplicatePolicy::Refuse, None).unwrap();
+    mem.append(&initial, DuplicatePolicy::Refuse, &Silent).unwrap();
     let script = format!(
         "trap '' XFSZ; ulimit -f {FILE_SIZE_LIMIT_BLOCKS}; exec \"$0\" --exact child_out_of_space --nocapture --test-threads=1"
     );
@@ -86,7 +87,7 @@ fn a_failing_write_mid_append_leaves_the_last_commit_intact() {
     assert!(stdout.contains("APPEND FAILED") && stdout.contains("File too large"), "{stdout}");
     assert!(stdout.contains(&format!("STATE OK {}", INITIAL + 1)), "{stdout}");
     let reopened = Memory::open(scratch.mem()).unwrap();
-    reopened.verify(None).unwrap();
+    reopened.verify(&Silent).unwrap();
     assert_eq!(reopened.entry(0).unwrap(), initial[0]);
 }
 
@@ -97,7 +98,7 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         let scratch = Scratch::new("crash");
         let mut mem = Memory::create(scratch.mem(), header_with(BIG)).unwrap();
         let initial: Vec<_> = (0..INITIAL).map(|i| entry_with(&format!("init-{i}"), 1000 + i as u64, BIG)).collect();
-        mem.append(&initial, DuplicatePolicy::Refuse, None).unwrap();
+        mem.append(&initial, DuplicatePolicy::Refuse, &Silent).unwrap();
 
         let child_log = scratch.path.join("writer.log");
         let mut child = Command::new(std::env::current_exe().unwrap())
@@ -133,7 +134,7 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
         let len = reopened.len();
         assert!(len >= last_len, "round {round}: {len} entries, {last_len} were committed");
         assert_eq!((len - INITIAL) % BATCH, 0, "round {round}: a partial batch is visible");
-        reopened.verify(None).unwrap();
+        reopened.verify(&Silent).unwrap();
         for (i, e) in initial.iter().enumerate() {
             assert_eq!(&reopened.entry(i).unwrap(), e);
         }
@@ -145,7 +146,7 @@ fn killing_a_writer_mid_append_leaves_the_last_commit_intact() {
 
         // The lock died with the writer; the next append cleans up its leftovers.
         let mut mem = reopened;
-        mem.append(&[entry_with("after", 9, BIG)], DuplicatePolicy::Refuse, None).unwrap();
+        mem.append(&[entry_with("after", 9, BIG)], DuplicatePolicy::Refuse, &Silent).unwrap();
         assert!(!file_names(&scratch.mem()).iter().any(|n| n.starts_with(".tmp-")));
         assert_eq!(Memory::open(scratch.mem()).unwrap().len(), len + 1);
     }

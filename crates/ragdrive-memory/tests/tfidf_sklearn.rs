@@ -2,6 +2,7 @@
 //! tools/memory/gen_tfidf_fixture.py): similarities to 1e-6 (in practice they agree to
 //! about 1e-16), mined index lists identical.
 
+use ragdrive_core::progress::Silent;
 use std::collections::HashMap;
 
 use ragdrive_memory::tfidf::{mine, MiningConfig, TfidfMatrix};
@@ -58,7 +59,7 @@ fn small_set_matches_sklearn_exactly() {
     println!("small: max |sim - sklearn| = {sim_diff:e}");
     assert!(sim_diff < 1e-6, "similarity differs by {sim_diff}");
 
-    let mined = mine(&matrix, &MiningConfig::default(), None);
+    let mined = mine(&matrix, &MiningConfig::default(), &Silent);
     for (i, m) in mined.iter().enumerate() {
         assert_eq!(m.positives, small.positives[i], "positives of anchor {i}");
         assert_eq!(m.negatives, small.negatives[i], "negatives of anchor {i}");
@@ -80,7 +81,7 @@ fn large_set_uses_the_original_band_and_matches_sklearn() {
 
     let config = MiningConfig::default();
     assert_eq!(config.negative_band(n - 1), 200..1200);
-    let mined = mine(&matrix, &config, None);
+    let mined = mine(&matrix, &config, &Silent);
     for (i, m) in mined.iter().enumerate() {
         assert_eq!(m.positives, large.positives[i], "positives of anchor {i}");
         assert_eq!(m.negatives.len(), large.negative_counts[i], "negatives of anchor {i}");

@@ -27,7 +27,7 @@
 use std::cmp::Ordering;
 use std::ops::Range;
 
-use indicatif::ProgressBar;
+use ragdrive_core::progress::Progress;
 
 use super::vectorizer::TfidfMatrix;
 
@@ -71,7 +71,7 @@ pub struct MinedExamples {
 
 /// Mines positives and negatives for every sample of `matrix`. `progress` advances by
 /// one per anchor.
-pub fn mine(matrix: &TfidfMatrix, config: &MiningConfig, progress: Option<&ProgressBar>) -> Vec<MinedExamples> {
+pub fn mine(matrix: &TfidfMatrix, config: &MiningConfig, progress: &dyn Progress) -> Vec<MinedExamples> {
     let n = matrix.len();
     let m = n.saturating_sub(1);
     let positive_band = config.positive_band(m);
@@ -86,9 +86,7 @@ pub fn mine(matrix: &TfidfMatrix, config: &MiningConfig, progress: Option<&Progr
             let positives = ranks(&mut order, anchor, n, positive_band.clone(), descending);
             let mut negatives = ranks(&mut order, anchor, n, negative_band.clone(), ascending);
             negatives.retain(|j| !positives.contains(j));
-            if let Some(bar) = progress {
-                bar.inc(1);
-            }
+            progress.advance(1, "");
             MinedExamples { positives, negatives }
         })
         .collect()
@@ -126,6 +124,7 @@ fn ranks(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ragdrive_core::progress::Silent;
 
     #[test]
     fn band_matches_the_original_for_large_sets() {
@@ -140,7 +139,7 @@ mod tests {
     #[test]
     fn positives_skip_the_top_rank_and_exclude_the_anchor() {
         let docs = ["car stops red light", "car stops red light", "car stops light", "car stops", "car", "road clear"];
-        let mined = mine(&TfidfMatrix::fit_transform(&docs), &MiningConfig::default(), None);
+        let mined = mine(&TfidfMatrix::fit_transform(&docs), &MiningConfig::default(), &Silent);
         // Anchor 0: doc 1 is the top rank (identical), skipped; then 2, 3, 4.
         assert_eq!(mined[0].positives, vec![2, 3, 4]);
         assert!(mined.iter().enumerate().all(|(i, e)| !e.positives.contains(&i)));

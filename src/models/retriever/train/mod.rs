@@ -138,6 +138,17 @@ fn held_out_loss(
     Ok(Some(total / triplets.len() as f64))
 }
 
+/// Mining progress drawn on an indicatif bar.
+struct BarProgress<'a>(&'a ProgressBar);
+
+impl crate::progress::Progress for BarProgress<'_> {
+    fn start(&self, _what: &str, _total: u64) {}
+    fn advance(&self, steps: u64, _detail: &str) {
+        self.0.inc(steps);
+    }
+    fn finish(&self) {}
+}
+
 fn progress_bar(len: u64, show: bool) -> ProgressBar {
     if !show {
         return ProgressBar::hidden();
@@ -159,9 +170,9 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
     let (train_ids, held_ids) = split(set.len(), options.holdout, &mut rng);
     let mining = progress_bar(set.len() as u64, show_progress);
     mining.set_prefix("mining");
-    let train_candidates = mine_subset(set, &train_ids, Some(&mining));
+    let train_candidates = mine_subset(set, &train_ids, &BarProgress(&mining));
     let held_candidates: Vec<Candidates> =
-        if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, Some(&mining)) };
+        if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, &BarProgress(&mining)) };
     mining.finish_and_clear();
     let untrained = options.epochs == 0;
     if train_candidates.is_empty() && !untrained {

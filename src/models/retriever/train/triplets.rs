@@ -2,7 +2,6 @@
 //! (`ragdrive_memory::tfidf`, RAG-Driver's `retrieval/matching.py` bands), and per-epoch
 //! sampling of one positive and one negative per anchor.
 
-use indicatif::ProgressBar;
 use ragdrive_memory::tfidf::{mine, MiningConfig, TfidfMatrix};
 
 use super::data::TrainingSet;
@@ -36,7 +35,7 @@ pub fn split(n: usize, fraction: f64, rng: &mut SplitMix64) -> (Vec<usize>, Vec<
 /// Mines positives and negatives among `subset` only (TF-IDF fitted on the subset's
 /// texts, as RAG-Driver fits it on its training set). Anchors left without a positive or
 /// a negative (possible in very small sets) are dropped.
-pub fn mine_subset(set: &TrainingSet, subset: &[usize], progress: Option<&ProgressBar>) -> Vec<Candidates> {
+pub fn mine_subset(set: &TrainingSet, subset: &[usize], progress: &dyn crate::progress::Progress) -> Vec<Candidates> {
     let texts: Vec<&str> = subset.iter().map(|&i| set.texts[i].as_str()).collect();
     let matrix = TfidfMatrix::fit_transform(&texts);
     mine(&matrix, &MiningConfig::default(), progress)
