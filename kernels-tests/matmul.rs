@@ -124,7 +124,7 @@ fn matmul_7b_shapes() {
         let w = rng.vec(n * k, 0.05);
         let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
         let want = linear(&x, &w_stored, None, m, n, k);
-        let got = gpu_linear(ctx.family, format, &x, &w, None, m, n, k, u64::MAX);
+        let got = gpu_linear(ctx.policy.family, format, &x, &w, None, m, n, k, u64::MAX);
         assert_close(&format!("7B matmul {m}x{n}x{k} {format:?}"), &got, &want, 1e-5);
     }
 }

@@ -1,8 +1,8 @@
 // Query-tiled scaled dot-product attention, for n_q > 1 (prefill, CLIP, temporal attention).
 // Params and bindings come from attention_params.wgsl, the strided layouts are those of
-// attention.wgsl (see there). Composed after a head-dim file that sets MAX_D (head_dim
-// padded with zeros up to it), D4 = MAX_D / 4 and BLOCK_KEYS (keys per staged block,
-// 2048 / MAX_D so one K and one V block fill 8 KiB each).
+// attention.wgsl (see there). MAX_D, the head-dim bucket (head_dim padded with zeros up to
+// it), is a define rendered in front: one variant per bucket (`ATTENTION_TILED` in
+// src/kernels/attention.rs).
 //
 // One workgroup of TILE = 64 invocations per (tile of 64 queries, head, batch). Invocation i
 // owns query t0 + i: its scaled query, running max and sum and the output accumulator stay
@@ -19,6 +19,8 @@
 // loops: workgroups past the grid and queries past n_q compute a clamped copy and store
 // nothing.
 
+const D4: u32 = MAX_D / 4u;
+const BLOCK_KEYS: u32 = 2048u / MAX_D; // keys per staged block: one K and one V block fill 8 KiB each
 const TILE: u32 = 64u;
 const QT: u32 = 128u; // queries per workgroup of attention_tiled_2rows
 const NEG: f32 = -3.0e38;

@@ -9,8 +9,8 @@ struct Params {
     scalar: f32,
     // Row width for the broadcast kernels.
     width: u32,
+    _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;

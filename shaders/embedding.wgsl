@@ -8,8 +8,8 @@ struct Params {
     row0: u32,
     rows: u32,
     ids_offset: u32,
+    _pad0: u32,
     _pad1: u32,
-    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;

@@ -4,7 +4,7 @@ struct Params {
     rows: u32,
     width: u32,
     eps: f32,
-    _pad: u32,
+    _pad0: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;

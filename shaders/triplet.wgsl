@@ -5,7 +5,8 @@
 // grad (same layout as e) = d mean_i(loss[i]) / d e (grad_scale = 1 / triplets).
 // Where the hinge is <= 0 the gradient is 0 (as torch's clamp_min,
 // which passes no gradient below its bound); a zero distance has a zero gradient.
-// One workgroup of 64 invocations per triplet.
+// One workgroup of 64 invocations per triplet (reductions from reduce.wgsl, composed in
+// front).
 struct Params {
     triplets: u32,
     width: u32,
@@ -21,22 +22,6 @@ struct Params {
 @group(0) @binding(1) var<storage, read> e: array<f32>;
 @group(0) @binding(2) var<storage, read_write> loss: array<f32>;
 @group(0) @binding(3) var<storage, read_write> grad: array<f32>;
-
-var<workgroup> red: array<vec2<f32>, 64>;
-
-fn reduce_sum2(tid: u32, v: vec2<f32>) -> vec2<f32> {
-    red[tid] = v;
-    workgroupBarrier();
-    for (var s = 32u; s > 0u; s >>= 1u) {
-        if (tid < s) {
-            red[tid] += red[tid + s];
-        }
-        workgroupBarrier();
-    }
-    let total = red[0];
-    workgroupBarrier();
-    return total;
-}
 
 fn inv_or_zero(d: f32) -> f32 {
     if (d > 0.0) {

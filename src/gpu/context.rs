@@ -7,32 +7,7 @@
 use anyhow::{anyhow, bail, Context as _, Result};
 use serde::Serialize;
 
-/// Which kernel family to run. Measured on lavapipe: register blocking without barriers is
-/// about 3x faster than shared-memory tiling; on real GPUs shared-memory tiling wins.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum KernelFamily {
-    /// No workgroup memory, no barriers: each invocation computes a register block.
-    RegisterBlocked,
-    /// Shared-memory (workgroup) tiles with barriers.
-    Tiled,
-}
-
-impl KernelFamily {
-    /// The family for a device type, overridable with `RAGDRIVE_KERNELS=register|tiled`.
-    pub fn for_device(device_type: wgpu::DeviceType) -> Result<Self> {
-        match std::env::var("RAGDRIVE_KERNELS").ok().as_deref() {
-            Some("register") => return Ok(Self::RegisterBlocked),
-            Some("tiled") => return Ok(Self::Tiled),
-            Some(other) => bail!("RAGDRIVE_KERNELS must be `register` or `tiled`, got `{other}`"),
-            None => {}
-        }
-        Ok(match device_type {
-            wgpu::DeviceType::Cpu => Self::RegisterBlocked,
-            _ => Self::Tiled,
-        })
-    }
-}
+use super::policy::KernelPolicy;
 
 /// What one adapter offers, as printed by `ragdrive adapters`.
 #[derive(Debug, Clone, Serialize)]
@@ -155,7 +130,8 @@ pub struct GpuContext {
     pub queue: wgpu::Queue,
     pub adapter: AdapterSummary,
     pub limits: wgpu::Limits,
-    pub family: KernelFamily,
+    /// Kernel family and attention kernel choice, with the environment's overrides.
+    pub policy: KernelPolicy,
     /// Timestamp queries were offered and enabled.
     pub timestamps: bool,
     /// Keep naga's bounds checks in shaders (`RAGDRIVE_CHECKED_SHADERS=1`).
@@ -199,7 +175,7 @@ impl GpuContext {
             trace: wgpu::Trace::Off,
         }))
         .with_context(|| format!("creating a device on adapter `{}`", summary.name))?;
-        let family = KernelFamily::for_device(adapter.get_info().device_type)?;
+        let policy = KernelPolicy::from_env(adapter.get_info().device_type)?;
         let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY)
             && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
         Ok(Self {
@@ -209,7 +185,7 @@ impl GpuContext {
             timer: timestamps.then(Default::default),
             adapter: summary,
             limits,
-            family,
+            policy,
             checked_shaders: std::env::var("RAGDRIVE_CHECKED_SHADERS").is_ok_and(|v| v == "1"),
             pool: Default::default(),
             pipelines: Default::default(),
@@ -230,7 +206,7 @@ impl GpuContext {
             self.adapter.name,
             self.adapter.backend,
             self.adapter.device_type,
-            self.family,
+            self.policy.family,
             if self.adapter.f16_weights { "packed, unpack2x16float" } else { "unavailable (f32 only)" },
             if self.timestamps { "on" } else { "off" }
         )

@@ -1,13 +1,18 @@
-//! The compute engine: device context, buffers, shaders, pipelines and command recording.
+//! The compute engine: device context, kernel contract and policy, buffers, shaders,
+//! pipelines and command recording.
 
 pub mod buffer;
 pub mod context;
+pub mod kernel;
 pub mod pipelines;
+pub mod policy;
 pub mod recorder;
 pub mod shaders;
 pub mod timer;
 
 pub use buffer::GpuBuffer;
-pub use context::{AdapterSummary, GpuContext, KernelFamily};
-pub use recorder::{grid, Recorder};
+pub use context::{AdapterSummary, GpuContext};
+pub use kernel::{Kernel, KernelModule};
+pub use policy::{AttentionKernel, KernelFamily, KernelPolicy};
+pub use recorder::Recorder;
 pub use shaders::WeightFormat;

@@ -1,12 +1,13 @@
 //! Records many dispatches into one command buffer and submits them together, so a whole
 //! forward step is one submit. Kernel parameters go into a uniform arena written just
-//! before the submit.
+//! before the submit. Dispatches name their bindings; the recorder maps them to the slots of
+//! the kernel's declaration and computes the workgroup grid from the entry's tile.
 
-use anyhow::Result;
+use anyhow::{anyhow, bail, Result};
 
 use super::buffer::GpuBuffer;
 use super::context::GpuContext;
-use super::shaders::ShaderSource;
+use super::kernel::{Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PARAMS_SLOT};
 use super::timer::PassQueries;
 
 /// Uniform bytes per dispatch (each parameter block starts on a 256-byte boundary).
@@ -21,13 +22,12 @@ pub struct Recorder<'a> {
     encoder: Option<wgpu::CommandEncoder>,
     pass: Option<wgpu::ComputePass<'static>>,
     arenas: Vec<(wgpu::Buffer, Vec<u8>)>,
-    dispatches: usize,
     /// Timestamps of each pass, when the context times GPU work.
     queries: Option<PassQueries>,
 }
 
 /// Splits a linear workgroup count over x and y (kernels linearise `wg.x + wg.y * nwg.x`).
-pub fn grid(workgroups: u32) -> [u32; 3] {
+fn grid(workgroups: u32) -> [u32; 3] {
     if workgroups <= MAX_GRID {
         [workgroups.max(1), 1, 1]
     } else {
@@ -36,12 +36,66 @@ pub fn grid(workgroups: u32) -> [u32; 3] {
     }
 }
 
+/// The workgroup grid of `entry` over `extent`: the extent divided by the entry's tile,
+/// rounded up, then split ([`Grid::Linear`]) or checked per dimension ([`Grid::Planar`]).
+fn workgroups(kernel: &Kernel, entry: &Entry, extent: Extent) -> Result<[u32; 3]> {
+    let [x, y] = [0, 1].map(|i| extent.0[i].div_ceil(entry.tile[i] as usize));
+    let too_large = || {
+        anyhow!("kernel `{}` entry `{}`: {x} x {y} workgroups are too many for one dispatch", kernel.name, entry.name)
+    };
+    match entry.grid {
+        Grid::Linear => {
+            let total = x.checked_mul(y).and_then(|n| u32::try_from(n).ok()).ok_or_else(too_large)?;
+            let split = grid(total);
+            if split[1] > MAX_GRID {
+                return Err(too_large());
+            }
+            Ok(split)
+        }
+        Grid::Planar => {
+            if x > MAX_GRID as usize || y > MAX_GRID as usize {
+                return Err(too_large());
+            }
+            Ok([x as u32, y as u32, 1])
+        }
+    }
+}
+
+/// The (slot, buffer) pairs of a dispatch: exactly the bindings `entry` uses, each once.
+fn bind_slots<B: Copy>(kernel: &Kernel, entry: &Entry, buffers: &[(&str, B)]) -> Result<Vec<(u32, B)>> {
+    let context = || format!("kernel `{}` entry `{}`", kernel.name, entry.name);
+    for (i, (name, _)) in buffers.iter().enumerate() {
+        if !entry.bindings.contains(name) {
+            let why =
+                if kernel.binding(name).is_some() { "is not used by this entry point" } else { "is not declared" };
+            bail!("{}: binding `{name}` {why}", context());
+        }
+        if buffers[..i].iter().any(|(other, _)| other == name) {
+            bail!("{}: binding `{name}` given twice", context());
+        }
+    }
+    entry
+        .bindings
+        .iter()
+        .map(|name| {
+            let slot =
+                kernel.binding(name).ok_or_else(|| anyhow!("{}: binding `{name}` is not declared", context()))?.slot;
+            let buf = buffers
+                .iter()
+                .find(|(given, _)| given == name)
+                .ok_or_else(|| anyhow!("{}: binding `{name}` is missing", context()))?
+                .1;
+            Ok((slot, buf))
+        })
+        .collect()
+}
+
 impl<'a> Recorder<'a> {
     pub fn new(ctx: &'a GpuContext) -> Self {
         let mut encoder = ctx.device.create_command_encoder(&Default::default());
         let mut queries = ctx.timer.as_ref().filter(|t| t.enabled()).map(|_| PassQueries::new(ctx));
         let pass = begin_pass(&mut encoder, queries.as_mut());
-        Self { ctx, encoder: Some(encoder), pass: Some(pass), arenas: Vec::new(), dispatches: 0, queries }
+        Self { ctx, encoder: Some(encoder), pass: Some(pass), arenas: Vec::new(), queries }
     }
 
     pub fn ctx(&self) -> &'a GpuContext {
@@ -68,20 +122,31 @@ impl<'a> Recorder<'a> {
         (arena, offset)
     }
 
-    /// Records one dispatch of `entry` with `params` at binding 0 and `buffers` at the given
-    /// binding indices, over `workgroups` workgroups (split over a 2D grid when needed).
-    pub fn dispatch<P: bytemuck::Pod>(
+    /// Records one dispatch of `entry` of `module` with `params` as its parameter block and
+    /// `buffers` at the slots their names are declared at, over the workgroups that cover
+    /// `extent` (split over a 2-D grid when needed). A binding the entry does not use, or one
+    /// it uses and is not given, is an error naming the kernel, entry and binding.
+    pub fn dispatch<P: KernelParams>(
         &mut self,
-        source: &'static ShaderSource,
-        entry: &'static str,
+        module: impl Into<KernelModule>,
+        entry: &str,
         params: &P,
-        buffers: &[(u32, &GpuBuffer)],
-        workgroups: [u32; 3],
-    ) {
-        let pipeline = self.ctx.pipeline(source, entry);
+        buffers: &[(&str, &GpuBuffer)],
+        extent: impl Into<Extent>,
+    ) -> Result<()> {
+        let module = module.into();
+        let kernel = module.kernel;
+        let entry =
+            kernel.entry(entry).ok_or_else(|| anyhow!("kernel `{}` has no entry point `{entry}`", kernel.name))?;
+        if P::LAYOUT != kernel.params {
+            bail!("kernel `{}` entry `{}`: parameters of another layout", kernel.name, entry.name);
+        }
+        let slots = bind_slots(kernel, entry, buffers)?;
+        let workgroups = workgroups(kernel, entry, extent.into())?;
+        let pipeline = self.ctx.pipeline(module, entry);
         let (arena, offset) = self.param_slot(bytemuck::bytes_of(params));
         let mut entries = vec![wgpu::BindGroupEntry {
-            binding: 0,
+            binding: PARAMS_SLOT,
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                 buffer: &self.arenas[arena].0,
                 offset,
@@ -89,13 +154,12 @@ impl<'a> Recorder<'a> {
             }),
         }];
         entries.extend(
-            buffers.iter().map(|(binding, buf)| wgpu::BindGroupEntry {
-                binding: *binding,
-                resource: buf.raw().as_entire_binding(),
-            }),
+            slots
+                .iter()
+                .map(|(slot, buf)| wgpu::BindGroupEntry { binding: *slot, resource: buf.raw().as_entire_binding() }),
         );
         let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some(entry),
+            label: Some(entry.name),
             layout: &pipeline.get_bind_group_layout(0),
             entries: &entries,
         });
@@ -103,7 +167,7 @@ impl<'a> Recorder<'a> {
         pass.set_pipeline(&pipeline);
         pass.set_bind_group(0, &bind_group, &[]);
         pass.dispatch_workgroups(workgroups[0], workgroups[1], workgroups[2]);
-        self.dispatches += 1;
+        Ok(())
     }
 
     /// Copies `len` 4-byte values between buffers, in stream order with the dispatches.
@@ -118,11 +182,6 @@ impl<'a> Recorder<'a> {
             len as u64 * 4,
         );
         self.pass = Some(begin_pass(encoder, self.queries.as_mut()));
-    }
-
-    /// Number of dispatches recorded so far.
-    pub fn dispatches(&self) -> usize {
-        self.dispatches
     }
 
     /// Submits everything recorded, in one command buffer.
@@ -145,4 +204,64 @@ impl<'a> Recorder<'a> {
 fn begin_pass(encoder: &mut wgpu::CommandEncoder, queries: Option<&mut PassQueries>) -> wgpu::ComputePass<'static> {
     let timestamp_writes = queries.and_then(PassQueries::next);
     encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: None, timestamp_writes }).forget_lifetime()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gpu::kernel::{Binding, ParamsLayout, Variant};
+
+    const TEST: Kernel = Kernel {
+        name: "test",
+        sources: &[],
+        params: ParamsLayout { size: 16, fields: &[] },
+        bindings: &[Binding::read("x", 1), Binding::read("y", 2), Binding::read_write("out", 3)],
+        entries: &[
+            Entry::linear("rows", [64, 1, 1], [1, 1], &["x", "out"]),
+            Entry::linear("tiles", [64, 1, 1], [64, 1], &["x", "y", "out"]),
+            Entry::planar("blocks", [8, 8, 1], [32, 32], &["x", "out"]),
+        ],
+        variants: Variant::ONLY,
+    };
+
+    fn wg(entry: &str, extent: impl Into<Extent>) -> Result<[u32; 3]> {
+        workgroups(&TEST, TEST.entry(entry).unwrap(), extent.into())
+    }
+
+    #[test]
+    fn linear_grids_split_over_y_past_one_dimension() {
+        assert_eq!(wg("rows", 0).unwrap(), [1, 1, 1]);
+        assert_eq!(wg("rows", 65535).unwrap(), [65535, 1, 1]);
+        assert_eq!(wg("rows", 65536).unwrap(), [32768, 2, 1]);
+        // 3 tiles of 64 queries times 5 heads: 15 workgroups, numbered linearly.
+        assert_eq!(wg("tiles", [129, 5]).unwrap(), [15, 1, 1]);
+        assert!(wg("rows", [1 << 20, 1 << 20]).is_err());
+    }
+
+    #[test]
+    fn planar_grids_keep_x_and_y_and_refuse_oversize() {
+        assert_eq!(wg("blocks", [33, 64]).unwrap(), [2, 2, 1]);
+        let err = wg("blocks", [32 * 65536, 1]).unwrap_err().to_string();
+        assert!(err.contains("kernel `test` entry `blocks`"), "{err}");
+    }
+
+    #[test]
+    fn bindings_map_to_declared_slots_in_entry_order() {
+        let entry = TEST.entry("tiles").unwrap();
+        let slots = bind_slots(&TEST, entry, &[("out", 'o'), ("y", 'y'), ("x", 'x')]).unwrap();
+        assert_eq!(slots, [(1, 'x'), (2, 'y'), (3, 'o')]);
+    }
+
+    #[test]
+    fn binding_errors_name_kernel_entry_and_binding() {
+        let rows = TEST.entry("rows").unwrap();
+        let err = |given: &[(&str, char)]| bind_slots(&TEST, rows, given).unwrap_err().to_string();
+        assert_eq!(err(&[("x", 'x')]), "kernel `test` entry `rows`: binding `out` is missing");
+        assert_eq!(
+            err(&[("x", 'x'), ("y", 'y'), ("out", 'o')]),
+            "kernel `test` entry `rows`: binding `y` is not used by this entry point"
+        );
+        assert_eq!(err(&[("z", 'z')]), "kernel `test` entry `rows`: binding `z` is not declared");
+        assert_eq!(err(&[("x", 'x'), ("x", 'x')]), "kernel `test` entry `rows`: binding `x` given twice");
+    }
 }

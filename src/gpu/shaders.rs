@@ -1,8 +1,85 @@
-//! The WGSL sources and how kernels are composed from them.
+//! The WGSL files and how a shader module's text is composed from them: a block of
+//! compile-time defines, then the variant's prelude files, then the kernel's own files, in
+//! that order (docs/kernels.md).
 //!
-//! Kernels that read weights (matmul, embedding, top-k) are compiled twice: once with the
-//! f32 loader and once with the packed-f16 loader placed in front of the kernel body, so the
-//! kernel code exists once and the storage format is a specialisation.
+//! Weight formats are preludes: a kernel that reads weights through `w1` / `w4` (matmul,
+//! embedding, top-k) is compiled once per entry of [`WEIGHT_VARIANTS`], with that format's
+//! loader composed in front, so the kernel body exists once and the storage format is a
+//! specialisation.
+
+use super::kernel::Variant;
+
+/// One WGSL file of `shaders/`, embedded at build time.
+#[derive(Debug, Clone, Copy)]
+pub struct WgslFile {
+    pub name: &'static str,
+    pub text: &'static str,
+}
+
+/// `wgsl!("norm.wgsl")`: the file `shaders/norm.wgsl`, embedded.
+macro_rules! wgsl {
+    ($file:literal) => {
+        $crate::gpu::shaders::WgslFile {
+            name: $file,
+            text: include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/", $file)),
+        }
+    };
+}
+pub(crate) use wgsl;
+
+/// A compile-time constant rendered in front of a module's files as `const NAME: u32 = Vu;`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Define {
+    pub name: &'static str,
+    pub value: u32,
+}
+
+impl Define {
+    pub const fn u32(name: &'static str, value: u32) -> Self {
+        Self { name, value }
+    }
+
+    /// The WGSL line that declares the constant.
+    pub fn render(&self) -> String {
+        format!("const {}: u32 = {}u;\n", self.name, self.value)
+    }
+}
+
+/// What [`Composition::locate`] names the block of rendered defines.
+pub const DEFINES_FILE: &str = "<defines>";
+
+/// The parts of one shader module, in composition order.
+pub struct Composition<'a> {
+    pub defines: &'a [Define],
+    pub files: Vec<WgslFile>,
+}
+
+impl Composition<'_> {
+    /// The composed WGSL text.
+    pub fn text(&self) -> String {
+        // Every file ends with a newline, so plain concatenation keeps line numbers simple.
+        let mut text: String = self.defines.iter().map(Define::render).collect();
+        text.extend(self.files.iter().map(|f| f.text));
+        text
+    }
+
+    /// Maps a line of the composed text (from 1) back to (file, line) for error messages.
+    pub fn locate(&self, composed_line: usize) -> (&'static str, usize) {
+        let mut line = composed_line;
+        if line <= self.defines.len() {
+            return (DEFINES_FILE, line);
+        }
+        line -= self.defines.len();
+        for file in &self.files {
+            let n = file.text.lines().count();
+            if line <= n {
+                return (file.name, line);
+            }
+            line -= n;
+        }
+        (self.files.last().map_or(DEFINES_FILE, |f| f.name), line)
+    }
+}
 
 /// Storage format of a weight-like operand.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -12,146 +89,19 @@ pub enum WeightFormat {
     F16,
 }
 
-/// A shader module source: its file names and the composed text.
-pub struct ShaderSource {
-    pub name: &'static str,
-    pub files: &'static [(&'static str, &'static str)],
-}
-
-macro_rules! wgsl {
-    ($file:literal) => {
-        ($file, include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/", $file)))
-    };
-}
-
-pub const MATMUL_F32: ShaderSource =
-    ShaderSource { name: "matmul_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("matmul.wgsl")] };
-pub const MATMUL_F16: ShaderSource =
-    ShaderSource { name: "matmul_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("matmul.wgsl")] };
-pub const EMBEDDING_F32: ShaderSource =
-    ShaderSource { name: "embedding_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("embedding.wgsl")] };
-pub const EMBEDDING_F16: ShaderSource =
-    ShaderSource { name: "embedding_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("embedding.wgsl")] };
-pub const TOPK_F32: ShaderSource =
-    ShaderSource { name: "topk_f32", files: &[wgsl!("weights_f32.wgsl"), wgsl!("topk.wgsl")] };
-pub const TOPK_F16: ShaderSource =
-    ShaderSource { name: "topk_f16", files: &[wgsl!("weights_f16.wgsl"), wgsl!("topk.wgsl")] };
-pub const ELEMENTWISE: ShaderSource = ShaderSource { name: "elementwise", files: &[wgsl!("elementwise.wgsl")] };
-pub const NORM: ShaderSource = ShaderSource { name: "norm", files: &[wgsl!("reduce.wgsl"), wgsl!("norm.wgsl")] };
-pub const ROPE: ShaderSource = ShaderSource { name: "rope", files: &[wgsl!("rope.wgsl")] };
-pub const IM2COL: ShaderSource = ShaderSource { name: "im2col", files: &[wgsl!("im2col.wgsl")] };
-pub const ATTENTION: ShaderSource = ShaderSource {
-    name: "attention",
-    files: &[wgsl!("reduce.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention.wgsl")],
-};
-/// Query-tiled attention, one module per head-dim bucket (head_dim padded with zeros to it).
-pub const ATTENTION_TILED_D16: ShaderSource = ShaderSource {
-    name: "attention_tiled_d16",
-    files: &[wgsl!("attention_d16.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
-};
-pub const ATTENTION_TILED_D32: ShaderSource = ShaderSource {
-    name: "attention_tiled_d32",
-    files: &[wgsl!("attention_d32.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
-};
-pub const ATTENTION_TILED_D64: ShaderSource = ShaderSource {
-    name: "attention_tiled_d64",
-    files: &[wgsl!("attention_d64.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
-};
-pub const ATTENTION_TILED_D128: ShaderSource = ShaderSource {
-    name: "attention_tiled_d128",
-    files: &[wgsl!("attention_d128.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
-};
-pub const ATTENTION_TILED_D256: ShaderSource = ShaderSource {
-    name: "attention_tiled_d256",
-    files: &[wgsl!("attention_d256.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
-};
-pub const ARGMAX: ShaderSource = ShaderSource { name: "argmax", files: &[wgsl!("argmax.wgsl")] };
-pub const L2NORM: ShaderSource = ShaderSource { name: "l2norm", files: &[wgsl!("reduce.wgsl"), wgsl!("l2norm.wgsl")] };
-pub const GEMM: ShaderSource = ShaderSource { name: "gemm", files: &[wgsl!("gemm.wgsl")] };
-pub const ELEMENTWISE_GRAD: ShaderSource =
-    ShaderSource { name: "elementwise_grad", files: &[wgsl!("elementwise.wgsl"), wgsl!("elementwise_grad.wgsl")] };
-pub const COLUMN_SUMS: ShaderSource = ShaderSource { name: "column_sums", files: &[wgsl!("column_sums.wgsl")] };
-pub const TRIPLET: ShaderSource = ShaderSource { name: "triplet", files: &[wgsl!("triplet.wgsl")] };
-pub const ADAM: ShaderSource = ShaderSource { name: "adam", files: &[wgsl!("adam.wgsl")] };
-
-/// Every module the engine compiles (the naga tests validate and translate each one).
-pub const ALL: &[&ShaderSource] = &[
-    &MATMUL_F32,
-    &MATMUL_F16,
-    &EMBEDDING_F32,
-    &EMBEDDING_F16,
-    &TOPK_F32,
-    &TOPK_F16,
-    &ELEMENTWISE,
-    &NORM,
-    &ROPE,
-    &IM2COL,
-    &ATTENTION,
-    &ATTENTION_TILED_D16,
-    &ATTENTION_TILED_D32,
-    &ATTENTION_TILED_D64,
-    &ATTENTION_TILED_D128,
-    &ATTENTION_TILED_D256,
-    &ARGMAX,
-    &L2NORM,
-    &GEMM,
-    &ELEMENTWISE_GRAD,
-    &COLUMN_SUMS,
-    &TRIPLET,
-    &ADAM,
-];
-
-impl ShaderSource {
-    /// The composed WGSL text.
-    pub fn text(&self) -> String {
-        // Every file ends with a newline, so plain concatenation keeps line numbers simple.
-        self.files.iter().map(|(_, t)| *t).collect()
-    }
-
-    /// Maps a line of the composed text back to (file, line) for error messages.
-    pub fn locate(&self, composed_line: usize) -> (&'static str, usize) {
-        let mut line = composed_line;
-        for (file, text) in self.files {
-            let n = text.lines().count();
-            if line <= n {
-                return (file, line);
-            }
-            line -= n;
+impl WeightFormat {
+    /// The name of this format's entry in [`WEIGHT_VARIANTS`].
+    pub const fn variant_name(self) -> &'static str {
+        match self {
+            Self::F32 => "f32",
+            Self::F16 => "f16",
         }
-        (self.files.last().map(|f| f.0).unwrap_or("?"), line)
     }
 }
 
-pub fn matmul(format: WeightFormat) -> &'static ShaderSource {
-    match format {
-        WeightFormat::F32 => &MATMUL_F32,
-        WeightFormat::F16 => &MATMUL_F16,
-    }
-}
-
-pub fn embedding(format: WeightFormat) -> &'static ShaderSource {
-    match format {
-        WeightFormat::F32 => &EMBEDDING_F32,
-        WeightFormat::F16 => &EMBEDDING_F16,
-    }
-}
-
-pub fn topk(format: WeightFormat) -> &'static ShaderSource {
-    match format {
-        WeightFormat::F32 => &TOPK_F32,
-        WeightFormat::F16 => &TOPK_F16,
-    }
-}
-
-/// The query-tiled attention module for a head dimension (1..=256): the smallest bucket of
-/// 16, 32, 64, 128, 256 that holds it.
-pub fn attention_tiled(head_dim: usize) -> Option<&'static ShaderSource> {
-    Some(match head_dim {
-        1..=16 => &ATTENTION_TILED_D16,
-        17..=32 => &ATTENTION_TILED_D32,
-        33..=64 => &ATTENTION_TILED_D64,
-        65..=128 => &ATTENTION_TILED_D128,
-        129..=256 => &ATTENTION_TILED_D256,
-        _ => return None,
-    })
-}
+/// One variant per weight format, for every kernel that reads weights: the format's loader
+/// (`w1` / `w4` over the binding `w` at slot 1) composed in front of the kernel.
+pub const WEIGHT_VARIANTS: &[Variant] = &[
+    Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl")]),
+    Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl")]),
+];

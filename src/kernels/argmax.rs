@@ -3,16 +3,28 @@
 use anyhow::{bail, Result};
 
 use super::views::u32_of;
-use crate::gpu::{shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    width: u32,
-    x_offset: u32,
-    slot: u32,
-    _pad: u32,
+kernel_params! {
+    struct Params {
+        width: u32,
+        x_offset: u32,
+        slot: u32,
+        _pad0: u32,
+    }
 }
+
+/// One workgroup of 256 invocations reduces the whole row.
+pub const ARGMAX: Kernel = Kernel {
+    name: "argmax",
+    sources: &[wgsl!("argmax.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("x", 1), Binding::read_write("out", 2)],
+    entries: &[Entry::planar("argmax", [256, 1, 1], [1, 1], &["x", "out"])],
+    variants: Variant::ONLY,
+};
 
 /// out[slot] = argmax(x[offset .. offset + width]) (first index on ties, as torch.argmax).
 pub fn argmax(
@@ -30,8 +42,7 @@ pub fn argmax(
         width: u32_of(width, "width")?,
         x_offset: u32_of(offset, "offset")?,
         slot: u32_of(slot, "slot")?,
-        _pad: 0,
+        ..Default::default()
     };
-    rec.dispatch(&shaders::ARGMAX, "argmax", &params, &[(1, x), (2, out)], [1, 1, 1]);
-    Ok(())
+    rec.dispatch(&ARGMAX, "argmax", &params, &[("x", x), ("out", out)], 1)
 }

@@ -3,36 +3,94 @@
 //! Two kernels over the same layouts: the per-query kernel (`attention.wgsl`, one workgroup
 //! per query, head and batch, best for decode) and the query-tiled kernel
 //! (`attention_tiled.wgsl`, one workgroup per 64 queries sharing staged K/V blocks, for
-//! prefill, CLIP and temporal attention). [`attention`] chooses by shape.
+//! prefill, CLIP and temporal attention). [`attention`] chooses by shape, through the
+//! context's kernel policy.
 
 use anyhow::{bail, Result};
 
 use super::views::u32_of;
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelModule, KernelParams, Variant};
+use crate::gpu::shaders::{wgsl, Define};
+use crate::gpu::{GpuBuffer, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    n_q: u32,
-    n_kv: u32,
-    heads: u32,
-    kv_heads: u32,
-    head_dim: u32,
-    batches: u32,
-    causal: u32,
-    pos0: u32,
-    q_offset: u32,
-    k_offset: u32,
-    v_offset: u32,
-    o_offset: u32,
-    q_seq_stride: u32,
-    q_batch_stride: u32,
-    kv_seq_stride: u32,
-    kv_batch_stride: u32,
-    o_seq_stride: u32,
-    o_batch_stride: u32,
-    scale: f32,
-    _pad: u32,
+pub use crate::gpu::policy::{AttentionKernel, TILED_MIN_QUERIES};
+
+kernel_params! {
+    /// The parameter block of both kernels (shaders/attention_params.wgsl).
+    struct Params {
+        n_q: u32,
+        n_kv: u32,
+        heads: u32,
+        kv_heads: u32,
+        head_dim: u32,
+        batches: u32,
+        causal: u32,
+        pos0: u32,
+        q_offset: u32,
+        k_offset: u32,
+        v_offset: u32,
+        o_offset: u32,
+        q_seq_stride: u32,
+        q_batch_stride: u32,
+        kv_seq_stride: u32,
+        kv_batch_stride: u32,
+        o_seq_stride: u32,
+        o_batch_stride: u32,
+        scale: f32,
+        _pad0: u32,
+    }
+}
+
+/// The bindings of both kernels (shaders/attention_params.wgsl); every entry uses all four.
+const BINDINGS: &[Binding] =
+    &[Binding::read("q", 1), Binding::read("k", 2), Binding::read("v", 3), Binding::read_write("o", 4)];
+const QKVO: &[&str] = &["q", "k", "v", "o"];
+
+/// Largest head dimension of either kernel.
+const MAX_HEAD_DIM: usize = 256;
+
+/// The per-query kernel: one workgroup per (query, head, batch), over the extent
+/// [n_q, heads * batches].
+pub const ATTENTION: Kernel = Kernel {
+    name: "attention",
+    sources: &[wgsl!("reduce.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention.wgsl")],
+    params: Params::LAYOUT,
+    bindings: BINDINGS,
+    entries: &[Entry::linear("attention", [64, 1, 1], [1, 1], QKVO)],
+    variants: Variant::ONLY,
+};
+
+/// A head-dim bucket of the query-tiled kernel: head_dim is padded with zeros up to MAX_D.
+macro_rules! head_dim_bucket {
+    ($max_d:literal) => {
+        Variant::defines(concat!("d", $max_d), &[Define::u32("MAX_D", $max_d)])
+    };
+}
+
+/// The query-tiled kernel, one variant per head-dim bucket (the smallest that holds
+/// head_dim runs), over the extent [n_q, heads * batches]: 64 queries per workgroup, or 128
+/// with two queries per invocation.
+pub const ATTENTION_TILED: Kernel = Kernel {
+    name: "attention_tiled",
+    sources: &[wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
+    params: Params::LAYOUT,
+    bindings: BINDINGS,
+    entries: &[
+        Entry::linear("attention_tiled", [64, 1, 1], [TILE as u32, 1], QKVO),
+        Entry::linear("attention_tiled_2rows", [64, 1, 1], [2 * TILE as u32, 1], QKVO),
+    ],
+    variants: &[
+        head_dim_bucket!(16),
+        head_dim_bucket!(32),
+        head_dim_bucket!(64),
+        head_dim_bucket!(128),
+        head_dim_bucket!(256),
+    ],
+};
+
+/// The query-tiled module for a head dimension: the smallest bucket that holds it.
+fn tiled_module(head_dim: usize) -> Option<KernelModule> {
+    ATTENTION_TILED.modules().find(|m| m.variant.define("MAX_D").is_some_and(|max_d| head_dim <= max_d as usize))
 }
 
 /// A strided operand: element (b, t, h, j) at offset + b * batch_stride + t * seq_stride + h * head_dim + j.
@@ -70,43 +128,16 @@ fn last_index(s: &Strided, batches: usize, seq: usize, heads: usize, head_dim: u
     s.offset + (batches - 1) * s.batch_stride + (seq - 1) * s.seq_stride + heads * head_dim
 }
 
-/// Which attention kernel runs a dispatch.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum AttentionKernel {
-    /// One 64-invocation workgroup per (query, head, batch), keys split over invocations.
-    PerQuery,
-    /// One 64-invocation workgroup per (128 queries, head, batch), two queries per
-    /// invocation, or per (64 queries, head, batch) when n_q <= 64.
-    QueryTiled,
-}
-
-/// Below this many queries per sequence the per-query kernel is used (measured on lavapipe
-/// with `cargo bench --bench engine -- attention`: see benches/README.md).
-pub const TILED_MIN_QUERIES: usize = 8;
-
-impl AttentionKernel {
-    /// The kernel for a shape; `RAGDRIVE_ATTENTION=per-query|tiled` overrides it (for
-    /// before/after comparisons of whole runs).
-    pub fn for_shape(n_q: usize) -> Self {
-        static FORCED: std::sync::OnceLock<Option<AttentionKernel>> = std::sync::OnceLock::new();
-        let forced = FORCED.get_or_init(|| match std::env::var("RAGDRIVE_ATTENTION").ok().as_deref() {
-            Some("per-query") => Some(AttentionKernel::PerQuery),
-            Some("tiled") => Some(AttentionKernel::QueryTiled),
-            _ => None,
-        });
-        forced.unwrap_or(if n_q >= TILED_MIN_QUERIES { Self::QueryTiled } else { Self::PerQuery })
-    }
-}
-
-/// Attention with the kernel chosen by shape ([`AttentionKernel::for_shape`]).
+/// Attention with the kernel the context's policy chooses for the shape
+/// ([`crate::gpu::KernelPolicy::attention_kernel`]).
 pub fn attention(rec: &mut Recorder, a: &Attention) -> Result<()> {
-    attention_with(rec, a, AttentionKernel::for_shape(a.n_q))
+    attention_with(rec, a, rec.ctx().policy.attention_kernel(a.n_q))
 }
 
 /// Attention with an explicit kernel (tests and benchmarks run both).
 pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel) -> Result<()> {
-    if a.head_dim == 0 || a.head_dim > 256 {
-        bail!("attention: head_dim {} unsupported (1..=256)", a.head_dim);
+    if a.head_dim == 0 || a.head_dim > MAX_HEAD_DIM {
+        bail!("attention: head_dim {} unsupported (1..={MAX_HEAD_DIM})", a.head_dim);
     }
     if a.kv_heads == 0 || !a.heads.is_multiple_of(a.kv_heads) {
         bail!("attention: {} heads are not a multiple of {} kv heads", a.heads, a.kv_heads);
@@ -149,26 +180,21 @@ pub fn attention_with(rec: &mut Recorder, a: &Attention, kernel: AttentionKernel
         o_seq_stride: u32_of(a.out.seq_stride, "stride")?,
         o_batch_stride: u32_of(a.out.batch_stride, "stride")?,
         scale: a.scale,
-        _pad: 0,
+        ..Default::default()
     };
     if a.k.seq_stride != a.v.seq_stride || a.k.batch_stride != a.v.batch_stride {
         bail!("attention: K and V must share a layout");
     }
-    let buffers = [(1, a.q.buf), (2, a.k.buf), (3, a.v.buf), (4, a.out.buf)];
+    let buffers = [("q", a.q.buf), ("k", a.k.buf), ("v", a.v.buf), ("o", a.out.buf)];
+    let extent = [a.n_q, a.heads * a.batches];
     match kernel {
-        AttentionKernel::PerQuery => {
-            let items = a.n_q * a.heads * a.batches;
-            rec.dispatch(&shaders::ATTENTION, "attention", &params, &buffers, grid(u32_of(items, "items")?));
-        }
+        AttentionKernel::PerQuery => rec.dispatch(&ATTENTION, "attention", &params, &buffers, extent),
         AttentionKernel::QueryTiled => {
-            let source = shaders::attention_tiled(a.head_dim).expect("head_dim checked above");
+            let module = tiled_module(a.head_dim).expect("every head_dim up to MAX_HEAD_DIM has a bucket");
             // Two queries per invocation (128-query tiles) once there are more than 64
             // queries; one per invocation otherwise, so short sequences waste fewer lanes.
-            let (entry, tile) =
-                if a.n_q > TILE { ("attention_tiled_2rows", 2 * TILE) } else { ("attention_tiled", TILE) };
-            let items = a.n_q.div_ceil(tile) * a.heads * a.batches;
-            rec.dispatch(source, entry, &params, &buffers, grid(u32_of(items, "items")?));
+            let entry = if a.n_q > TILE { "attention_tiled_2rows" } else { "attention_tiled" };
+            rec.dispatch(module, entry, &params, &buffers, extent)
         }
     }
-    Ok(())
 }

@@ -3,19 +3,48 @@
 use anyhow::{bail, Result};
 
 use super::views::u32_of;
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    n: u32,
-    a_offset: u32,
-    b_offset: u32,
-    out_offset: u32,
-    scalar: f32,
-    width: u32,
-    _pad: [u32; 2],
+kernel_params! {
+    /// out[i] = f(a[a_offset + i], b[b_offset + i]) at out[out_offset + i], for i < n.
+    pub(crate) struct Params {
+        pub(crate) n: u32,
+        pub(crate) a_offset: u32,
+        pub(crate) b_offset: u32,
+        pub(crate) out_offset: u32,
+        pub(crate) scalar: f32,
+        /// Row width for the broadcast kernels.
+        pub(crate) width: u32,
+        pub(crate) _pad0: u32,
+        pub(crate) _pad1: u32,
+    }
 }
+
+const fn values(name: &'static str, bindings: &'static [&'static str]) -> Entry {
+    Entry::linear(name, [256, 1, 1], [256, 1], bindings)
+}
+
+/// Element-wise kernels over n values, 256 per workgroup, and their gradients
+/// (shaders/elementwise_grad.wgsl, used by training).
+pub const ELEMENTWISE: Kernel = Kernel {
+    name: "elementwise",
+    sources: &[wgsl!("elementwise.wgsl"), wgsl!("elementwise_grad.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("a", 1), Binding::read("b", 2), Binding::read_write("out", 3)],
+    entries: &[
+        values("gelu", &["a", "out"]),
+        values("quick_gelu", &["a", "out"]),
+        values("silu_mul", &["a", "b", "out"]),
+        values("add", &["a", "b", "out"]),
+        values("scale", &["a", "out"]),
+        values("add_inplace", &["a", "out"]),
+        values("add_rows_inplace", &["a", "out"]),
+        values("gelu_backward", &["a", "b", "out"]),
+    ],
+    variants: Variant::ONLY,
+};
 
 /// A run of values starting at element `offset` of a buffer.
 #[derive(Clone, Copy)]
@@ -68,16 +97,26 @@ impl Activation {
     }
 }
 
-fn run(
-    rec: &mut Recorder,
+/// One element-wise dispatch: `entry` over `n` values.
+struct Op<'b> {
     entry: &'static str,
     n: usize,
-    a: Span,
-    b: Option<Span>,
-    out: Span,
+    a: Span<'b>,
+    b: Option<Span<'b>>,
+    out: Span<'b>,
     scalar: f32,
+    /// Row width of the broadcast kernels (0 for the others).
     width: usize,
-) -> Result<()> {
+}
+
+impl<'b> Op<'b> {
+    fn new(entry: &'static str, n: usize, a: Span<'b>, b: Option<Span<'b>>, out: Span<'b>) -> Self {
+        Self { entry, n, a, b, out, scalar: 0.0, width: 0 }
+    }
+}
+
+fn run(rec: &mut Recorder, op: Op) -> Result<()> {
+    let Op { entry, n, a, b, out, scalar, width } = op;
     if n == 0 {
         return Ok(());
     }
@@ -94,40 +133,39 @@ fn run(
         out_offset: u32_of(out.offset, "offset")?,
         scalar,
         width: u32_of(width, "width")?,
-        _pad: [0; 2],
+        ..Default::default()
     };
-    let mut bindings = vec![(1, a.buf)];
+    let mut bindings = vec![("a", a.buf)];
     if let Some(b) = b {
-        bindings.push((2, b.buf));
+        bindings.push(("b", b.buf));
     }
-    bindings.push((3, out.buf));
-    rec.dispatch(&shaders::ELEMENTWISE, entry, &params, &bindings, grid(n.div_ceil(256) as u32));
-    Ok(())
+    bindings.push(("out", out.buf));
+    rec.dispatch(&ELEMENTWISE, entry, &params, &bindings, n)
 }
 
 /// out = act(a)
 pub fn unary(rec: &mut Recorder, act: Activation, n: usize, a: Span, out: Span) -> Result<()> {
-    run(rec, act.entry(), n, a, None, out, 0.0, 0)
+    run(rec, Op::new(act.entry(), n, a, None, out))
 }
 
 /// out = silu(gate) * up
 pub fn silu_mul(rec: &mut Recorder, n: usize, gate: Span, up: Span, out: Span) -> Result<()> {
-    run(rec, "silu_mul", n, gate, Some(up), out, 0.0, 0)
+    run(rec, Op::new("silu_mul", n, gate, Some(up), out))
 }
 
 /// out = a + b
 pub fn add(rec: &mut Recorder, n: usize, a: Span, b: Span, out: Span) -> Result<()> {
-    run(rec, "add", n, a, Some(b), out, 0.0, 0)
+    run(rec, Op::new("add", n, a, Some(b), out))
 }
 
 /// out = a * s
 pub fn scale(rec: &mut Recorder, n: usize, a: Span, s: f32, out: Span) -> Result<()> {
-    run(rec, "scale", n, a, None, out, s, 0)
+    run(rec, Op { scalar: s, ..Op::new("scale", n, a, None, out) })
 }
 
 /// out += a (residual connection)
 pub fn add_inplace(rec: &mut Recorder, n: usize, a: Span, out: Span) -> Result<()> {
-    run(rec, "add_inplace", n, a, None, out, 0.0, 0)
+    run(rec, Op::new("add_inplace", n, a, None, out))
 }
 
 /// out[i] += a[i % width] for n values: broadcasts a block of `width` values over repeats.
@@ -135,5 +173,5 @@ pub fn add_broadcast_inplace(rec: &mut Recorder, n: usize, width: usize, a: Span
     if width == 0 || !n.is_multiple_of(width) {
         bail!("broadcast add: {n} values are not whole rows of {width}");
     }
-    run(rec, "add_rows_inplace", n, a, None, out, 0.0, width)
+    run(rec, Op { width, ..Op::new("add_rows_inplace", n, a, None, out) })
 }

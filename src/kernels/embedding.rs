@@ -4,19 +4,33 @@ use anyhow::{bail, Result};
 
 use super::matrix::Matrix;
 use super::views::u32_of;
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
+use crate::gpu::shaders::{wgsl, WEIGHT_VARIANTS};
+use crate::gpu::{GpuBuffer, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    tokens: u32,
-    width: u32,
-    w_stride: u32,
-    row0: u32,
-    rows: u32,
-    ids_offset: u32,
-    _pad: [u32; 2],
+kernel_params! {
+    struct Params {
+        tokens: u32,
+        width: u32,
+        w_stride: u32,
+        row0: u32,
+        rows: u32,
+        ids_offset: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
 }
+
+/// The gather over tokens * width output values, 64 per workgroup, one variant per weight
+/// format (the table is `w`).
+pub const EMBEDDING: Kernel = Kernel {
+    name: "embedding",
+    sources: &[wgsl!("embedding.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("w", 1), Binding::read("ids", 2), Binding::read_write("out", 3)],
+    entries: &[Entry::linear("embedding", [64, 1, 1], [64, 1], &["w", "ids", "out"])],
+    variants: WEIGHT_VARIANTS,
+};
 
 /// out [tokens, cols] = table[ids[ids_offset..ids_offset + tokens]]. Ids must already be
 /// validated against table.rows by the caller (they come from the tokenizer, a checked
@@ -40,16 +54,15 @@ pub fn embedding(
             row0: u32_of(chunk.row0, "row0")?,
             rows: u32_of(chunk.rows, "rows")?,
             ids_offset: u32_of(ids_offset, "ids offset")?,
-            _pad: [0; 2],
+            ..Default::default()
         };
-        let n = tokens * table.cols;
         rec.dispatch(
-            shaders::embedding(table.format),
+            EMBEDDING.variant(table.format.variant_name()),
             "embedding",
             &params,
-            &[(1, &chunk.buf), (2, ids), (3, out)],
-            grid(n.div_ceil(64) as u32),
-        );
+            &[("w", &chunk.buf), ("ids", ids), ("out", out)],
+            tokens * table.cols,
+        )?;
     }
     Ok(())
 }

@@ -4,20 +4,32 @@
 use anyhow::{bail, Result};
 
 use super::views::u32_of;
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    frames: u32,
-    channels: u32,
-    height: u32,
-    width: u32,
-    patch_size: u32,
-    grid_h: u32,
-    grid_w: u32,
-    _pad: u32,
+kernel_params! {
+    struct Params {
+        frames: u32,
+        channels: u32,
+        height: u32,
+        width: u32,
+        patch_size: u32,
+        grid_h: u32,
+        grid_w: u32,
+        _pad0: u32,
+    }
 }
+
+/// One invocation per patch value, 64 per workgroup.
+pub const IM2COL: Kernel = Kernel {
+    name: "im2col",
+    sources: &[wgsl!("im2col.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("pixels", 1), Binding::read_write("patches", 2)],
+    entries: &[Entry::linear("im2col", [64, 1, 1], [64, 1], &["pixels", "patches"])],
+    variants: Variant::ONLY,
+};
 
 /// Shape of a patch extraction.
 #[derive(Clone, Copy, Debug)]
@@ -65,8 +77,7 @@ pub fn im2col(rec: &mut Recorder, g: PatchGeometry, pixels: &GpuBuffer, patches:
         patch_size: u32_of(g.patch, "patch")?,
         grid_h: u32_of(gh, "grid")?,
         grid_w: u32_of(gw, "grid")?,
-        _pad: 0,
+        ..Default::default()
     };
-    rec.dispatch(&shaders::IM2COL, "im2col", &params, &[(1, pixels), (2, patches)], grid(n.div_ceil(64) as u32));
-    Ok(())
+    rec.dispatch(&IM2COL, "im2col", &params, &[("pixels", pixels), ("patches", patches)], n)
 }

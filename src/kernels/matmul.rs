@@ -5,26 +5,52 @@ use anyhow::{bail, Result};
 
 use super::matrix::Matrix;
 use super::views::{u32_of, Rows};
-use crate::gpu::{grid, shaders, GpuBuffer, KernelFamily, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
+use crate::gpu::shaders::{wgsl, WEIGHT_VARIANTS};
+use crate::gpu::{GpuBuffer, KernelFamily, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    m: u32,
-    n: u32,
-    k: u32,
-    has_bias: u32,
-    x_stride: u32,
-    w_stride: u32,
-    y_stride: u32,
-    y_offset: u32,
-    bias_offset: u32,
-    x_offset: u32,
-    _pad: [u32; 2],
+kernel_params! {
+    struct Params {
+        m: u32,
+        n: u32,
+        k: u32,
+        has_bias: u32,
+        x_stride: u32,
+        w_stride: u32,
+        y_stride: u32,
+        y_offset: u32,
+        bias_offset: u32,
+        x_offset: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
 }
 
-/// The kernel variant used for a matmul: the family and whether it is the M = 1 path.
-pub fn entry_point(family: KernelFamily, m: usize) -> &'static str {
+/// Every entry point reads the weight `w`, the input `x` and the bias (a dummy without one).
+const WXBY: &[&str] = &["w", "x", "bias", "y"];
+
+/// The matmul over the extent [N, M] (output columns along x, rows along y), one variant
+/// per weight format.
+pub const MATMUL: Kernel = Kernel {
+    name: "matmul",
+    sources: &[wgsl!("matmul.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("w", 1), Binding::read("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)],
+    entries: &[
+        // 8x8 invocations, 4x4 outputs each.
+        Entry::planar("mm_register", [8, 8, 1], [32, 32], WXBY),
+        // 16x16 invocations, 4x4 outputs each, K staged through workgroup memory.
+        Entry::planar("mm_tiled", [16, 16, 1], [64, 64], WXBY),
+        // M = 1: one output value per invocation.
+        Entry::linear("mv_register", [64, 1, 1], [64, 1], WXBY),
+        // M = 1: four output values per workgroup, reduced over K.
+        Entry::linear("mv_tiled", [64, 1, 1], [4, 1], WXBY),
+    ],
+    variants: WEIGHT_VARIANTS,
+};
+
+/// The entry point of a matmul: the family and whether it is the M = 1 path.
+fn entry_point(family: KernelFamily, m: usize) -> &'static str {
     match (family, m == 1) {
         (KernelFamily::RegisterBlocked, false) => "mm_register",
         (KernelFamily::Tiled, false) => "mm_tiled",
@@ -35,7 +61,7 @@ pub fn entry_point(family: KernelFamily, m: usize) -> &'static str {
 
 /// Records `y = x w^T (+ bias)` for x [M, K] and w [N, K]; y gets N columns of each row.
 pub fn linear(rec: &mut Recorder, x: Rows, w: &Matrix, bias: Option<&GpuBuffer>, y: Rows) -> Result<()> {
-    linear_with(rec, rec.ctx().family, x, w, bias, y)
+    linear_with(rec, rec.ctx().policy.family, x, w, bias, y)
 }
 
 /// [`linear`] with an explicit kernel family (tests cover every variant).
@@ -59,6 +85,7 @@ pub fn linear_with(
     }
     let dummy = rec.ctx().dummy();
     let entry = entry_point(family, x.rows);
+    let module = MATMUL.variant(w.format.variant_name());
     for chunk in &w.chunks {
         let n = chunk.rows;
         let params = Params {
@@ -72,24 +99,15 @@ pub fn linear_with(
             y_offset: u32_of(y.offset + chunk.row0, "y offset")?,
             bias_offset: u32_of(chunk.row0, "bias offset")?,
             x_offset: u32_of(x.offset, "x offset")?,
-            _pad: [0; 2],
+            ..Default::default()
         };
-        let workgroups = match entry {
-            "mm_register" => [n.div_ceil(32) as u32, x.rows.div_ceil(32) as u32, 1],
-            "mm_tiled" => [n.div_ceil(64) as u32, x.rows.div_ceil(64) as u32, 1],
-            "mv_register" => grid(n.div_ceil(64) as u32),
-            _ => grid(n.div_ceil(4) as u32),
-        };
-        if workgroups[0] > 65535 || workgroups[1] > 65535 {
-            bail!("matmul of {} x {n} is too large for one dispatch", x.rows);
-        }
         rec.dispatch(
-            shaders::matmul(w.format),
+            module,
             entry,
             &params,
-            &[(1, &chunk.buf), (2, x.buf), (3, bias.unwrap_or(dummy)), (4, y.buf)],
-            workgroups,
-        );
+            &[("w", &chunk.buf), ("x", x.buf), ("bias", bias.unwrap_or(dummy)), ("y", y.buf)],
+            [n, x.rows],
+        )?;
     }
     Ok(())
 }

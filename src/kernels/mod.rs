@@ -1,5 +1,7 @@
 //! Typed wrappers around the WGSL kernels in `shaders/`, one module per kernel family.
-//! Each wrapper validates its views against the buffers and records dispatches.
+//! Each module declares its kernels (`crate::gpu::kernel::Kernel`: files, variants,
+//! parameter block, bindings, entry points), validates its views against the buffers and
+//! records dispatches by binding name.
 
 pub mod argmax;
 pub mod attention;
@@ -15,6 +17,27 @@ pub mod topk;
 pub mod train;
 pub mod views;
 
+use crate::gpu::Kernel;
+
 pub use elementwise::{Activation, Span};
 pub use matrix::Matrix;
 pub use views::Rows;
+
+/// Every kernel the engine compiles; the naga and contract tests check each variant of each.
+pub const ALL: &[&Kernel] = &[
+    &argmax::ARGMAX,
+    &attention::ATTENTION,
+    &attention::ATTENTION_TILED,
+    &elementwise::ELEMENTWISE,
+    &embedding::EMBEDDING,
+    &im2col::IM2COL,
+    &l2norm::L2NORM,
+    &matmul::MATMUL,
+    &norm::NORM,
+    &rope::ROPE,
+    &topk::TOPK,
+    &train::adam::ADAM,
+    &train::column_sums::COLUMN_SUMS,
+    &train::gemm::GEMM,
+    &train::triplet::TRIPLET,
+];

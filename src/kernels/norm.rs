@@ -3,31 +3,61 @@
 use anyhow::{bail, Result};
 
 use super::views::{u32_of, Rows};
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    rows: u32,
-    width: u32,
-    stride: u32,
-    x_offset: u32,
-    eps: f32,
-    scale: f32,
-    _pad: [u32; 2],
+kernel_params! {
+    struct Params {
+        rows: u32,
+        width: u32,
+        stride: u32,
+        x_offset: u32,
+        eps: f32,
+        /// softmax: inputs are multiplied by this before exponentiating.
+        scale: f32,
+        _pad0: u32,
+        _pad1: u32,
+    }
 }
 
-fn run(
-    rec: &mut Recorder,
+const fn row(name: &'static str, bindings: &'static [&'static str]) -> Entry {
+    Entry::linear(name, [64, 1, 1], [1, 1], bindings)
+}
+
+/// One workgroup of 64 invocations per row.
+pub const NORM: Kernel = Kernel {
+    name: "norm",
+    sources: &[wgsl!("reduce.wgsl"), wgsl!("norm.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[
+        Binding::read("x", 1),
+        Binding::read("gamma", 2),
+        Binding::read("beta", 3),
+        Binding::read_write("out", 4),
+    ],
+    entries: &[
+        row("rms_norm", &["x", "gamma", "out"]),
+        row("layer_norm", &["x", "gamma", "beta", "out"]),
+        row("softmax", &["x", "out"]),
+    ],
+    variants: Variant::ONLY,
+};
+
+/// One row-wise dispatch: `entry` over the rows of `x`, `width` values each.
+struct RowOp<'b> {
     entry: &'static str,
-    x: Rows,
+    x: Rows<'b>,
     width: usize,
-    gamma: Option<&GpuBuffer>,
-    beta: Option<&GpuBuffer>,
-    out: &GpuBuffer,
+    gamma: Option<&'b GpuBuffer>,
+    beta: Option<&'b GpuBuffer>,
+    out: &'b GpuBuffer,
     eps: f32,
     scale: f32,
-) -> Result<()> {
+}
+
+fn run(rec: &mut Recorder, op: RowOp) -> Result<()> {
+    let RowOp { entry, x, width, gamma, beta, out, eps, scale } = op;
     x.check(width, entry)?;
     for (name, p) in [("weight", gamma), ("bias", beta)] {
         if let Some(p) = p {
@@ -46,23 +76,22 @@ fn run(
         x_offset: u32_of(x.offset, "offset")?,
         eps,
         scale,
-        _pad: [0; 2],
+        ..Default::default()
     };
-    let mut bindings = vec![(1, x.buf)];
+    let mut bindings = vec![("x", x.buf)];
     if let Some(g) = gamma {
-        bindings.push((2, g));
+        bindings.push(("gamma", g));
     }
     if let Some(b) = beta {
-        bindings.push((3, b));
+        bindings.push(("beta", b));
     }
-    bindings.push((4, out));
-    rec.dispatch(&shaders::NORM, entry, &params, &bindings, grid(x.rows as u32));
-    Ok(())
+    bindings.push(("out", out));
+    rec.dispatch(&NORM, entry, &params, &bindings, x.rows)
 }
 
 /// out [rows, width] = RMSNorm(x) * gamma (HF LlamaRMSNorm).
 pub fn rms_norm(rec: &mut Recorder, x: Rows, width: usize, gamma: &GpuBuffer, eps: f32, out: &GpuBuffer) -> Result<()> {
-    run(rec, "rms_norm", x, width, Some(gamma), None, out, eps, 1.0)
+    run(rec, RowOp { entry: "rms_norm", x, width, gamma: Some(gamma), beta: None, out, eps, scale: 1.0 })
 }
 
 /// out [rows, width] = LayerNorm(x) * gamma + beta (PyTorch nn.LayerNorm).
@@ -75,10 +104,10 @@ pub fn layer_norm(
     eps: f32,
     out: &GpuBuffer,
 ) -> Result<()> {
-    run(rec, "layer_norm", x, width, Some(gamma), Some(beta), out, eps, 1.0)
+    run(rec, RowOp { entry: "layer_norm", x, width, gamma: Some(gamma), beta: Some(beta), out, eps, scale: 1.0 })
 }
 
 /// out [rows, width] = softmax(scale * x) along rows.
 pub fn softmax(rec: &mut Recorder, x: Rows, width: usize, scale: f32, out: &GpuBuffer) -> Result<()> {
-    run(rec, "softmax", x, width, None, None, out, 0.0, scale)
+    run(rec, RowOp { entry: "softmax", x, width, gamma: None, beta: None, out, eps: 0.0, scale })
 }

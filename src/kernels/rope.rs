@@ -3,19 +3,32 @@
 use anyhow::{bail, Result};
 
 use super::views::{u32_of, Rows};
-use crate::gpu::{grid, shaders, GpuBuffer, GpuContext, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, GpuContext, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    rows: u32,
-    heads: u32,
-    head_dim: u32,
-    stride: u32,
-    x_offset: u32,
-    pos0: u32,
-    _pad: [u32; 2],
+kernel_params! {
+    struct Params {
+        rows: u32,
+        heads: u32,
+        head_dim: u32,
+        stride: u32,
+        x_offset: u32,
+        pos0: u32,
+        _pad0: u32,
+        _pad1: u32,
+    }
 }
+
+/// One invocation per rotated pair, 64 per workgroup.
+pub const ROPE: Kernel = Kernel {
+    name: "rope",
+    sources: &[wgsl!("rope.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("cos_table", 1), Binding::read("sin_table", 2), Binding::read_write("x", 3)],
+    entries: &[Entry::linear("rope", [64, 1, 1], [64, 1], &["cos_table", "sin_table", "x"])],
+    variants: Variant::ONLY,
+};
 
 /// cos/sin of position * inv_freq for positions 0..max_positions, [max_positions, head_dim/2].
 pub struct RopeTable {
@@ -70,15 +83,8 @@ pub fn rope(rec: &mut Recorder, table: &RopeTable, x: Rows, heads: usize, pos0: 
         stride: u32_of(x.stride, "stride")?,
         x_offset: u32_of(x.offset, "offset")?,
         pos0: u32_of(pos0, "pos0")?,
-        _pad: [0; 2],
+        ..Default::default()
     };
-    let n = x.rows * heads * table.head_dim / 2;
-    rec.dispatch(
-        &shaders::ROPE,
-        "rope",
-        &params,
-        &[(1, &table.cos), (2, &table.sin), (3, x.buf)],
-        grid(n.div_ceil(64) as u32),
-    );
-    Ok(())
+    let pairs = x.rows * heads * table.head_dim / 2;
+    rec.dispatch(&ROPE, "rope", &params, &[("cos_table", &table.cos), ("sin_table", &table.sin), ("x", x.buf)], pairs)
 }

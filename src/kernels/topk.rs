@@ -5,24 +5,47 @@ use anyhow::{bail, Result};
 
 use super::matrix::Matrix;
 use super::views::u32_of;
-use crate::gpu::{shaders, GpuContext, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
+use crate::gpu::shaders::{wgsl, WEIGHT_VARIANTS};
+use crate::gpu::{GpuContext, Recorder};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    rows: u32,
-    dim: u32,
-    w_stride: u32,
-    k: u32,
-    row_base: u32,
-    rows_per_thread: u32,
-    cand_offset: u32,
-    cand_stride: u32,
-    n_candidates: u32,
-    n_exclude: u32,
-    threads: u32,
-    _pad: u32,
+kernel_params! {
+    struct Params {
+        rows: u32,
+        dim: u32,
+        w_stride: u32,
+        k: u32,
+        row_base: u32,
+        rows_per_thread: u32,
+        cand_offset: u32,
+        cand_stride: u32,
+        n_candidates: u32,
+        n_exclude: u32,
+        threads: u32,
+        _pad0: u32,
+    }
 }
+
+/// The two phases, one variant per storage format of the rows (`w`).
+pub const TOPK: Kernel = Kernel {
+    name: "topk",
+    sources: &[wgsl!("topk.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[
+        Binding::read("w", 1),
+        Binding::read("queries", 2),
+        Binding::read("exclude", 3),
+        Binding::read_write("cand_score", 4),
+        Binding::read_write("cand_index", 5),
+    ],
+    entries: &[
+        // Extent [threads, queries]: 64 scanning invocations per workgroup, one query per row.
+        Entry::planar("topk_candidates", [64, 1, 1], [64, 1], &["w", "queries", "exclude", "cand_score", "cand_index"]),
+        // Extent [queries]: one workgroup per query.
+        Entry::planar("topk_merge", [64, 1, 1], [1, 1], &["cand_score", "cand_index"]),
+    ],
+    variants: WEIGHT_VARIANTS,
+};
 
 /// Largest k the kernels support (their private lists hold 32 entries).
 pub const MAX_K: usize = 32;
@@ -72,6 +95,7 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
     let cand_index = ctx.upload(&vec![u32::MAX; n_queries * cand_stride])?;
     let q_buf = ctx.upload(queries)?;
     let excl_buf = ctx.upload(&excl)?;
+    let module = TOPK.variant(db.format.variant_name());
     let mut rec = Recorder::new(ctx);
     let mut cand_offset = 0;
     for (chunk, &t) in db.chunks.iter().zip(&threads) {
@@ -87,15 +111,21 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
             n_candidates: u32_of(n_candidates, "candidates")?,
             n_exclude: n_exclude as u32,
             threads: u32_of(t, "threads")?,
-            _pad: 0,
+            ..Default::default()
         };
         rec.dispatch(
-            shaders::topk(db.format),
+            module,
             "topk_candidates",
             &params,
-            &[(1, &chunk.buf), (2, &q_buf), (3, &excl_buf), (4, &cand_score), (5, &cand_index)],
-            [u32_of(t.div_ceil(64), "workgroups")?, n_queries as u32, 1],
-        );
+            &[
+                ("w", &chunk.buf),
+                ("queries", &q_buf),
+                ("exclude", &excl_buf),
+                ("cand_score", &cand_score),
+                ("cand_index", &cand_index),
+            ],
+            [t, n_queries],
+        )?;
         cand_offset += t * k;
     }
     let params = Params {
@@ -110,15 +140,15 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
         n_candidates: n_candidates as u32,
         n_exclude: 0,
         threads: 0,
-        _pad: 0,
+        ..Default::default()
     };
     rec.dispatch(
-        shaders::topk(db.format),
+        module,
         "topk_merge",
         &params,
-        &[(4, &cand_score), (5, &cand_index)],
-        [n_queries as u32, 1, 1],
-    );
+        &[("cand_score", &cand_score), ("cand_index", &cand_index)],
+        n_queries,
+    )?;
     rec.submit()?;
     let mut out = Vec::with_capacity(n_queries);
     for q in 0..n_queries {

@@ -2,7 +2,9 @@
 
 use anyhow::{bail, Result};
 
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, Recorder};
 use crate::kernels::views::u32_of;
 
 /// Adam hyper-parameters; the default is PyTorch's.
@@ -20,18 +22,34 @@ impl Default for Adam {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    n: u32,
-    step_size: f32,
-    bias2_sqrt: f32,
-    one_minus_beta1: f32,
-    beta2: f32,
-    one_minus_beta2: f32,
-    eps: f32,
-    _pad: u32,
+kernel_params! {
+    struct Params {
+        n: u32,
+        step_size: f32,
+        bias2_sqrt: f32,
+        one_minus_beta1: f32,
+        beta2: f32,
+        one_minus_beta2: f32,
+        eps: f32,
+        _pad0: u32,
+    }
 }
+
+/// One invocation per parameter, 256 per workgroup; `g` is the gradient, `m` and `v` the
+/// moments.
+pub const ADAM: Kernel = Kernel {
+    name: "adam",
+    sources: &[wgsl!("adam.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[
+        Binding::read("g", 1),
+        Binding::read_write("param", 2),
+        Binding::read_write("m", 3),
+        Binding::read_write("v", 4),
+    ],
+    entries: &[Entry::linear("adam_step", [256, 1, 1], [256, 1], &["g", "param", "m", "v"])],
+    variants: Variant::ONLY,
+};
 
 /// The buffers of one parameter tensor that an Adam step reads and updates.
 #[derive(Clone, Copy)]
@@ -66,14 +84,7 @@ pub fn adam_step(rec: &mut Recorder, adam: &Adam, t: u64, n: usize, bufs: AdamBu
         beta2: adam.beta2 as f32,
         one_minus_beta2: (1.0 - adam.beta2) as f32,
         eps: adam.eps as f32,
-        _pad: 0,
+        ..Default::default()
     };
-    rec.dispatch(
-        &shaders::ADAM,
-        "adam_step",
-        &params,
-        &[(1, grad), (2, param), (3, m), (4, v)],
-        grid(n.div_ceil(256) as u32),
-    );
-    Ok(())
+    rec.dispatch(&ADAM, "adam_step", &params, &[("g", grad), ("param", param), ("m", m), ("v", v)], n)
 }

@@ -3,24 +3,49 @@
 
 use anyhow::{bail, Result};
 
-use crate::gpu::{shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, KernelFamily, Recorder};
 use crate::kernels::views::{u32_of, Rows};
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    m: u32,
-    n: u32,
-    k: u32,
-    a_offset: u32,
-    a_row: u32,
-    a_col: u32,
-    b_offset: u32,
-    b_row: u32,
-    b_col: u32,
-    c_offset: u32,
-    c_stride: u32,
-    _pad: u32,
+kernel_params! {
+    struct Params {
+        m: u32,
+        n: u32,
+        k: u32,
+        a_offset: u32,
+        a_row: u32,
+        a_col: u32,
+        b_offset: u32,
+        b_row: u32,
+        b_col: u32,
+        c_offset: u32,
+        c_stride: u32,
+        _pad0: u32,
+    }
+}
+
+/// The strided product over the extent [N, M] (columns of C along x, rows along y).
+pub const GEMM: Kernel = Kernel {
+    name: "gemm",
+    sources: &[wgsl!("gemm.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("a", 1), Binding::read("b", 2), Binding::read_write("c", 3)],
+    entries: &[
+        // 8x8 invocations, 4x4 outputs each, no workgroup memory.
+        Entry::planar("gemm_register", [8, 8, 1], [32, 32], &["a", "b", "c"]),
+    ],
+    variants: Variant::ONLY,
+};
+
+/// The entry point for a kernel family. Both families run the register-blocked kernel:
+/// it is the only strided gemm, it needs no workgroup memory so it runs on every adapter,
+/// and training is off the inference path the families were measured on. A shared-memory
+/// variant is one more entry in [`GEMM`] and one arm here, as in `matmul::entry_point`.
+fn entry_point(family: KernelFamily) -> &'static str {
+    match family {
+        KernelFamily::RegisterBlocked | KernelFamily::Tiled => "gemm_register",
+    }
 }
 
 /// A matrix operand: element (i, j) at `offset + i * row + j * col` of `buf`.
@@ -64,10 +89,6 @@ pub fn gemm(rec: &mut Recorder, m: usize, n: usize, k: usize, a: MatView, b: Mat
     a.check(m, k, "left operand")?;
     b.check(k, n, "right operand")?;
     c.check(n, "gemm output")?;
-    let workgroups = [n.div_ceil(32), m.div_ceil(32), 1];
-    if workgroups[0] > 65535 || workgroups[1] > 65535 {
-        bail!("gemm of {m} x {n} is too large for one dispatch");
-    }
     let params = Params {
         m: u32_of(m, "m")?,
         n: u32_of(n, "n")?,
@@ -80,14 +101,8 @@ pub fn gemm(rec: &mut Recorder, m: usize, n: usize, k: usize, a: MatView, b: Mat
         b_col: u32_of(b.col, "stride")?,
         c_offset: u32_of(c.offset, "offset")?,
         c_stride: u32_of(c.stride, "stride")?,
-        _pad: 0,
+        ..Default::default()
     };
-    rec.dispatch(
-        &shaders::GEMM,
-        "gemm_register",
-        &params,
-        &[(1, a.buf), (2, b.buf), (3, c.buf)],
-        [workgroups[0] as u32, workgroups[1] as u32, 1],
-    );
-    Ok(())
+    let entry = entry_point(rec.ctx().policy.family);
+    rec.dispatch(&GEMM, entry, &params, &[("a", a.buf), ("b", b.buf), ("c", c.buf)], [n, m])
 }

@@ -3,22 +3,36 @@
 
 use anyhow::{bail, Result};
 
-use crate::gpu::{grid, shaders, GpuBuffer, Recorder};
+use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
+use crate::gpu::shaders::wgsl;
+use crate::gpu::{GpuBuffer, Recorder};
 use crate::kernels::views::u32_of;
 
 /// `torch.pairwise_distance` computes `||x - y + eps||_2` with this eps.
 pub const DISTANCE_EPS: f32 = 1e-6;
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    triplets: u32,
-    width: u32,
-    margin: f32,
-    distance_eps: f32,
-    grad_scale: f32,
-    _pad: [u32; 3],
+kernel_params! {
+    struct Params {
+        triplets: u32,
+        width: u32,
+        margin: f32,
+        distance_eps: f32,
+        grad_scale: f32,
+        _pad0: u32,
+        _pad1: u32,
+        _pad2: u32,
+    }
 }
+
+/// One workgroup of 64 invocations per triplet.
+pub const TRIPLET: Kernel = Kernel {
+    name: "triplet",
+    sources: &[wgsl!("reduce.wgsl"), wgsl!("triplet.wgsl")],
+    params: Params::LAYOUT,
+    bindings: &[Binding::read("e", 1), Binding::read_write("loss", 2), Binding::read_write("grad", 3)],
+    entries: &[Entry::linear("triplet_margin", [64, 1, 1], [1, 1], &["e", "loss", "grad"])],
+    variants: Variant::ONLY,
+};
 
 /// For `embeddings` [3 * triplets, width] (anchors, then positives, then negatives):
 /// `loss[i] = max(d(a_i, p_i) - d(a_i, n_i) + margin, 0)` with
@@ -54,14 +68,7 @@ pub fn triplet_margin(
         margin,
         distance_eps: DISTANCE_EPS,
         grad_scale: 1.0 / triplets as f32,
-        _pad: [0; 3],
+        ..Default::default()
     };
-    rec.dispatch(
-        &shaders::TRIPLET,
-        "triplet_margin",
-        &params,
-        &[(1, embeddings), (2, loss), (3, grad)],
-        grid(params.triplets),
-    );
-    Ok(())
+    rec.dispatch(&TRIPLET, "triplet_margin", &params, &[("e", embeddings), ("loss", loss), ("grad", grad)], triplets)
 }
