@@ -89,8 +89,10 @@ fn bench_bandwidth(ctx: &GpuContext) {
     let (ab, bb, out) = (ctx.upload(&a).unwrap(), ctx.upload(&b).unwrap(), ctx.scratch(n).unwrap());
     let rows = n / 4096;
     let gamma = ctx.upload(&vec![1.0f32; 4096]).unwrap();
-    type Kernel<'a> = Box<dyn Fn(&mut Recorder) + 'a>;
-    let kernels: Vec<(&str, f64, Kernel, Box<dyn Fn()>)> = vec![
+    type Gpu<'a> = Box<dyn Fn(&mut Recorder) + 'a>;
+    type Cpu<'a> = Box<dyn Fn() + 'a>;
+    // (name, bytes read + written per value, GPU dispatch, CPU baseline)
+    let kernels: Vec<(&str, f64, Gpu, Cpu)> = vec![
         (
             "add",
             12.0,
@@ -124,7 +126,7 @@ fn bench_bandwidth(ctx: &GpuContext) {
             rec.submit().unwrap();
             ctx.wait().unwrap();
         });
-        let c = time(5, || cpu_f());
+        let c = time(5, &cpu_f);
         println!(
             "{name:>14} {n} values: GPU {:7.2} GB/s | CPU {:7.2} GB/s | ratio {:5.2}",
             bytes / g / 1e9,
@@ -202,7 +204,8 @@ fn time_budget(reps: usize, budget_s: f64, mut f: impl FnMut()) -> f64 {
 fn bench_attention(ctx: &GpuContext) {
     println!("\n## attention (GFLOPS: 4 x head_dim per query-key pair seen; per-query = old kernel, tiled = new)");
     // (name, n_q, n_kv, heads, kv_heads, head_dim, batches, causal pos0)
-    let cases: [(&str, usize, usize, usize, usize, usize, usize, Option<usize>); 9] = [
+    type Case = (&'static str, usize, usize, usize, usize, usize, usize, Option<usize>);
+    let cases: [Case; 9] = [
         ("tiny prefill 1400", 1400, 1400, 4, 4, 16, 1, Some(0)),
         ("7B prefill 512", 512, 512, 32, 32, 128, 1, Some(0)),
         ("tiny chunk 200 after 1200", 200, 1400, 4, 4, 16, 1, Some(1200)),

@@ -45,7 +45,8 @@ pub fn assert_close(what: &str, got: &[f32], want: &[f32], rel: f32) {
     let (mut worst, mut at) = (0.0f32, 0);
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
         let d = (g - w).abs();
-        if !(d <= worst) {
+        // Greater or unordered (NaN), as `!(d <= worst)`.
+        if !matches!(d.partial_cmp(&worst), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)) {
             worst = d;
             at = i;
         }

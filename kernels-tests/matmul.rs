@@ -4,16 +4,14 @@ use ragdrive::kernels::{Matrix, Rows};
 
 use crate::common::*;
 
-/// Runs one matmul on the GPU and returns Y.
+/// Runs one matmul of shape (m, n, k) on the GPU and returns Y.
 fn gpu_linear(
     family: KernelFamily,
     format: WeightFormat,
     x: &[f32],
     w: &[f32],
     b: Option<&[f32]>,
-    m: usize,
-    n: usize,
-    k: usize,
+    (m, n, k): (usize, usize, usize),
     chunk_bytes: u64,
 ) -> Vec<f32> {
     let ctx = ctx();
@@ -55,7 +53,7 @@ fn matmul_awkward_shapes_all_variants() {
             for bias in [None, Some(b.as_slice())] {
                 let want = linear(&x, &w_stored, bias, m, n, k);
                 for family in FAMILIES {
-                    let got = gpu_linear(family, format, &x, &w, bias, m, n, k, u64::MAX);
+                    let got = gpu_linear(family, format, &x, &w, bias, (m, n, k), u64::MAX);
                     assert_close(
                         &format!("matmul {m}x{n}x{k} {format:?} {family:?} bias={}", bias.is_some()),
                         &got,
@@ -82,7 +80,7 @@ fn matmul_split_weights() {
         for family in FAMILIES {
             for rows_m in [1, m] {
                 // ~10 rows per chunk: 21 chunks
-                let got = gpu_linear(family, format, &x[..rows_m * k], &w, Some(&b), rows_m, n, k, 10 * 40 * 4);
+                let got = gpu_linear(family, format, &x[..rows_m * k], &w, Some(&b), (rows_m, n, k), 10 * 40 * 4);
                 assert_close(
                     &format!("split matmul {format:?} {family:?} m={rows_m}"),
                     &got,
@@ -103,7 +101,7 @@ fn matmul_f16_against_f32_weights() {
     let x = rng.vec(m * k, 1.0);
     let w = rng.vec(n * k, 1.0);
     let want = linear(&x, &w, None, m, n, k);
-    let got = gpu_linear(KernelFamily::RegisterBlocked, WeightFormat::F16, &x, &w, None, m, n, k, u64::MAX);
+    let got = gpu_linear(KernelFamily::RegisterBlocked, WeightFormat::F16, &x, &w, None, (m, n, k), u64::MAX);
     assert_close("f16 vs f32 weights", &got, &want, 2e-3);
 }
 
@@ -124,7 +122,7 @@ fn matmul_7b_shapes() {
         let w = rng.vec(n * k, 0.05);
         let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
         let want = linear(&x, &w_stored, None, m, n, k);
-        let got = gpu_linear(ctx.policy.family, format, &x, &w, None, m, n, k, u64::MAX);
+        let got = gpu_linear(ctx.policy.family, format, &x, &w, None, (m, n, k), u64::MAX);
         assert_close(&format!("7B matmul {m}x{n}x{k} {format:?}"), &got, &want, 1e-5);
     }
 }

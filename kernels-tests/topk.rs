@@ -11,9 +11,10 @@ fn normalise(v: &mut [f32], dim: usize) {
     }
 }
 
-/// Checks `got` against a float64 brute force: the same indices in the same order, except
-/// where f64 scores are within `tie` of each other (then either order/choice is accepted).
-fn check(db: &[f32], q: &[f32], dim: usize, k: usize, got: &[usize], excluded: &[usize], tie: f64, what: &str) {
+/// Checks `got` against a float64 brute force over `db` (rows of `dim` values): the same
+/// indices in the same order, except where f64 scores are within `tie` of each other (then
+/// either order/choice is accepted).
+fn check((db, dim): (&[f32], usize), q: &[f32], k: usize, got: &[usize], excluded: &[usize], tie: f64, what: &str) {
     let n = db.len() / dim;
     let mut scored: Vec<(f64, usize)> = (0..n)
         .filter(|i| !excluded.contains(i))
@@ -54,9 +55,8 @@ fn topk_exact_against_f64_brute_force() {
             for (qi, h) in hits.iter().enumerate() {
                 let idx: Vec<usize> = h.iter().map(|x| x.index).collect();
                 check(
-                    &db,
+                    (&db, dim),
                     &q[qi * dim..(qi + 1) * dim],
-                    dim,
                     k,
                     &idx,
                     &[],
@@ -88,9 +88,8 @@ fn topk_large_split_f16_exclusions() {
             let idx: Vec<usize> = h.iter().map(|x| x.index).collect();
             let excl = if qi == 0 { vec![77] } else { vec![] };
             check(
-                &stored,
+                (&stored, dim),
                 &q[qi * dim..(qi + 1) * dim],
-                dim,
                 4,
                 &idx,
                 &excl,

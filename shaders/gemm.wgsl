@@ -3,7 +3,7 @@
 // B(t, j) at b_offset + t * b_row + j * b_col, so a transposed operand is a stride swap:
 // dX = dY W (W [N, K] not transposed) and dW = dY^T X both run here. C is written at
 // c_offset + i * c_stride + j. Register-blocked: 8x8 invocations, each a 4x4 block of C,
-// no workgroup memory (the variant that is fastest on lavapipe, docs/kernels.md).
+// no workgroup memory (the variant that is fastest on lavapipe, docs/lavapipe.md).
 struct Params {
     m: u32,
     n: u32,

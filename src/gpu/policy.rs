@@ -5,7 +5,8 @@
 use anyhow::{bail, Result};
 
 /// Which kernel family to run. Measured on lavapipe: register blocking without barriers is
-/// about 3x faster than shared-memory tiling; on real GPUs shared-memory tiling wins.
+/// about 3x faster than shared-memory tiling; on real GPUs shared-memory tiling wins
+/// (docs/lavapipe.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KernelFamily {
     /// No workgroup memory, no barriers: each invocation computes a register block.

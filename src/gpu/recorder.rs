@@ -11,8 +11,8 @@ use super::kernel::{Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PAR
 use super::timer::PassQueries;
 
 /// Uniform bytes per dispatch (each parameter block starts on a 256-byte boundary).
-const PARAM_SLOT: u64 = 256;
-const SLOTS_PER_ARENA: u64 = 512;
+const PARAM_BYTES: u64 = 256;
+const PARAMS_PER_ARENA: u64 = 512;
 
 /// Largest workgroup count per grid dimension that every adapter accepts.
 const MAX_GRID: u32 = 65535;
@@ -102,13 +102,13 @@ impl<'a> Recorder<'a> {
         self.ctx
     }
 
-    fn param_slot(&mut self, params: &[u8]) -> (usize, u64) {
-        assert!(params.len() as u64 <= PARAM_SLOT, "kernel parameters exceed one slot");
-        let need_new = self.arenas.last().is_none_or(|(_, bytes)| bytes.len() as u64 >= PARAM_SLOT * SLOTS_PER_ARENA);
+    fn push_params(&mut self, params: &[u8]) -> (usize, u64) {
+        assert!(params.len() as u64 <= PARAM_BYTES, "a parameter block exceeds its 256 bytes");
+        let need_new = self.arenas.last().is_none_or(|(_, bytes)| bytes.len() as u64 >= PARAM_BYTES * PARAMS_PER_ARENA);
         if need_new {
             let buffer = self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("params"),
-                size: PARAM_SLOT * SLOTS_PER_ARENA,
+                size: PARAM_BYTES * PARAMS_PER_ARENA,
                 usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             });
@@ -118,7 +118,7 @@ impl<'a> Recorder<'a> {
         let bytes = &mut self.arenas[arena].1;
         let offset = bytes.len() as u64;
         bytes.extend_from_slice(params);
-        bytes.resize((offset + PARAM_SLOT) as usize, 0);
+        bytes.resize((offset + PARAM_BYTES) as usize, 0);
         (arena, offset)
     }
 
@@ -144,7 +144,7 @@ impl<'a> Recorder<'a> {
         let slots = bind_slots(kernel, entry, buffers)?;
         let workgroups = workgroups(kernel, entry, extent.into())?;
         let pipeline = self.ctx.pipeline(module, entry);
-        let (arena, offset) = self.param_slot(bytemuck::bytes_of(params));
+        let (arena, offset) = self.push_params(bytemuck::bytes_of(params));
         let mut entries = vec![wgpu::BindGroupEntry {
             binding: PARAMS_SLOT,
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {

@@ -44,10 +44,14 @@ kernel_params! {
 /// The bindings of both kernels (shaders/attention_params.wgsl); every entry uses all four.
 const BINDINGS: &[Binding] =
     &[Binding::read("q", 1), Binding::read("k", 2), Binding::read("v", 3), Binding::read_write("o", 4)];
-const QKVO: &[&str] = &["q", "k", "v", "o"];
+const OPERANDS: &[&str] = &["q", "k", "v", "o"];
 
 /// Largest head dimension of either kernel.
 const MAX_HEAD_DIM: usize = 256;
+
+/// Invocations (and queries per workgroup at one query each) of the query-tiled kernel
+/// (TILE in attention_tiled.wgsl).
+const TILE: usize = 64;
 
 /// The per-query kernel: one workgroup per (query, head, batch), over the extent
 /// [n_q, heads * batches].
@@ -56,7 +60,7 @@ pub const ATTENTION: Kernel = Kernel {
     sources: &[wgsl!("reduce.wgsl"), wgsl!("attention_params.wgsl"), wgsl!("attention.wgsl")],
     params: Params::LAYOUT,
     bindings: BINDINGS,
-    entries: &[Entry::linear("attention", [64, 1, 1], [1, 1], QKVO)],
+    entries: &[Entry::linear("attention", [64, 1, 1], [1, 1], OPERANDS)],
     variants: Variant::ONLY,
 };
 
@@ -67,17 +71,17 @@ macro_rules! head_dim_bucket {
     };
 }
 
-/// The query-tiled kernel, one variant per head-dim bucket (the smallest that holds
-/// head_dim runs), over the extent [n_q, heads * batches]: 64 queries per workgroup, or 128
-/// with two queries per invocation.
+/// The query-tiled kernel, one variant per head-dim bucket in ascending order (the first
+/// that holds head_dim runs), over the extent [n_q, heads * batches]: 64 queries per
+/// workgroup, or 128 with two queries per invocation. Adding a bucket is one line.
 pub const ATTENTION_TILED: Kernel = Kernel {
     name: "attention_tiled",
     sources: &[wgsl!("attention_params.wgsl"), wgsl!("attention_tiled.wgsl")],
     params: Params::LAYOUT,
     bindings: BINDINGS,
     entries: &[
-        Entry::linear("attention_tiled", [64, 1, 1], [TILE as u32, 1], QKVO),
-        Entry::linear("attention_tiled_2rows", [64, 1, 1], [2 * TILE as u32, 1], QKVO),
+        Entry::linear("attention_tiled", [64, 1, 1], [TILE as u32, 1], OPERANDS),
+        Entry::linear("attention_tiled_2rows", [64, 1, 1], [2 * TILE as u32, 1], OPERANDS),
     ],
     variants: &[
         head_dim_bucket!(16),
@@ -88,7 +92,7 @@ pub const ATTENTION_TILED: Kernel = Kernel {
     ],
 };
 
-/// The query-tiled module for a head dimension: the smallest bucket that holds it.
+/// The query-tiled module for a head dimension: the first (smallest) bucket that holds it.
 fn tiled_module(head_dim: usize) -> Option<KernelModule> {
     ATTENTION_TILED.modules().find(|m| m.variant.define("MAX_D").is_some_and(|max_d| head_dim <= max_d as usize))
 }
@@ -119,10 +123,6 @@ pub struct Attention<'b> {
     pub causal: Option<usize>,
     pub scale: f32,
 }
-
-/// Invocations (and queries per workgroup at one query each) of the query-tiled kernel
-/// (TILE in attention_tiled.wgsl).
-const TILE: usize = 64;
 
 fn last_index(s: &Strided, batches: usize, seq: usize, heads: usize, head_dim: usize) -> usize {
     s.offset + (batches - 1) * s.batch_stride + (seq - 1) * s.seq_stride + heads * head_dim

@@ -26,8 +26,9 @@ kernel_params! {
     }
 }
 
-/// Every entry point reads the weight `w`, the input `x` and the bias (a dummy without one).
-const WXBY: &[&str] = &["w", "x", "bias", "y"];
+/// Every entry point reads the weight `w`, the input `x` and the bias (a one-word dummy
+/// without one) and writes `y`.
+const OPERANDS: &[&str] = &["w", "x", "bias", "y"];
 
 /// The matmul over the extent [N, M] (output columns along x, rows along y), one variant
 /// per weight format.
@@ -38,13 +39,13 @@ pub const MATMUL: Kernel = Kernel {
     bindings: &[Binding::read("w", 1), Binding::read("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)],
     entries: &[
         // 8x8 invocations, 4x4 outputs each.
-        Entry::planar("mm_register", [8, 8, 1], [32, 32], WXBY),
+        Entry::planar("mm_register", [8, 8, 1], [32, 32], OPERANDS),
         // 16x16 invocations, 4x4 outputs each, K staged through workgroup memory.
-        Entry::planar("mm_tiled", [16, 16, 1], [64, 64], WXBY),
+        Entry::planar("mm_tiled", [16, 16, 1], [64, 64], OPERANDS),
         // M = 1: one output value per invocation.
-        Entry::linear("mv_register", [64, 1, 1], [64, 1], WXBY),
+        Entry::linear("mv_register", [64, 1, 1], [64, 1], OPERANDS),
         // M = 1: four output values per workgroup, reduced over K.
-        Entry::linear("mv_tiled", [64, 1, 1], [4, 1], WXBY),
+        Entry::linear("mv_tiled", [64, 1, 1], [4, 1], OPERANDS),
     ],
     variants: WEIGHT_VARIANTS,
 };
