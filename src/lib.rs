@@ -1,6 +1,5 @@
 //! ragdrive: a GPU-first inference engine on wgpu for RAG-Driver.
 
-pub mod cli;
 pub mod gpu;
 pub mod io;
 pub mod kernels;

@@ -5,8 +5,10 @@ use std::process::ExitCode;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
-use ragdrive::cli::{
-    adapters, demo, eval, generate, infer, probe_lm, probe_mllm, probe_topk, probe_vision, prompt, retriever,
+mod cli;
+
+use cli::{
+    adapters, demo, eval, generate, infer, memory, probe_lm, probe_mllm, probe_topk, probe_vision, prompt, retriever,
 };
 
 #[derive(Parser)]
@@ -72,17 +74,17 @@ enum Data {
 #[derive(Subcommand)]
 enum Memory {
     /// Build a new memory from a clip manifest (video tower + retriever).
-    Build(ragdrive::cli::memory::BuildCmd),
+    Build(memory::BuildCmd),
     /// Add the clips of a manifest to a memory (--replace for ids already in it).
-    Add(ragdrive::cli::memory::AddCmd),
+    Add(memory::AddCmd),
     /// Describe a memory database.
     Info(ragdrive_memory::cli::InfoArgs),
     /// Retrieve the entries most similar to a clip or to an entry.
-    Search(ragdrive::cli::memory::SearchCmd),
+    Search(memory::SearchCmd),
     /// Recompute every embedding with a (retrained) retriever.
-    Reembed(ragdrive::cli::memory::ReembedArgs),
+    Reembed(memory::ReembedArgs),
     /// Leave-one-out top-k over the memory: how often neighbours share the query's kind.
-    Neighbours(ragdrive::cli::memory::NeighboursArgs),
+    Neighbours(memory::NeighboursArgs),
 }
 
 fn main() -> ExitCode {
@@ -112,11 +114,85 @@ fn run(cli: Cli) -> Result<()> {
         Command::Score(a) => ragdrive_metrics::cli::run(a),
         Command::Data(Data::Synth(a)) => ragdrive_synth::cli::run(a),
         Command::Data(Data::Import(c)) => ragdrive_data::cli::run(c),
-        Command::Memory(Memory::Build(a)) => ragdrive::cli::memory::run_build(a, adapter),
-        Command::Memory(Memory::Add(a)) => ragdrive::cli::memory::run_add(a, adapter),
+        Command::Memory(Memory::Build(a)) => memory::run_build(a, adapter),
+        Command::Memory(Memory::Add(a)) => memory::run_add(a, adapter),
         Command::Memory(Memory::Info(a)) => ragdrive_memory::cli::run_info(a),
-        Command::Memory(Memory::Search(a)) => ragdrive::cli::memory::run_search(a, adapter),
-        Command::Memory(Memory::Reembed(a)) => ragdrive::cli::memory::run_reembed(a, adapter),
-        Command::Memory(Memory::Neighbours(a)) => ragdrive::cli::memory::run_neighbours(a, adapter),
+        Command::Memory(Memory::Search(a)) => memory::run_search(a, adapter),
+        Command::Memory(Memory::Reembed(a)) => memory::run_reembed(a, adapter),
+        Command::Memory(Memory::Neighbours(a)) => memory::run_neighbours(a, adapter),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::{CommandFactory, Parser};
+    use ragdrive::models::video_features::VideoTokenBudget;
+
+    use super::{Cli, Command, Memory, Probe};
+    use crate::cli::probe_vision::ProbeVisionArgs;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("ragdrive").chain(args.iter().copied()))
+    }
+
+    fn probe_vision(args: &[&str]) -> Result<ProbeVisionArgs, clap::Error> {
+        match parse(&[&["probe", "vision"], args].concat())?.command {
+            Command::Probe(Probe::Vision(a)) => Ok(a),
+            _ => unreachable!("parsed as probe vision"),
+        }
+    }
+
+    #[test]
+    fn the_command_line_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn probe_vision_flags_parse() {
+        let args = probe_vision(&["--model", "m", "--pixels", "p.safetensors", "--out", "o.safetensors"])
+            .expect("minimal flags");
+        assert_eq!(args.budget.budget(), VideoTokenBudget::default());
+        assert_eq!(args.weights.format(), None, "the adapter's default");
+        let args = probe_vision(&[
+            "--model",
+            "m",
+            "--frames",
+            "a.png",
+            "b.png",
+            "--out",
+            "o",
+            "--video-cls",
+            "keep",
+            "--video-pool",
+            "1",
+            "--weights",
+            "f16",
+        ])
+        .expect("frames");
+        assert_eq!(args.input.frames.len(), 2);
+        assert_eq!(args.budget.budget(), VideoTokenBudget::upstream());
+        assert!(probe_vision(&["--model", "m", "--out", "o"]).is_err(), "an input is required");
+        assert!(
+            probe_vision(&["--model", "m", "--pixels", "p", "--video", "v.mp4", "--out", "o"]).is_err(),
+            "one input only"
+        );
+    }
+
+    #[test]
+    fn memory_build_and_queries_share_the_weights_default() {
+        let Command::Memory(Memory::Build(build)) =
+            parse(&["memory", "build", "--model", "m", "--retriever", "r", "--data", "d", "--out", "o"])
+                .unwrap()
+                .command
+        else {
+            unreachable!("parsed as memory build");
+        };
+        let Command::Infer(infer) = parse(&["infer", "--memory", "m", "--clip", "c.json"]).unwrap().command else {
+            unreachable!("parsed as infer");
+        };
+        assert_eq!(build.weights.format(), None);
+        assert_eq!(infer.pipeline.weights.format(), None);
+        // The tower of `memory add` / `search` is the memory's: they take no --weights.
+        assert!(parse(&["memory", "add", "--memory", "m", "--data", "d", "--weights", "f32"]).is_err());
     }
 }

@@ -44,8 +44,15 @@ fn files(dir: &Path) -> Vec<PathBuf> {
 #[test]
 fn bundled_assets_load_and_fit_together() {
     let a = assets();
-    let model =
-        MultimodalModel::open(ctx(), &a.join("model"), None, WeightFormat::F16, VideoTokenBudget::default()).unwrap();
+    let model = MultimodalModel::open(
+        ctx(),
+        &a.join("model"),
+        None,
+        WeightFormat::F16,
+        WeightFormat::F16,
+        VideoTokenBudget::default(),
+    )
+    .unwrap();
     let memory = Memory::open(a.join("memory")).unwrap();
     memory.verify(None).unwrap();
     let header = memory.header();

@@ -7,9 +7,8 @@ mod common;
 use common::ctx;
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
-use clap::Parser;
-use ragdrive::cli::probe_mllm::{self, ProbeMllmArgs};
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::llama::{Sampling, Session};
 use ragdrive::models::multimodal::{positions, segments, MultimodalModel, Part};
@@ -27,7 +26,15 @@ fn reference() -> WeightStore {
 }
 
 fn open(name: &str) -> MultimodalModel {
-    MultimodalModel::open(ctx(), &fixture(name), None, WeightFormat::F32, VideoTokenBudget::upstream()).unwrap()
+    MultimodalModel::open(
+        ctx(),
+        &fixture(name),
+        None,
+        WeightFormat::F32,
+        WeightFormat::F32,
+        VideoTokenBudget::upstream(),
+    )
+    .unwrap()
 }
 
 fn ints(store: &WeightStore, name: &str) -> Vec<u32> {
@@ -83,28 +90,28 @@ fn original_layout_splits_prompt_text_at_the_video_marker() {
     assert_eq!(greedy, ints(&r, "greedy"));
 }
 
-#[derive(Parser)]
-struct Cli {
-    #[command(flatten)]
-    args: ProbeMllmArgs,
-}
-
-fn probe(extra: &[&str]) -> anyhow::Result<PathBuf> {
+/// Runs `ragdrive probe mllm` (f32 weights: it is a parity check) on the reference video
+/// with `extra` flags; the error is its stderr.
+fn probe(extra: &[&str]) -> Result<PathBuf, String> {
     let out = std::env::temp_dir().join(format!("ragdrive-mllm-{}-{}.safetensors", std::process::id(), extra.len()));
     let pixels = fixture("hf").join("reference.safetensors");
-    let mut argv = vec![
-        "probe-mllm",
-        "--model",
-        fixture("hf").to_str().unwrap().to_owned().leak(),
-        "--pixels",
-        pixels.to_str().unwrap().to_owned().leak(),
-        "--out",
-        out.to_str().unwrap().to_owned().leak(),
-    ];
-    argv.extend_from_slice(extra);
-    let cli = Cli::try_parse_from(argv)?;
-    probe_mllm::run(&cli.args, None)?;
-    Ok(out)
+    let run = Command::new(env!("CARGO_BIN_EXE_ragdrive"))
+        .args(["probe", "mllm", "--weights", "f32", "--model"])
+        .arg(fixture("hf"))
+        .arg("--pixels")
+        .arg(&pixels)
+        .arg("--out")
+        .arg(&out)
+        .args(extra)
+        // lavapipe complains on stderr without it; harmless either way.
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .expect("run ragdrive");
+    if run.status.success() {
+        Ok(out)
+    } else {
+        Err(String::from_utf8_lossy(&run.stderr).into_owned())
+    }
 }
 
 #[test]
@@ -121,12 +128,11 @@ fn a_video_run_of_the_wrong_length_is_an_error() {
     // The default budget (drop CLS, pool 2) gives 8 rows, the ids hold a run of 40.
     let ids = fixture("hf").join("ids_file.safetensors");
     let err = probe(&["--ids-file", ids.to_str().unwrap()]).unwrap_err();
-    let msg = format!("{err:#}");
-    assert!(msg.contains("run of 40 video tokens") && msg.contains("8 rows"), "{msg}");
+    assert!(err.contains("run of 40 video tokens") && err.contains("8 rows"), "{err}");
 }
 
 #[test]
 fn a_prompt_without_the_marker_is_an_error() {
     let err = probe(&["--prompt", "USER: What is the action of ego car? ASSISTANT:"]).unwrap_err();
-    assert!(format!("{err:#}").contains("0 video place(s) but 1 video(s)"), "{err:#}");
+    assert!(err.contains("0 video place(s) but 1 video(s)"), "{err}");
 }

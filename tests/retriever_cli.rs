@@ -1,21 +1,20 @@
-//! The commands of `ragdrive::cli::retriever` and `ragdrive::cli::probe_topk`: embed
-//! round trip, top-k against a CPU reference, and small training runs (determinism, the
-//! memory and file sources agreeing, the held-out loss going down, errors).
+//! `ragdrive retriever embed | train` and `ragdrive probe topk`, run as the built binary,
+//! and the top-k probe of the engine API: embed round trip, top-k against a CPU reference,
+//! and small training runs (determinism, the memory and file sources agreeing, the
+//! held-out loss going down, errors).
 
 mod common;
 use common::ctx;
 
 use std::path::{Path, PathBuf};
+use std::process::Command;
 
-use clap::Parser;
+use ragdrive::gpu::WeightFormat;
 use ragdrive::models::retriever::train::data::TrainingSet;
 use ragdrive::models::retriever::train::rng::SplitMix64;
 use ragdrive::models::retriever::RetrieverParams;
+use ragdrive::pipeline::probes::topk;
 use ragdrive::weights::{write_f32_tensors, WeightStore};
-
-use ragdrive::cli::probe_topk::{self, probe, ProbeTopkArgs};
-use ragdrive::cli::retriever::{self as retriever_cli, RetrieverCommand};
-use ragdrive::cli::WeightsArg;
 
 fn temp(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ragdrive-retriever-cli-{name}-{}", std::process::id()));
@@ -28,16 +27,24 @@ fn fixture(name: &str) -> PathBuf {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/retriever")).join(name)
 }
 
-/// The subcommand as the binary would parse it.
-#[derive(Parser)]
-struct Cli {
-    #[command(subcommand)]
-    command: RetrieverCommand,
+/// Runs `ragdrive ARGS...`; the error is its stderr.
+fn ragdrive(args: &[&str]) -> Result<(), String> {
+    let out = Command::new(env!("CARGO_BIN_EXE_ragdrive"))
+        .args(args)
+        // lavapipe complains on stderr without it; harmless either way.
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .expect("run ragdrive");
+    if out.status.success() {
+        Ok(())
+    } else {
+        Err(String::from_utf8_lossy(&out.stderr).into_owned())
+    }
 }
 
-fn run_cli(args: &[&str]) -> anyhow::Result<()> {
-    let cli = Cli::try_parse_from(std::iter::once("retriever").chain(args.iter().copied()))?;
-    retriever_cli::run(&cli.command, None)
+/// Runs `ragdrive retriever ARGS...`.
+fn run_cli(args: &[&str]) -> Result<(), String> {
+    ragdrive(&[&["retriever"], args].concat())
 }
 
 #[test]
@@ -76,7 +83,7 @@ fn embed_command_rejects_wrong_width() {
         dir.join("o").to_str().unwrap(),
     ])
     .unwrap_err();
-    assert!(format!("{err:#}").contains("40 columns"), "{err:#}");
+    assert!(err.contains("40 columns"), "{err}");
 }
 
 fn random_rows(rng: &mut SplitMix64, rows: usize, cols: usize) -> Vec<f32> {
@@ -113,13 +120,12 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
     write_f32_tensors(&db_path, &[("db", vec![n, dim], &db)]).unwrap();
     write_f32_tensors(&q_path, &[("queries", vec![q, dim], &queries)]).unwrap();
     let want = cpu_topk(&db, &queries, dim, k);
-    for storage in [WeightsArg::F32, WeightsArg::F16] {
-        let f16 = matches!(storage, WeightsArg::F16);
+    for storage in [WeightFormat::F32, WeightFormat::F16] {
+        let f16 = storage == WeightFormat::F16;
         if f16 && !ctx().adapter.f16_weights {
             continue;
         }
-        let args = ProbeTopkArgs { db: db_path.clone(), queries: q_path.clone(), k, storage, out: None };
-        let got = probe(ctx(), &args).unwrap();
+        let got = topk(ctx(), &db_path, &q_path, k, storage).unwrap();
         assert_eq!(got.score.len(), q);
         if !f16 {
             assert_eq!(got.index, want, "f32 top-k");
@@ -129,22 +135,26 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
         }
     }
     let out = dir.join("hits.json");
-    probe_topk::run(
-        &ProbeTopkArgs {
-            db: db_path.clone(),
-            queries: q_path.clone(),
-            k,
-            storage: WeightsArg::F32,
-            out: Some(out.clone()),
-        },
-        None,
-    )
+    let k_text = k.to_string();
+    ragdrive(&[
+        "probe",
+        "topk",
+        "--db",
+        db_path.to_str().unwrap(),
+        "--queries",
+        q_path.to_str().unwrap(),
+        "-k",
+        &k_text,
+        "--storage",
+        "f32",
+        "--out",
+        out.to_str().unwrap(),
+    ])
     .unwrap();
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(json["index"].as_array().unwrap().len(), q);
     assert_eq!(json["score"][0].as_array().unwrap().len(), k);
-    let err = probe(ctx(), &ProbeTopkArgs { db: db_path, queries: q_path, k: 33, storage: WeightsArg::F32, out: None })
-        .unwrap_err();
+    let err = topk(ctx(), &db_path, &q_path, 33, WeightFormat::F32).unwrap_err();
     assert!(err.to_string().contains("-k must be in 1..=32"), "{err}");
 }
 
@@ -155,11 +165,7 @@ fn probe_topk_names_a_zero_row() {
     let mut db = vec![1.0f32; 12];
     db[4..8].fill(0.0);
     write_f32_tensors(&db_path, &[("db", vec![3, 4], &db)]).unwrap();
-    let err = probe(
-        ctx(),
-        &ProbeTopkArgs { db: db_path.clone(), queries: db_path, k: 1, storage: WeightsArg::F32, out: None },
-    )
-    .unwrap_err();
+    let err = topk(ctx(), &db_path, &db_path, 1, WeightFormat::F32).unwrap_err();
     assert!(err.to_string().contains("row 1 of `db`"), "{err}");
 }
 
@@ -326,7 +332,7 @@ fn train_command_needs_a_model_for_data_and_names_bad_texts() {
     let dir = temp("train-errors");
     // --data is encoded by the video tower of --model (tests/memory_cli.rs runs it).
     let err = run_cli(&["train", "--data", "clips.jsonl", "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
-    assert!(format!("{err:#}").contains("--model"), "{err:#}");
+    assert!(err.contains("--model"), "{err}");
     let (inputs, texts) = write_training_set(&dir);
     std::fs::write(&texts, r#"[{"action": "stop", "justificaton": "red"}]"#).unwrap();
     let err = run_cli(&[
@@ -339,5 +345,5 @@ fn train_command_needs_a_model_for_data_and_names_bad_texts() {
         dir.join("o").to_str().unwrap(),
     ])
     .unwrap_err();
-    assert!(format!("{err:#}").contains("texts.json"), "{err:#}");
+    assert!(err.contains("texts.json"), "{err}");
 }

@@ -288,22 +288,36 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
     assert_eq!(last.select(&hidden[..17], 1).expect("select"), (1..17).map(|t| t as f32).collect::<Vec<_>>());
 }
 
+/// Runs `ragdrive probe vision ARGS...` and requires success.
+fn probe_vision(args: &[&std::ffi::OsStr]) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ragdrive"))
+        .args(["probe", "vision"])
+        .args(args)
+        // lavapipe complains on stderr without it; harmless either way.
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .expect("run ragdrive");
+    assert!(out.status.success(), "probe vision {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+}
+
 #[test]
 fn probe_vision_cli_writes_reference_outputs() {
-    use ragdrive::cli::pixel_input::PixelInput;
-    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
-    use ragdrive::cli::video_budget::VideoBudgetArgs;
-    use ragdrive::cli::WeightsArg;
     let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-probe.safetensors", std::process::id()));
-    let args = ProbeVisionArgs {
-        model: fixture(HF),
-        input: PixelInput { pixels: Some(fixture(HF).join("reference.safetensors")), ..Default::default() },
-        out: out.clone(),
-        video_tower: None,
-        weights: WeightsArg::F32,
-        budget: VideoBudgetArgs { video_cls: ClsPolicy::Keep, video_pool: 1, video_frames: None },
-    };
-    run(&args, None).expect("probe runs");
+    let model = fixture(HF);
+    let pixels = fixture(HF).join("reference.safetensors");
+    let args = [
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--pixels".as_ref(),
+        pixels.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--weights".as_ref(),
+        "f32".as_ref(),
+    ];
+    probe_vision(
+        &[&args[..], &["--video-cls".as_ref(), "keep".as_ref(), "--video-pool".as_ref(), "1".as_ref()]].concat(),
+    );
     let written = WeightStore::open_files(std::slice::from_ref(&out)).expect("output opens");
     assert_close(
         "probe hidden",
@@ -319,34 +333,35 @@ fn probe_vision_cli_writes_reference_outputs() {
     );
     assert_eq!(written.shape("pooled"), Some(vec![32]));
     // The default budget: CLS dropped, the 2 x 2 grid pooled to one row per frame.
-    let args = ProbeVisionArgs {
-        budget: VideoBudgetArgs { video_cls: ClsPolicy::Drop, video_pool: 2, video_frames: None },
-        ..args
-    };
-    run(&args, None).expect("probe runs");
-    assert_eq!(WeightStore::open_files(&[out.clone()]).expect("output").shape("projected"), Some(vec![8, 64]));
+    probe_vision(&args);
+    assert_eq!(
+        WeightStore::open_files(std::slice::from_ref(&out)).expect("output").shape("projected"),
+        Some(vec![8, 64])
+    );
     let _ = std::fs::remove_file(&out);
 }
 
 #[test]
 fn probe_vision_preprocesses_a_frame_directory() {
-    use ragdrive::cli::pixel_input::PixelInput;
-    use ragdrive::cli::probe_vision::{run, ProbeVisionArgs};
-    use ragdrive::cli::video_budget::VideoBudgetArgs;
-    use ragdrive::cli::WeightsArg;
     use ragdrive_data::frames::{load_clip, PreprocessConfig};
     use ragdrive_data::manifest::ClipSource;
     let frames = fixture("data/preprocess/portrait_300x500");
     let out = std::env::temp_dir().join(format!("ragdrive-vision-{}-frames.safetensors", std::process::id()));
-    let args = ProbeVisionArgs {
-        model: fixture(LB),
-        input: PixelInput { frames: vec![frames.clone()], ..Default::default() },
-        out: out.clone(),
-        video_tower: None,
-        weights: WeightsArg::F32,
-        budget: VideoBudgetArgs { video_cls: ClsPolicy::Drop, video_pool: 2, video_frames: None },
-    };
-    run(&args, None).expect("probe runs on frames");
+    let model = fixture(LB);
+    probe_vision(&[
+        "--model".as_ref(),
+        model.as_os_str(),
+        "--frames".as_ref(),
+        frames.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+        "--weights".as_ref(),
+        "f32".as_ref(),
+        "--video-cls".as_ref(),
+        "drop".as_ref(),
+        "--video-pool".as_ref(),
+        "2".as_ref(),
+    ]);
     let written = WeightStore::open_files(std::slice::from_ref(&out)).expect("output opens");
     let pixels = written.f32("pixel_values", &[8, 3, 28, 28]).expect("pixel_values written");
     let config = PreprocessConfig { num_frames: 8, size: 28, ..Default::default() };
@@ -355,44 +370,4 @@ fn probe_vision_preprocesses_a_frame_directory() {
     assert_eq!(written.f32("hidden", &[8, 5, 32]).expect("hidden"), want.hidden);
     assert!(!written.contains("projected"), "a bare tower has no projector");
     let _ = std::fs::remove_file(&out);
-}
-
-#[test]
-fn probe_vision_flags_parse() {
-    use clap::{CommandFactory, Parser};
-    use ragdrive::cli::probe_vision::ProbeVisionArgs;
-    #[derive(Parser)]
-    struct Cli {
-        #[command(flatten)]
-        probe: ProbeVisionArgs,
-    }
-    Cli::command().debug_assert();
-    let cli = Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p.safetensors", "--out", "o.safetensors"])
-        .expect("minimal flags");
-    let budget = cli.probe.budget.budget();
-    assert_eq!(budget, VideoTokenBudget::default());
-    let cli = Cli::try_parse_from([
-        "probe",
-        "--model",
-        "m",
-        "--frames",
-        "a.png",
-        "b.png",
-        "--out",
-        "o",
-        "--video-cls",
-        "keep",
-        "--video-pool",
-        "1",
-        "--weights",
-        "f16",
-    ])
-    .expect("frames");
-    assert_eq!(cli.probe.input.frames.len(), 2);
-    assert_eq!(cli.probe.budget.budget(), VideoTokenBudget::upstream());
-    assert!(Cli::try_parse_from(["probe", "--model", "m", "--out", "o"]).is_err(), "an input is required");
-    assert!(
-        Cli::try_parse_from(["probe", "--model", "m", "--pixels", "p", "--video", "v.mp4", "--out", "o"]).is_err(),
-        "one input only"
-    );
 }

@@ -3,7 +3,7 @@
 use anyhow::Result;
 use clap::Args;
 
-use crate::gpu::context::list_adapters;
+use ragdrive::gpu::context::list_adapters;
 
 #[derive(Debug, Args)]
 pub struct AdaptersArgs {

@@ -10,26 +10,21 @@
 //! - `demo.json`: the held-out clip sets, in order, with a description of each:
 //!   `{"domains": [{"name", "description", "manifest"}]}` (manifest relative to assets/).
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::Args;
+use ragdrive::gpu::GpuContext;
+use ragdrive::pipeline::eval::{by_id, quick_scores, QuickScores};
+use ragdrive::pipeline::open::{Pipeline, PipelineOptions};
+use ragdrive::pipeline::report::{write_clips_report, GroundTruth};
+use ragdrive::pipeline::sources::MemorySources;
+use ragdrive::pipeline::Options;
 use ragdrive_data::manifest::{read_manifest, Clip};
-use ragdrive_data::prompt::control_answer;
-use ragdrive_metrics::caption::{score_captions, CaptionSegment};
-use ragdrive_metrics::signal::score_signals;
 use serde::Deserialize;
 
-use super::eval::write_eval_report;
-use super::infer::print_inference;
-use super::ra_icl::PipelineArgs;
-use super::video_budget::VideoBudgetArgs;
-use crate::gpu::GpuContext;
-use crate::pipeline::report::GroundTruth;
-use crate::pipeline::{Inference, TurnMode};
-use crate::retrieval::RetrievalKey;
+use super::print::{print_inference, print_opened};
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -77,44 +72,27 @@ fn assets_dir(flag: Option<&Path>) -> Result<PathBuf> {
 
 /// BLEU-4, ROUGE-L and CIDEr of the action and justification answers and the control
 /// errors of one clip set, one line each (METEOR needs Java and is left to `ragdrive eval`).
-fn summary(clips: &[Clip], results: &HashMap<&str, &Inference>) -> Result<String> {
+fn summary(s: &QuickScores) -> String {
     let mut out = String::new();
-    type Answer = (&'static str, fn(&Inference) -> &str, fn(&Clip) -> Option<&str>);
-    let answers: [Answer; 2] = [
-        ("action", |r| &r.action, |c| c.action.as_deref()),
-        ("justification", |r| &r.justification, |c| c.justification.as_deref()),
-    ];
-    for (name, answer, truth) in answers {
-        let segments: Vec<CaptionSegment> = clips
-            .iter()
-            .map(|c| CaptionSegment {
-                hypothesis: answer(results[c.id.as_str()]).to_string(),
-                references: vec![truth(c).unwrap_or_default().to_string()],
-            })
-            .collect();
-        let s = score_captions(&segments, None)?;
+    for (name, c) in [("action", &s.action), ("justification", &s.justification)] {
         out.push_str(&format!(
             "  {name:<14} BLEU-4 {:>5.1}  ROUGE-L {:>5.1}  CIDEr {:>6.1}  (x100)\n",
-            s.bleu[3] * 100.0,
-            s.rouge_l * 100.0,
-            s.cider * 100.0
+            c.bleu[3] * 100.0,
+            c.rouge_l * 100.0,
+            c.cider * 100.0
         ));
     }
-    let triples: Vec<(String, String, String)> = clips
-        .iter()
-        .map(|c| (c.id.clone(), results[c.id.as_str()].control.clone(), control_answer(&c.signals)))
-        .collect();
-    let s = score_signals(&triples)?;
+    let c = &s.control;
     let rmse = |r: Option<f64>| r.map_or("n/a".to_string(), |v| format!("{v:.2}"));
     out.push_str(&format!(
         "  control        speed RMSE {} m/s (A1.0 {:.0}%), course RMSE {} deg (A1.0 {:.0}%), {} unparsed\n",
-        rmse(s.speed.rmse),
-        s.speed.accuracy[2] * 100.0,
-        rmse(s.course.rmse),
-        s.course.accuracy[2] * 100.0,
-        s.unparsed
+        rmse(c.speed.rmse),
+        c.speed.accuracy[2] * 100.0,
+        rmse(c.course.rmse),
+        c.course.accuracy[2] * 100.0,
+        c.unparsed
     ));
-    Ok(out)
+    out
 }
 
 pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
@@ -128,24 +106,17 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
     if config.domains.is_empty() {
         bail!("{}: no clip sets", config_path.display());
     }
-    let pipeline = PipelineArgs {
-        model: Some(assets.join("model")),
+    let options = PipelineOptions {
         memory: Some(assets.join("memory")),
-        retriever: None,
-        video_tower: None,
-        k: args.k,
-        no_retrieval: args.k == 0,
-        key: RetrievalKey::Hybrid,
-        max_new_tokens: args.max_new_tokens,
-        context: None,
-        turns: TurnMode::KvCache,
-        weights: None,
-        budget: VideoBudgetArgs::default(),
+        sources: MemorySources { model: Some(assets.join("model")), ..Default::default() },
+        run: Options { k: args.k, max_new_tokens: args.max_new_tokens, ..Default::default() },
+        ..Default::default()
     };
     let ctx = GpuContext::new(adapter)?;
-    let opened = pipeline.open(&ctx)?;
-    let scheduler = pipeline.scheduler(&ctx, &opened)?;
-    let memory_len = opened.memory.as_ref().map_or(0, |m| m.len());
+    let pipeline = Pipeline::open(&ctx, options)?;
+    print_opened(&ctx, &pipeline);
+    let scheduler = pipeline.scheduler(&ctx)?;
+    let memory_len = pipeline.memory.as_ref().map_or(0, |m| m.len());
     println!("ragdrive demo: {} (memory of {memory_len} explained clips, k = {})", assets.display(), args.k);
     let mut all_clips = Vec::new();
     let mut all_results = Vec::new();
@@ -158,32 +129,23 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
         for clip in &clips {
             println!("\n--- {}", clip.id);
             let inference = scheduler.infer_clip(clip).with_context(|| format!("clip {:?}", clip.id))?;
-            let truth = GroundTruth {
-                action: clip.action.clone(),
-                justification: clip.justification.clone(),
-                control: Some(control_answer(&clip.signals)),
-            };
-            print_inference(&inference, &truth);
+            print_inference(&inference, &GroundTruth::of_clip(clip, true));
             results.push(inference);
         }
-        let by_id: HashMap<&str, &Inference> =
-            results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
-        let text = summary(&clips, &by_id)?;
+        let text = summary(&quick_scores(&clips, &by_id(&results))?);
         summaries.push_str(&format!("{} ({}):\n{text}", domain.name, domain.description));
         all_clips.extend(clips);
         all_results.extend(results);
     }
     println!("\n=== summary\n{summaries}");
-    let by_id: HashMap<&str, &Inference> =
-        all_results.iter().filter_map(|r| r.id.as_deref().map(|id| (id, r))).collect();
     let clip_refs: Vec<&Clip> = all_clips.iter().collect();
-    write_eval_report(
+    write_clips_report(
         &args.report,
         "ragdrive demo: RA-ICL on the bundled tiny RAG-Driver",
-        &opened,
-        &clip_refs,
-        &by_id,
         &format!("{} | {}", ctx.describe(), summaries.replace('\n', " ")),
+        &pipeline,
+        &clip_refs,
+        &by_id(&all_results),
     )?;
     println!("wrote {} ({} clips) in {:.1} s", args.report.display(), all_clips.len(), start.elapsed().as_secs_f64());
     Ok(())

@@ -1,18 +1,16 @@
 //! `ragdrive generate`: text continuation with the language model.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::Result;
 use clap::Args;
+use ragdrive::gpu::GpuContext;
+use ragdrive::models::llama::Sampling;
+use ragdrive::pipeline::generate::{generate, GenerateOptions};
 use serde::Serialize;
 
-use super::pixel_input::{one_video_prompt, PixelInput};
-use super::video_budget::VideoBudgetArgs;
-use super::{ids_from_args, WeightsArg};
-use crate::gpu::GpuContext;
-use crate::models::llama::{choose_format, LanguageModel, Sampling, Session};
-use crate::models::multimodal::{positions, segments, MultimodalModel, Part, VideoRows};
+use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
+use super::inputs::{prompt_input, PixelInput};
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
@@ -43,18 +41,16 @@ pub struct GenerateArgs {
     /// Context length for the KV cache (default: the model's max_position_embeddings).
     #[arg(long)]
     pub context: Option<usize>,
-    /// Weight storage on the GPU (default: f16 where the adapter can unpack it).
-    #[arg(long, value_enum)]
-    pub weights: Option<WeightsArg>,
+    #[command(flatten)]
+    pub weights: WeightsArgs,
     /// Print one JSON object instead of streaming text.
     #[arg(long)]
     pub json: bool,
     /// One video for a Video-LLaVA model.
     #[command(flatten)]
     pub video: PixelInput,
-    /// Tower directory of an original Video-LLaVA model (default: the config's `mm_video_tower`).
-    #[arg(long)]
-    pub video_tower: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    pub tower: VideoTowerArgs,
     #[command(flatten)]
     pub budget: VideoBudgetArgs,
 }
@@ -67,57 +63,36 @@ struct Output {
     tokens_per_s: f64,
 }
 
-/// The model with the prompt's parts and its videos on the GPU (none for a text prompt).
-struct Prepared {
-    lm: LanguageModel,
-    parts: Vec<Part>,
-    videos: Vec<VideoRows>,
-    rows_per_video: usize,
-}
-
-fn prepare(args: &GenerateArgs, ctx: &GpuContext) -> Result<Prepared> {
-    let format = choose_format(ctx, args.weights.map(Into::into));
-    eprintln!("{}; weights {format:?}", ctx.describe());
-    if !args.video.is_given() {
-        let lm = LanguageModel::open(ctx, &args.model, format)?;
-        let ids = match &args.prompt {
-            Some(text) => lm.encode(text, true)?,
-            None => ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?,
-        };
-        return Ok(Prepared { lm, parts: vec![Part::Tokens(ids)], videos: Vec::new(), rows_per_video: 0 });
-    }
-    let model = MultimodalModel::open(ctx, &args.model, args.video_tower.as_deref(), format, args.budget.budget())?;
-    let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
-    let (parts, videos) = one_video_prompt(ctx, &model, args.prompt.as_deref(), ids, &args.video)?;
-    let rows_per_video = model.rows_per_video();
-    Ok(Prepared { lm: model.lm, parts, videos, rows_per_video })
-}
-
 pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let Prepared { lm, parts, videos, rows_per_video } = prepare(args, &ctx)?;
-    let prompt_positions = positions(&parts, rows_per_video);
-    let context = args.context.unwrap_or(lm.model.cfg.max_position_embeddings);
-    let sampling = Sampling { temperature: args.temperature, top_p: args.top_p, seed: args.seed };
-    let mut session = Session::new(&ctx, &lm.model, context, sampling)?;
-    session.prefill(&segments(&parts, &videos)?)?;
-    let has_tokenizer = lm.tokenizer.is_some();
-    // Stop on an EOS id or on the text `</s>` appearing in the decoded continuation.
-    let stop = |ids: &[u32]| has_tokenizer && lm.decode(ids).map(|t| t.contains("</s>")).unwrap_or(false);
-    let start = Instant::now();
-    let ids = session.generate(args.max_new_tokens, &lm.eos_ids, &stop, &mut |_| {})?;
-    let seconds = start.elapsed().as_secs_f64();
-    let text = if has_tokenizer { lm.decode(&ids)? } else { String::new() };
-    let tokens_per_s = ids.len() as f64 / seconds.max(1e-9);
+    let options = GenerateOptions {
+        model: args.model.clone(),
+        video_tower: args.tower.video_tower.clone(),
+        weights: args.weights.format(),
+        budget: args.budget.budget(),
+        prompt: prompt_input(args.prompt.as_deref(), args.ids.as_deref(), args.ids_file.as_deref())?,
+        video: args.video.video_input(),
+        max_new_tokens: args.max_new_tokens,
+        sampling: Sampling { temperature: args.temperature, top_p: args.top_p, seed: args.seed },
+        context: args.context,
+    };
+    let out = generate(&ctx, &options)?;
+    eprintln!("{}; weights {:?}", ctx.describe(), out.weights);
     if args.json {
-        println!("{}", serde_json::to_string(&Output { ids, text, prompt_tokens: prompt_positions, tokens_per_s })?);
+        let text = out.text.unwrap_or_default();
+        let json = Output { ids: out.ids, text, prompt_tokens: out.prompt_positions, tokens_per_s: out.tokens_per_s };
+        println!("{}", serde_json::to_string(&json)?);
     } else {
-        if has_tokenizer {
-            println!("{text}");
-        } else {
-            println!("{}", ids.iter().map(u32::to_string).collect::<Vec<_>>().join(","));
+        match &out.text {
+            Some(text) => println!("{text}"),
+            None => println!("{}", out.ids.iter().map(u32::to_string).collect::<Vec<_>>().join(",")),
         }
-        eprintln!("{prompt_positions} prompt positions, {} generated, {tokens_per_s:.1} tokens/s", ids.len());
+        eprintln!(
+            "{} prompt positions, {} generated, {:.1} tokens/s",
+            out.prompt_positions,
+            out.ids.len(),
+            out.tokens_per_s
+        );
     }
     Ok(())
 }

@@ -4,11 +4,12 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
+use ragdrive::gpu::GpuContext;
+use ragdrive::pipeline::probes::lm_logits;
+use ragdrive::weights::write_f32_tensors;
 
-use super::{ids_from_args, WeightsArg};
-use crate::gpu::{GpuContext, WeightFormat};
-use crate::models::llama::{LanguageModel, Sampling, Segment, Session};
-use crate::weights::write_f32_tensors;
+use super::args::WeightsArgs;
+use super::inputs::prompt_ids;
 
 #[derive(Debug, Args)]
 pub struct ProbeLmArgs {
@@ -23,19 +24,15 @@ pub struct ProbeLmArgs {
     /// Output safetensors file with f32 `logits` [n_tokens, vocab].
     #[arg(long)]
     pub out: PathBuf,
-    /// Weight storage on the GPU (default f32 here: probes are for parity checks).
-    #[arg(long, value_enum, default_value = "f32")]
-    pub weights: WeightsArg,
+    #[command(flatten)]
+    pub weights: WeightsArgs,
 }
 
 pub fn run(args: &ProbeLmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let lm = LanguageModel::open(&ctx, &args.model, WeightFormat::from(args.weights))?;
-    let ids = ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?;
-    let mut session = Session::new(&ctx, &lm.model, lm.model.cfg.max_position_embeddings, Sampling::default())?;
-    session.prefill(&[Segment::Tokens(&ids)])?;
-    let logits = session.logits(ids.len())?;
-    write_f32_tensors(&args.out, &[("logits", vec![ids.len(), lm.model.cfg.vocab_size], &logits)])?;
-    eprintln!("wrote logits [{}, {}] to {}", ids.len(), lm.model.cfg.vocab_size, args.out.display());
+    let ids = prompt_ids(args.ids.as_deref(), args.ids_file.as_deref())?;
+    let out = lm_logits(&ctx, &args.model, args.weights.format(), &ids)?;
+    write_f32_tensors(&args.out, &[("logits", vec![out.positions, out.vocab], &out.logits)])?;
+    eprintln!("wrote logits [{}, {}] to {}", out.positions, out.vocab, args.out.display());
     Ok(())
 }

@@ -10,14 +10,12 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
+use ragdrive::gpu::GpuContext;
+use ragdrive::pipeline::probes::{mllm_logits, ProbeModel};
+use ragdrive::weights::write_f32_tensors;
 
-use super::pixel_input::{one_video_prompt, PixelInput};
-use super::video_budget::VideoBudgetArgs;
-use super::{ids_from_args, WeightsArg};
-use crate::gpu::GpuContext;
-use crate::models::llama::{Sampling, Session};
-use crate::models::multimodal::{positions, segments, MultimodalModel};
-use crate::weights::write_f32_tensors;
+use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
+use super::inputs::{prompt_input, PixelInput};
 
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("video_input").required(true).args(["pixels", "frames", "video"])))]
@@ -36,39 +34,32 @@ pub struct ProbeMllmArgs {
     pub prompt: Option<String>,
     #[command(flatten)]
     pub input: PixelInput,
-    /// Tower directory of an original Video-LLaVA model (default: the config's `mm_video_tower`).
-    #[arg(long)]
-    pub video_tower: Option<PathBuf>,
+    #[command(flatten)]
+    pub tower: VideoTowerArgs,
     /// Output safetensors file with f32 `logits` [positions, vocab].
     #[arg(long)]
     pub out: PathBuf,
-    /// Weight storage on the GPU (default f32 here: probes are for parity checks).
-    #[arg(long, value_enum, default_value = "f32")]
-    pub weights: WeightsArg,
+    #[command(flatten)]
+    pub weights: WeightsArgs,
     #[command(flatten)]
     pub budget: VideoBudgetArgs,
 }
 
 pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let model = MultimodalModel::open(
-        &ctx,
-        &args.model,
-        args.video_tower.as_deref(),
-        args.weights.into(),
-        args.budget.budget(),
-    )?;
-    let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
-    let (parts, videos) = one_video_prompt(&ctx, &model, args.prompt.as_deref(), ids, &args.input)?;
-    let n = positions(&parts, model.rows_per_video());
-    let mut session = Session::new(&ctx, &model.lm.model, n, Sampling::default())?;
-    session.prefill(&segments(&parts, &videos)?)?;
-    let logits = session.logits(n)?;
-    let vocab = model.lm.model.cfg.vocab_size;
-    write_f32_tensors(&args.out, &[("logits", vec![n, vocab], &logits)])?;
+    let model = ProbeModel {
+        dir: args.model.clone(),
+        video_tower: args.tower.video_tower.clone(),
+        weights: args.weights.format(),
+        budget: args.budget.budget(),
+    };
+    let prompt = prompt_input(args.prompt.as_deref(), args.ids.as_deref(), args.ids_file.as_deref())?;
+    let out = mllm_logits(&ctx, &model, &prompt, &args.input.required()?)?;
+    let (n, vocab) = (out.positions, out.vocab);
+    write_f32_tensors(&args.out, &[("logits", vec![n, vocab], &out.logits)])?;
     eprintln!(
         "{n} positions ({} video rows); wrote logits [{n}, {vocab}] to {}",
-        model.rows_per_video(),
+        out.rows_per_video,
         args.out.display()
     );
     Ok(())

@@ -6,28 +6,20 @@
 //! normalised; or `--frames DIR | FILE...` / `--video MP4`, preprocessed by `ragdrive-data`
 //! (T = the tower's `num_frames`, else Video-LLaVA's 8, picked with floor(linspace); short
 //! side scaled to `image_size`, centre crop, CLIP mean/std). Output (f32 safetensors,
-//! written atomically):
-//! - `hidden` [frames, tokens, width]: the config's feature layer, all tokens, CLS first;
-//! - `pooled` [width]: mean over frames of post_layernorm(CLS of the last layer);
-//! - `pooled_per_frame` [frames, width];
-//! - `projected` [rows, llm_hidden] (only with a projector): the video's LLM rows under the
-//!   video-token budget flags (`--video-cls keep --video-pool 1` for upstream's
-//!   frames x tokens rows);
-//! - `pixel_values` [frames, C, S, S]: the preprocessed input (with `--frames` / `--video`).
+//! written atomically): the tensors of `ragdrive::pipeline::probes::VisionProbe`
+//! (`hidden`, `pooled`, `pooled_per_frame`, `projected` with a projector, under the
+//! video-token budget flags, `--video-cls keep --video-pool 1` for upstream's
+//! frames x tokens rows; `pixel_values` with `--frames` / `--video`).
 
 use std::path::PathBuf;
 
 use anyhow::Result;
+use ragdrive::gpu::GpuContext;
+use ragdrive::pipeline::probes::{vision, ProbeModel};
+use ragdrive::weights::write_f32_tensors;
 
-use super::pixel_input::PixelInput;
-use super::video_budget::VideoBudgetArgs;
-
-use super::WeightsArg;
-use crate::gpu::GpuContext;
-use crate::models::vision::VisionModel;
-use crate::weights::write_f32_tensors;
-
-/// Storage format of the weight matrices on the GPU.
+use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
+use super::inputs::PixelInput;
 
 #[derive(clap::Args, Debug, Clone)]
 #[command(group(clap::ArgGroup::new("video_input").required(true).args(["pixels", "frames", "video"])))]
@@ -40,49 +32,31 @@ pub struct ProbeVisionArgs {
     /// Output safetensors file.
     #[arg(long)]
     pub out: PathBuf,
-    /// Tower directory of an original Video-LLaVA model (default: the config's `mm_video_tower`).
-    #[arg(long)]
-    pub video_tower: Option<PathBuf>,
-    /// Weight storage on the GPU.
-    #[arg(long, value_enum, default_value_t = WeightsArg::F32)]
-    pub weights: WeightsArg,
+    #[command(flatten)]
+    pub tower: VideoTowerArgs,
+    #[command(flatten)]
+    pub weights: WeightsArgs,
     #[command(flatten)]
     pub budget: VideoBudgetArgs,
 }
 
 pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let model = VisionModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into())?;
-    let cfg = &model.tower.cfg;
-    let (pixels, frames, preprocessed) = args.input.load(cfg)?;
-    let out = model.tower.forward(&ctx, &pixels, frames)?;
-    let mut tensors: Vec<(&str, Vec<usize>, &[f32])> = vec![
-        ("hidden", vec![out.frames, out.tokens, out.width], &out.hidden),
-        ("pooled", vec![out.width], &out.pooled),
-        ("pooled_per_frame", vec![out.frames, out.width], &out.pooled_frames),
-    ];
-    let projected = match &model.projector {
-        Some(projector) => {
-            let tokens = args.budget.budget().layout(cfg, frames)?;
-            let rows = tokens.select(&out.hidden, 1)?;
-            let projected = projector.forward(&ctx, &rows, tokens.rows_per_video())?;
-            Some((vec![tokens.rows_per_video(), projector.out_width()], projected))
-        }
-        None => None,
+    let model = ProbeModel {
+        dir: args.model.clone(),
+        video_tower: args.tower.video_tower.clone(),
+        weights: args.weights.format(),
+        budget: args.budget.budget(),
     };
-    if let Some((shape, data)) = &projected {
-        tensors.push(("projected", shape.clone(), data));
-    }
-    if preprocessed {
-        tensors.push(("pixel_values", vec![frames, cfg.num_channels, cfg.image_size, cfg.image_size], &pixels));
-    }
-    write_f32_tensors(&args.out, &tensors)?;
+    let probe = vision(&ctx, &model, &args.input.required()?)?;
+    write_f32_tensors(&args.out, &probe.tensors())?;
     eprintln!(
-        "{:?} tower: {frames} frames x {} tokens x {}{}; wrote {}",
-        model.layout,
-        out.tokens,
-        out.width,
-        projected.as_ref().map_or(String::new(), |(s, _)| format!(", projected {} x {}", s[0], s[1])),
+        "{:?} tower: {} frames x {} tokens x {}{}; wrote {}",
+        probe.layout,
+        probe.frames,
+        probe.tokens,
+        probe.width,
+        probe.projected.as_ref().map_or(String::new(), |(s, _)| format!(", projected {} x {}", s[0], s[1])),
         args.out.display()
     );
     Ok(())

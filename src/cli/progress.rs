@@ -2,8 +2,8 @@
 
 use std::sync::Mutex;
 
-use crate::progress::Progress;
 use indicatif::{ProgressBar, ProgressStyle};
+use ragdrive::progress::Progress;
 
 /// Draws one bar per job on stderr; jobs of fewer than `min_steps` steps draw nothing.
 pub struct Bars {

@@ -4,13 +4,16 @@
 
 use anyhow::Result;
 use clap::Args;
+use ragdrive::gpu::GpuContext;
+use ragdrive::models::multimodal::Part;
+use ragdrive::pipeline::open::Pipeline;
+use ragdrive::pipeline::query_source::QueryClip;
+use ragdrive::pipeline::{Query, Timings};
 use serde::Serialize;
 
-use super::query_input::QueryArgs;
-use super::ra_icl::PipelineArgs;
-use crate::gpu::GpuContext;
-use crate::models::multimodal::Part;
-use crate::pipeline::{Query, Timings};
+use super::inputs::QueryArgs;
+use super::pipeline_args::PipelineArgs;
+use super::print::print_opened;
 
 #[derive(Args, Debug)]
 pub struct PromptArgs {
@@ -43,13 +46,14 @@ struct PromptReport {
 }
 
 pub fn run(args: &PromptArgs, adapter: Option<&str>) -> Result<()> {
-    let query = args.query.load()?;
+    let query = QueryClip::load(&args.query.source()?)?;
     let ctx = GpuContext::new(adapter)?;
-    let opened = args.pipeline.open(&ctx)?;
-    let scheduler = args.pipeline.scheduler(&ctx, &opened)?;
-    let q = Query::from_clip(&opened.model, &query.clip)?;
+    let pipeline = Pipeline::open(&ctx, args.pipeline.options())?;
+    print_opened(&ctx, &pipeline);
+    let scheduler = pipeline.scheduler(&ctx)?;
+    let q = Query::from_clip(&pipeline.model, &query.clip)?;
     let prepared = scheduler.prepare(&q, &mut Timings::default())?;
-    let rows = opened.model.rows_per_video();
+    let rows = pipeline.model.rows_per_video();
     let video_name = |n: usize| prepared.examples.get(n).map_or_else(|| "query".to_string(), |e| e.id.clone());
     let parts = prepared
         .parts

@@ -1,21 +1,43 @@
 //! `ragdrive retriever embed` and `ragdrive retriever train`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{bail, Context, Result};
-use clap::{ArgGroup, Args, Subcommand};
+use clap::{ArgGroup, Args, Subcommand, ValueEnum};
+use ragdrive::gpu::GpuContext;
+use ragdrive::kernels::train::adam::Adam;
+use ragdrive::models::retriever::io::read_matrix;
+use ragdrive::models::retriever::train::data::TrainingSet;
+use ragdrive::models::retriever::train::network::{LossOn, Objective};
+use ragdrive::models::retriever::train::{train, TrainOptions};
+use ragdrive::models::retriever::Retriever;
+use ragdrive::pipeline::encoder::{training_set_from_manifest, EncoderOptions};
+use ragdrive::pipeline::memory_ops::reembed;
+use ragdrive::weights::write_f32_tensors;
 
-use crate::cli::memory::{ClipEncoder, EncoderArgs, ManifestClips};
-use crate::gpu::GpuContext;
-use crate::kernels::train::adam::Adam;
-use crate::models::retriever::io::read_matrix;
-use crate::models::retriever::train::data::TrainingSet;
-use crate::models::retriever::train::network::{LossOn, Objective};
-use crate::models::retriever::train::{train, TrainOptions};
-use crate::models::retriever::Retriever;
-use crate::retrieval::SIGNAL_KEY_LEN;
-use crate::weights::write_f32_tensors;
-use ragdrive_memory::tfidf::sample_text;
+use super::args::{ClipsPerForwardArgs, VideoTowerArgs, WeightsArgs};
+use super::print::print_reembedded;
+use super::progress::Bars;
+
+/// Which output the triplet loss sees.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum LossArg {
+    /// The L2-normalised embedding (the retriever's output, compared by cosine at
+    /// retrieval time): the default.
+    Normalised,
+    /// The last Linear layer's output before normalisation, as RAG-Driver's
+    /// `retrieval/train.py` does (its `MLP.forward` feeds the raw output to the loss).
+    Raw,
+}
+
+impl From<LossArg> for LossOn {
+    fn from(l: LossArg) -> Self {
+        match l {
+            LossArg::Normalised => LossOn::Normalised,
+            LossArg::Raw => LossOn::Raw,
+        }
+    }
+}
 
 #[derive(Subcommand, Debug)]
 pub enum RetrieverCommand {
@@ -60,7 +82,11 @@ pub struct TrainArgs {
     #[arg(long, requires = "data")]
     pub model: Option<PathBuf>,
     #[command(flatten)]
-    pub encoder: EncoderArgs,
+    pub weights: WeightsArgs,
+    #[command(flatten)]
+    pub tower: VideoTowerArgs,
+    #[command(flatten)]
+    pub per_forward: ClipsPerForwardArgs,
     /// With --memory: re-embed that memory with the trained retriever afterwards
     /// (`ragdrive memory reembed`).
     #[arg(long, requires = "memory")]
@@ -88,8 +114,8 @@ pub struct TrainArgs {
     pub no_layer_norm: bool,
     /// Which output the loss sees: the normalised embedding, or the raw MLP output as in
     /// RAG-Driver's train.py.
-    #[arg(long, value_enum, default_value_t = LossOn::Normalised)]
-    pub loss_on: LossOn,
+    #[arg(long, value_enum, default_value_t = LossArg::Normalised)]
+    pub loss_on: LossArg,
     /// Fraction of samples held out for the held-out loss (0 for none).
     #[arg(long, default_value_t = 0.1)]
     pub holdout: f64,
@@ -107,7 +133,7 @@ pub fn run(command: &RetrieverCommand, adapter: Option<&str>) -> Result<()> {
     }
 }
 
-pub fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
+fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let retriever = Retriever::load(&ctx, &args.retriever)?;
     let (input, n, width) = read_matrix(&args.input, "input")?;
@@ -124,39 +150,27 @@ pub fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
     Ok(())
 }
 
-/// Training samples from a clip manifest: retriever inputs computed with the tower of
-/// `model`, texts from each clip's action and justification.
-pub fn training_set_from_manifest(
-    ctx: &GpuContext,
-    data: &Path,
-    model: &Path,
-    encoder: &EncoderArgs,
-    show_progress: bool,
-) -> Result<TrainingSet> {
-    let m = ManifestClips::read_explained(data)?;
-    let encoder = ClipEncoder::open(ctx, model, encoder)?;
-    let inputs = encoder.manifest_inputs(ctx, &m, show_progress)?;
-    let texts = m
-        .clips
-        .iter()
-        .map(|c| sample_text(c.action.as_deref().unwrap_or_default(), c.justification.as_deref().unwrap_or_default()))
-        .collect();
-    TrainingSet::new(inputs, encoder.video_dim() + SIGNAL_KEY_LEN, texts).with_context(|| format!("{}", data.display()))
-}
-
-pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
+fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
+    let bars = Bars::shown_if(!args.quiet);
     let set = match (&args.memory, &args.inputs, &args.texts, &args.data, &args.model) {
         (Some(memory), ..) => TrainingSet::from_memory(memory)?,
         (None, Some(inputs), Some(texts), ..) => TrainingSet::from_files(inputs, texts)?,
-        (.., Some(data), Some(model)) => training_set_from_manifest(&ctx, data, model, &args.encoder, !args.quiet)?,
+        (.., Some(data), Some(model)) => {
+            let options = EncoderOptions {
+                video_tower: args.tower.video_tower.clone(),
+                weights: args.weights.format(),
+                clips_per_forward: args.per_forward.clips_per_forward,
+            };
+            training_set_from_manifest(&ctx, data, model, &options, &bars)?
+        }
         _ => bail!("give --memory, --inputs with --texts, or --data with --model"),
     };
     let options = TrainOptions {
         epochs: args.epochs,
         batch: args.batch,
         adam: Adam { lr: args.lr, ..Adam::default() },
-        objective: Objective { margin: args.margin, loss_on: args.loss_on },
+        objective: Objective { margin: args.margin, loss_on: args.loss_on.into() },
         dims: args.dims.clone(),
         layer_norm: !args.no_layer_norm,
         holdout: args.holdout,
@@ -181,7 +195,8 @@ pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
     }
     if let Some(memory) = &args.memory {
         if args.reembed {
-            crate::cli::memory::reembed(&ctx, memory, &args.out)?;
+            let done = reembed(&ctx, memory, &args.out, &bars)?;
+            print_reembedded(memory, &args.out, &done);
         } else {
             eprintln!(
                 "the embeddings of {} still come from its old retriever; to search with this one: ragdrive memory reembed --memory {} --retriever {}",

@@ -63,22 +63,25 @@ pub struct MultimodalModel {
     /// `fingerprint::model_fingerprint` of the tower and projector: what a memory built with
     /// this model records.
     pub fingerprint: String,
-    /// Identifies the weights and the budget that produce a video's rows (the key of the
-    /// memory's cache of encoded example videos).
+    /// Identifies the weights, their storage and the budget that produce a video's rows
+    /// (the key of the memory's cache of encoded example videos).
     pub video_fingerprint: String,
 }
 
 impl MultimodalModel {
     /// Opens a Video-LLaVA directory (HF `video_llava` or original layout; see
     /// `vision::model_dir`). The projector's output width must be the LLM's hidden size.
+    /// `format` stores the language model's weights, `tower_format` the video tower's and
+    /// projector's (queries of a memory need the tower its keys were computed with).
     pub fn open(
         ctx: &GpuContext,
         dir: &Path,
         video_tower: Option<&Path>,
         format: WeightFormat,
+        tower_format: WeightFormat,
         budget: VideoTokenBudget,
     ) -> Result<Self> {
-        let vision = VisionModel::open(ctx, dir, video_tower, format)?;
+        let vision = VisionModel::open(ctx, dir, video_tower, tower_format)?;
         let Some(projector) = &vision.projector else {
             bail!(
                 "{}: a video tower alone, with no projector and no language model; give a Video-LLaVA model directory",
@@ -102,7 +105,7 @@ impl MultimodalModel {
             })?),
         };
         let fingerprint = model_fingerprint(&vision, dir)?;
-        let video_fingerprint = format!("{fingerprint} {budget:?}");
+        let video_fingerprint = format!("{fingerprint} {budget:?} {tower_format:?}");
         Ok(Self { lm, vision, tokens, video_token_index, fingerprint, video_fingerprint })
     }
 

@@ -3,14 +3,18 @@
 //! answers beside the ground truth. Frames are embedded as PNG data URIs, so the page is
 //! one file that opens anywhere.
 
+use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use base64::Engine as _;
 
+use ragdrive_data::manifest::Clip;
+use ragdrive_data::prompt::control_answer;
 use ragdrive_memory::Memory;
 
+use super::open::Pipeline;
 use super::scheduler::{Inference, Query};
 use crate::io::write_atomic;
 
@@ -27,6 +31,18 @@ pub struct GroundTruth {
     pub action: Option<String>,
     pub justification: Option<String>,
     pub control: Option<String>,
+}
+
+impl GroundTruth {
+    /// A clip's own answers; the control answer only if its signals hold the 8th (target)
+    /// values.
+    pub fn of_clip(clip: &Clip, target_known: bool) -> Self {
+        GroundTruth {
+            action: clip.action.clone(),
+            justification: clip.justification.clone(),
+            control: target_known.then(|| control_answer(&clip.signals)),
+        }
+    }
 }
 
 pub struct ReportItem<'a> {
@@ -65,6 +81,35 @@ pub fn example_frames(memory: Option<&Memory>, inference: &Inference) -> Result<
         return Ok(Vec::new());
     };
     inference.examples.iter().map(|e| Ok(memory.frames(e.index)?.data)).collect()
+}
+
+/// The page of every clip of a test set with its result in `results` (frames reloaded
+/// from the clips' sources and the memory).
+pub fn write_clips_report(
+    path: &Path,
+    title: &str,
+    summary: &str,
+    pipeline: &Pipeline,
+    clips: &[&Clip],
+    results: &HashMap<&str, &Inference>,
+) -> Result<()> {
+    let result = |clip: &Clip| {
+        results.get(clip.id.as_str()).copied().with_context(|| format!("clip {:?} has no result", clip.id))
+    };
+    let mut frames = Vec::new();
+    for clip in clips {
+        let query = Query::from_clip(&pipeline.model, clip)?;
+        let examples = example_frames(pipeline.memory.as_ref(), result(clip)?)?;
+        frames.push((query, examples));
+    }
+    let items = clips
+        .iter()
+        .zip(&frames)
+        .map(|(clip, (query, examples))| {
+            Ok(ReportItem::new(clip.id.clone(), query, examples, result(clip)?, GroundTruth::of_clip(clip, true)))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    write_report(path, title, summary, &items)
 }
 
 /// Frames side by side as one PNG data URI, each at most 128 px (nearest-neighbour).

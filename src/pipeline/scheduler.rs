@@ -1,5 +1,5 @@
 //! The RA-ICL scheduler: one query from its frames and signals to the three answers
-//! (REFERENCE.md sections 1 and 2).
+//! (RAG-Driver's prompt and turns: docs/prompt.md).
 //!
 //! Steps and GPU submits of one query:
 //! 1. the query's frames through the video tower and projector (one submit for the tower,
@@ -38,7 +38,7 @@ use crate::models::retriever::Retriever;
 use crate::retrieval::{retrieval_input, MemoryIndex, RetrievalKey};
 
 /// How turns 2 and 3 are run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, clap::ValueEnum, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TurnMode {
     /// Append each new question to the KV cache of the previous turns.
@@ -67,15 +67,20 @@ pub struct Retrieval<'a> {
     pub memory: &'a Memory,
     pub index: MemoryIndex,
     /// Needed for the hybrid key.
-    pub retriever: Option<Retriever>,
+    pub retriever: Option<&'a Retriever>,
 }
 
 impl<'a> Retrieval<'a> {
     /// Uploads the memory's keys of kind `key`; the hybrid key needs the retriever the
     /// memory was embedded with.
-    pub fn new(ctx: &GpuContext, memory: &'a Memory, key: RetrievalKey, retriever: Option<Retriever>) -> Result<Self> {
+    pub fn new(
+        ctx: &GpuContext,
+        memory: &'a Memory,
+        key: RetrievalKey,
+        retriever: Option<&'a Retriever>,
+    ) -> Result<Self> {
         if key == RetrievalKey::Hybrid && retriever.is_none() {
-            bail!("hybrid retrieval needs a retriever (--retriever DIR, or `retriever/` inside the memory directory)");
+            bail!("hybrid retrieval needs the retriever the memory was embedded with");
         }
         Ok(Self { memory, index: MemoryIndex::new(ctx, memory, key)?, retriever })
     }
@@ -280,7 +285,7 @@ impl<'a> Scheduler<'a> {
     fn retrieve(&self, retrieval: &Retrieval, query: &Query, pooled: &[f32]) -> Result<Vec<Example>> {
         let memory = retrieval.memory;
         let input = retrieval_input(pooled, &query.signals);
-        let key = retrieval.index.query_keys(self.ctx, retrieval.retriever.as_ref(), &input)?;
+        let key = retrieval.index.query_keys(self.ctx, retrieval.retriever, &input)?;
         let exclude: Vec<usize> = query.id.as_deref().and_then(|id| memory.find_id(id)).into_iter().collect();
         if memory.len() - exclude.len() < self.options.k {
             bail!(

@@ -43,24 +43,6 @@ impl MemoryIndex {
         Ok(Self { key, matrix, len, dim, input_dim })
     }
 
-    pub fn key(&self) -> RetrievalKey {
-        self.key
-    }
-
-    /// Entries in the index.
-    pub fn len(&self) -> usize {
-        self.len
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
-    /// Width of a key row.
-    pub fn dim(&self) -> usize {
-        self.dim
-    }
-
     /// Query keys for retrieval inputs [n, video_dim + 28] (from [`retrieval_input`]):
     /// the retriever's embeddings for a hybrid index (`retriever` required, with the
     /// memory's widths), the normalised video parts for a video index (`retriever`
@@ -132,15 +114,29 @@ impl MemoryIndex {
         if let Some(&bad) = exclude.iter().flatten().find(|&&i| i >= self.len) {
             bail!("excluded entry {bad} is out of range (the index holds {})", self.len);
         }
-        let mut out = Vec::with_capacity(n_queries);
-        for (c, chunk) in queries.chunks(QUERIES_PER_CALL * self.dim).enumerate() {
-            let first = c * QUERIES_PER_CALL;
-            let rows = chunk.len() / self.dim;
-            let excl = if exclude.is_empty() { &[][..] } else { &exclude[first..first + rows] };
-            for hits in topk(ctx, &self.matrix, chunk, k, excl)? {
-                out.push(hits.into_iter().map(|h| Hit { index: h.index, score: h.score }).collect());
-            }
-        }
-        Ok(out)
+        exact_topk(ctx, &self.matrix, &queries, k, exclude)
     }
+}
+
+/// Exact cosine top-k of unit query rows ([q, matrix.cols]) against the unit rows of
+/// `matrix`, as many top-k dispatches as the kernel's grid limit needs; `exclude` is empty
+/// or one list of excluded rows per query.
+pub fn exact_topk(
+    ctx: &GpuContext,
+    matrix: &Matrix,
+    queries: &[f32],
+    k: usize,
+    exclude: &[Vec<usize>],
+) -> Result<Vec<Vec<Hit>>> {
+    let dim = matrix.cols;
+    let mut out = Vec::with_capacity(queries.len() / dim.max(1));
+    for (c, chunk) in queries.chunks(QUERIES_PER_CALL * dim).enumerate() {
+        let first = c * QUERIES_PER_CALL;
+        let rows = chunk.len() / dim;
+        let excl = if exclude.is_empty() { &[][..] } else { &exclude[first..first + rows] };
+        for hits in topk(ctx, matrix, chunk, k, excl)? {
+            out.push(hits.into_iter().map(|h| Hit { index: h.index, score: h.score }).collect());
+        }
+    }
+    Ok(out)
 }

@@ -12,10 +12,10 @@ use crate::models::vision::VisionTower;
 pub const SIGNAL_KEY_LEN: usize = KEY_LEN;
 
 /// Most clips [`pooled_embeddings`] puts into one tower forward by default.
-pub const DEFAULT_CLIPS_PER_FORWARD: usize = 8;
+const DEFAULT_CLIPS_PER_FORWARD: usize = 8;
 
 /// Errors unless the tower takes RGB frames (what the preprocessing produces).
-pub fn check_rgb_tower(tower: &VisionTower) -> Result<()> {
+fn check_rgb_tower(tower: &VisionTower) -> Result<()> {
     if tower.cfg.num_channels != 3 {
         bail!("frame preprocessing gives RGB, but the tower expects {} channels", tower.cfg.num_channels);
     }
@@ -23,7 +23,7 @@ pub fn check_rgb_tower(tower: &VisionTower) -> Result<()> {
 }
 
 /// The retriever's input row for one clip: the pooled video embedding, then the 28 key
-/// values of REFERENCE.md section 3 (speed x7, curvature x7, acceleration x7, course x7).
+/// values of docs/retrieval.md (speed x7, curvature x7, acceleration x7, course x7).
 pub fn retrieval_input(pooled: &[f32], signals: &Signals) -> Vec<f32> {
     let mut row = Vec::with_capacity(pooled.len() + SIGNAL_KEY_LEN);
     row.extend_from_slice(pooled);

@@ -8,7 +8,7 @@ use ragdrive_memory::Memory;
 use super::input::SIGNAL_KEY_LEN;
 
 /// Which key retrieval compares (`--key`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum RetrievalKey {
     /// The retriever's hybrid embedding of video and signals (RAG-Driver).
@@ -36,7 +36,7 @@ pub fn normalise_rows(rows: &mut [f32], dim: usize, what: &str) -> Result<()> {
     for (r, row) in rows.chunks_exact_mut(dim).enumerate() {
         let norm = row.iter().map(|&v| v as f64 * v as f64).sum::<f64>().sqrt();
         if !(norm.is_finite() && norm > 0.0) {
-            bail!("{what}: row {r} has L2 norm {norm}; it cannot be compared by cosine");
+            bail!("row {r} of {what} has L2 norm {norm}; it cannot be compared by cosine");
         }
         row.iter_mut().for_each(|v| *v = (*v as f64 / norm) as f32);
     }

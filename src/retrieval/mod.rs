@@ -23,9 +23,6 @@ mod index;
 mod input;
 mod key;
 
-pub use index::MemoryIndex;
-pub use input::{
-    check_rgb_tower, clips_per_forward, memory_signals, pooled_embeddings, retrieval_input, DEFAULT_CLIPS_PER_FORWARD,
-    SIGNAL_KEY_LEN,
-};
+pub use index::{exact_topk, MemoryIndex};
+pub use input::{clips_per_forward, memory_signals, pooled_embeddings, retrieval_input, SIGNAL_KEY_LEN};
 pub use key::{key_rows, normalise_rows, RetrievalKey};
