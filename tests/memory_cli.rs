@@ -403,3 +403,55 @@ fn untrained_baseline_training_reembed_and_neighbours() {
     let text = ok(&["memory", "neighbours", "--memory", s(&mem), "--key", "video"]);
     assert!(text.contains("same-kind fraction") && text.contains("video key"), "{text}");
 }
+
+#[test]
+fn a_memory_records_its_tower_weights_and_clip_queries_use_them() {
+    let st = setup();
+    let dir = temp("weights");
+    let clip_file = st.data.join("query-7.json");
+    std::fs::write(&clip_file, &manifest_lines()[7]).unwrap();
+    let sources = |mem: &Path| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(mem.join("sources.json")).unwrap()).unwrap()
+    };
+    // A clip of the memory, encoded again by `search --clip`, gets its stored key back.
+    let finds_itself = |mem: &Path| {
+        for key in ["hybrid", "video"] {
+            let got =
+                hits(&ok(&["memory", "search", "--memory", s(mem), "--clip", s(&clip_file), "--key", key, "--json"]));
+            assert_eq!(got[0].0, 7, "{key}: {got:?}");
+            assert!((got[0].2 - 1.0).abs() < 1e-4, "{key}: score {}", got[0].2);
+        }
+    };
+    let mut memories = Vec::new();
+    for weights in ["f16", "f32"] {
+        let mem = dir.join(format!("mem-{weights}"));
+        ok(&[
+            "memory",
+            "build",
+            "--model",
+            TOWER,
+            "--retriever",
+            s(&st.retriever),
+            "--data",
+            s(&st.manifest),
+            "--out",
+            s(&mem),
+            "--weights",
+            weights,
+        ]);
+        assert_eq!(sources(&mem)["weights"], weights);
+        finds_itself(&mem);
+        memories.push(mem);
+    }
+    let (f16, f32) = (Memory::open(&memories[0]).unwrap(), Memory::open(&memories[1]).unwrap());
+    assert_ne!(f16.retrieval_input(7), f32.retrieval_input(7), "the two formats give different keys");
+    // A memory from before the weights were recorded was built with f32 and is read so.
+    let mut legacy = sources(&memories[1]);
+    legacy.as_object_mut().unwrap().remove("weights");
+    std::fs::write(memories[1].join("sources.json"), legacy.to_string()).unwrap();
+    finds_itself(&memories[1]);
+    // `add` records the format it encoded with (the memory's).
+    let more = write_manifest("one-more.jsonl", &manifest_lines()[..1]);
+    ok(&["memory", "add", "--memory", s(&memories[1]), "--data", s(&more), "--replace"]);
+    assert_eq!(sources(&memories[1])["weights"], "f32");
+}

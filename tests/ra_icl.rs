@@ -1,7 +1,8 @@
 //! RA-ICL end to end through the `ragdrive` binary on small random fixtures: the original
 //! Video-LLaVA fixture (its context widened to 2048 positions, which RoPE allows, so that a
 //! two-example prompt fits), six synthetic clips, an untrained retriever and a memory.
-//! - `prompt --json` equals a reference built here from REFERENCE.md section 2;
+//! - `prompt --json` equals a reference built here from RAG-Driver's prompt format
+//!   (docs/prompt.md);
 //! - `infer --json` on the KV cache gives the same tokens as re-encoding every turn;
 //! - `eval` resumes without recomputing finished clips and refuses other settings;
 //! - a prompt longer than the context fails with the token counts.
@@ -117,7 +118,7 @@ fn py_list(values: &[Value]) -> String {
     format!("[{}]", items.join(", "))
 }
 
-/// REFERENCE.md section 2: the clip context of a manifest line.
+/// RAG-Driver's clip context of a manifest line (docs/prompt.md).
 fn context(clip: &Value) -> String {
     let sig = &clip["signals"];
     let list = |name: &str| py_list(sig[name].as_array().unwrap());
@@ -298,4 +299,49 @@ fn no_retrieval_needs_no_memory() {
     .unwrap();
     assert!(out["examples"].as_array().unwrap().is_empty());
     assert_eq!(out["prompt"]["videos"], 1);
+}
+
+#[test]
+fn queries_are_encoded_as_the_memory_was_whatever_the_decoder_weights() {
+    let st = setup();
+    // A copy of a memory clip under another id: not excluded from its own retrieval, so its
+    // best example is the clip itself.
+    let mut copy: Value = serde_json::from_str(&std::fs::read_to_string(&st.query).unwrap()).unwrap();
+    let id = copy["id"].as_str().unwrap().to_string();
+    copy["id"] = Value::from("copy-of-a-memory-clip");
+    let copy_file = st.data.parent().unwrap().join("copy.json");
+    std::fs::write(&copy_file, copy.to_string()).unwrap();
+    // `memory search --clip` encodes with the tower as the memory records it.
+    let search: Value =
+        serde_json::from_str(&ok(&["memory", "search", "--memory", s(&st.memory), "--clip", s(&copy_file), "--json"]))
+            .unwrap();
+    let searched: Vec<(String, f64)> = search
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|h| (h["id"].as_str().unwrap().to_string(), h["score"].as_f64().unwrap()))
+        .collect();
+    assert_eq!(searched[0].0, id);
+    assert!((searched[0].1 - 1.0).abs() < 1e-5, "similarity {}", searched[0].1);
+    // The query keys of `prompt` are those keys, whichever format the decoder is stored in.
+    for weights in ["f32", "f16"] {
+        let out: Value = serde_json::from_str(&ok(&[
+            "prompt",
+            "--memory",
+            s(&st.memory),
+            "--clip",
+            s(&copy_file),
+            "--weights",
+            weights,
+            "--json",
+        ]))
+        .unwrap();
+        let examples: Vec<(String, f64)> = out["examples"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|e| (e[0].as_str().unwrap().to_string(), e[1].as_f64().unwrap()))
+            .collect();
+        assert_eq!(examples, searched, "--weights {weights}");
+    }
 }
