@@ -73,9 +73,9 @@ for stage in $STAGES; do
       # selected clips embedded with it, and the demo's clip sets.
       rm -rf assets/retriever assets/memory
       "$RAGDRIVE" retriever train --data "$BUILD/train/manifest.jsonl" --model assets/model --out assets/retriever \
-        --dims $RETRIEVER_DIMS --epochs $RETRIEVER_EPOCHS --seed 0
+        --dims $RETRIEVER_DIMS --epochs $RETRIEVER_EPOCHS --seed 0 --weights f32
       "$RAGDRIVE" memory build --model assets/model --retriever assets/retriever \
-        --data "$BUILD/train/memory-train.jsonl" --out assets/memory
+        --data "$BUILD/train/memory-train.jsonl" --out assets/memory --weights f32
       cat > assets/demo.json <<JSON
 {
   "domains": [
