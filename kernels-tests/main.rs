@@ -12,3 +12,4 @@ mod naga_validation;
 mod norm;
 mod topk;
 mod train;
+mod video_rows;

@@ -73,6 +73,7 @@ pub const ELEMENTWISE_GRAD: ShaderSource =
 pub const COLUMN_SUMS: ShaderSource = ShaderSource { name: "column_sums", files: &[wgsl!("column_sums.wgsl")] };
 pub const TRIPLET: ShaderSource = ShaderSource { name: "triplet", files: &[wgsl!("triplet.wgsl")] };
 pub const ADAM: ShaderSource = ShaderSource { name: "adam", files: &[wgsl!("adam.wgsl")] };
+pub const VIDEO_ROWS: ShaderSource = ShaderSource { name: "video_rows", files: &[wgsl!("video_rows.wgsl")] };
 
 /// Every module the engine compiles (the naga tests validate and translate each one).
 pub const ALL: &[&ShaderSource] = &[
@@ -99,6 +100,7 @@ pub const ALL: &[&ShaderSource] = &[
     &COLUMN_SUMS,
     &TRIPLET,
     &ADAM,
+    &VIDEO_ROWS,
 ];
 
 impl ShaderSource {

@@ -13,6 +13,7 @@ pub mod norm;
 pub mod rope;
 pub mod topk;
 pub mod train;
+pub mod video_rows;
 pub mod views;
 
 pub use elementwise::{Activation, Span};
