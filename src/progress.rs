@@ -10,6 +10,9 @@ pub trait Progress: Sync {
     fn advance(&self, steps: u64, detail: &str);
     /// The job has ended (done or failed).
     fn finish(&self);
+    /// A line for whoever watches the job (e.g. an epoch's losses), shown where its
+    /// progress is shown.
+    fn note(&self, _line: &str) {}
 }
 
 /// Reports nothing.

@@ -305,12 +305,13 @@ fn train_command_is_deterministic_and_saves_a_loadable_retriever() {
 #[test]
 fn training_lowers_the_held_out_loss() {
     use ragdrive::models::retriever::train::{train, TrainOptions};
+    use ragdrive::progress::Silent;
     let dir = temp("train-loss");
     let (inputs, texts) = write_training_set(&dir);
     let set = TrainingSet::from_files(&inputs, &texts).unwrap();
     let options =
         TrainOptions { epochs: 15, batch: 16, dims: vec![32, 16], holdout: 0.3, seed: 5, ..TrainOptions::default() };
-    let outcome = train(ctx(), &set, &options, false).unwrap();
+    let outcome = train(ctx(), &set, &options, &Silent).unwrap();
     let first = outcome.epochs.first().unwrap().held_out_loss.unwrap();
     let last = outcome.epochs.last().unwrap().held_out_loss.unwrap();
     eprintln!(

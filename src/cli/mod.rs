@@ -17,6 +17,7 @@ pub mod prompt;
 pub mod query_input;
 pub mod ra_icl;
 pub mod retriever;
+mod value_enums;
 pub mod video_budget;
 
 use std::path::Path;

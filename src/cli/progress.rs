@@ -20,6 +20,12 @@ impl Bars {
     pub fn shown_if(show: bool) -> Self {
         Self::new(if show { 0 } else { u64::MAX })
     }
+
+    /// Loading bars: only for checkpoints of more than 40 tensors (smaller ones load in a
+    /// blink).
+    pub fn loading() -> Self {
+        Self::new(41)
+    }
 }
 
 impl Progress for Bars {
@@ -49,6 +55,13 @@ impl Progress for Bars {
     fn finish(&self) {
         if let Some(bar) = self.bar.lock().expect("progress lock").take() {
             bar.finish_and_clear();
+        }
+    }
+
+    /// Printed above the job's bar, when it is drawn.
+    fn note(&self, line: &str) {
+        if let Some(bar) = self.bar.lock().expect("progress lock").as_ref().filter(|b| !b.is_hidden()) {
+            bar.suspend(|| eprintln!("{line}"));
         }
     }
 }

@@ -6,6 +6,7 @@ use anyhow::{bail, Context, Result};
 use clap::{ArgGroup, Args, Subcommand};
 
 use crate::cli::memory::{ClipEncoder, EncoderArgs, ManifestClips};
+use crate::cli::progress::Bars;
 use crate::gpu::GpuContext;
 use crate::kernels::train::adam::Adam;
 use crate::models::retriever::io::read_matrix;
@@ -164,7 +165,7 @@ pub fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
         ..TrainOptions::default()
     };
     eprintln!("training on {} samples of {} values on {}", set.len(), set.input_dim, ctx.describe());
-    let outcome = train(&ctx, &set, &options, !args.quiet)?;
+    let outcome = train(&ctx, &set, &options, &Bars::shown_if(!args.quiet))?;
     outcome.params.save(&args.out)?;
     match outcome.epochs.last() {
         Some(last) => eprintln!(

@@ -23,7 +23,7 @@ use anyhow::{bail, Result};
 use crate::models::vision::{ConfigSelect, VisionConfig};
 
 /// Whether a video's rows start with each frame's CLS token.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ClsPolicy {
     Keep,
     Drop,

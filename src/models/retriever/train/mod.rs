@@ -1,5 +1,5 @@
-//! Retriever training on the GPU (issue 5): triplet margin loss with Adam, triplets mined
-//! by TF-IDF similarity of `action + " " + justification` (REFERENCE.md section 4).
+//! Retriever training on the GPU: triplet margin loss with Adam, triplets mined by TF-IDF
+//! similarity of `action + " " + justification` (docs/retrieval.md).
 //!
 //! - [`network::TrainableRetriever`]: one step = forward (keeping activations), loss,
 //!   backward and Adam in one submission; [`network::LossOn`] chooses whether the loss
@@ -19,12 +19,12 @@ pub mod rng;
 pub mod triplets;
 
 use anyhow::{bail, Result};
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::config::RetrieverConfig;
 use super::params::RetrieverParams;
 use crate::gpu::GpuContext;
 use crate::kernels::train::adam::Adam;
+use crate::progress::Progress;
 use data::TrainingSet;
 use network::{Objective, TrainableRetriever};
 use rng::SplitMix64;
@@ -138,31 +138,23 @@ fn held_out_loss(
     Ok(Some(total / triplets.len() as f64))
 }
 
-fn progress_bar(len: u64, show: bool) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
-    bar
-}
-
-/// Trains a new retriever on `set`. With `show_progress`, indicatif bars show mining and
-/// the steps with the running loss.
-pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_progress: bool) -> Result<TrainOutcome> {
+/// Trains a new retriever on `set`, reporting two jobs to `progress`: `mining` (samples
+/// mined) and `training` (steps, with the epoch and the running loss), and a note per epoch
+/// with its losses.
+pub fn train(
+    ctx: &GpuContext,
+    set: &TrainingSet,
+    options: &TrainOptions,
+    progress: &dyn Progress,
+) -> Result<TrainOutcome> {
     let config = options_config(set, options)?;
     let mut rng = SplitMix64::new(options.seed);
     let (train_ids, held_ids) = split(set.len(), options.holdout, &mut rng);
-    let mining = progress_bar(set.len() as u64, show_progress);
-    mining.set_prefix("mining");
-    let train_candidates = mine_subset(set, &train_ids, Some(&mining));
+    progress.start("mining", set.len() as u64);
+    let train_candidates = mine_subset(set, &train_ids, progress);
     let held_candidates: Vec<Candidates> =
-        if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, Some(&mining)) };
-    mining.finish_and_clear();
+        if held_ids.is_empty() { Vec::new() } else { mine_subset(set, &held_ids, progress) };
+    progress.finish();
     let untrained = options.epochs == 0;
     if train_candidates.is_empty() && !untrained {
         bail!("no training anchor has both a positive and a negative among {} training samples (TF-IDF bands of RAG-Driver need more, or more varied, texts)", train_ids.len());
@@ -184,10 +176,9 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
     }
     let mut net = TrainableRetriever::new(ctx, &initial, options.objective, options.adam)?;
     let steps_per_epoch = train_candidates.len().div_ceil(options.batch);
-    let bar = progress_bar((steps_per_epoch * options.epochs) as u64, show_progress);
+    progress.start("training", (steps_per_epoch * options.epochs) as u64);
     let mut reports = Vec::with_capacity(options.epochs);
     for epoch in 1..=options.epochs {
-        bar.set_prefix(format!("epoch {epoch}/{}", options.epochs));
         let triplets = sample_epoch(&train_candidates, &mut rng);
         let mut total = 0.0;
         for (k, chunk) in triplets.chunks(options.batch).enumerate() {
@@ -196,24 +187,20 @@ pub fn train(ctx: &GpuContext, set: &TrainingSet, options: &TrainOptions, show_p
                 bail!("the loss became {loss} at epoch {epoch}, step {}; try a smaller --lr", k + 1);
             }
             total += loss * chunk.len() as f64;
-            bar.set_message(format!("loss {loss:.4}"));
-            bar.inc(1);
+            progress.advance(1, &format!("epoch {epoch}/{} loss {loss:.4}", options.epochs));
         }
         let report = EpochReport {
             epoch,
             train_loss: total / triplets.len() as f64,
             held_out_loss: held_out_loss(&net, set, &held_triplets, options.batch)?,
         };
-        if show_progress {
-            let line = match report.held_out_loss {
-                Some(h) => format!("epoch {epoch}: train loss {:.5}, held-out loss {h:.5}", report.train_loss),
-                None => format!("epoch {epoch}: train loss {:.5}", report.train_loss),
-            };
-            bar.suspend(|| eprintln!("{line}"));
-        }
+        progress.note(&match report.held_out_loss {
+            Some(h) => format!("epoch {epoch}: train loss {:.5}, held-out loss {h:.5}", report.train_loss),
+            None => format!("epoch {epoch}: train loss {:.5}", report.train_loss),
+        });
         reports.push(report);
     }
-    bar.finish_and_clear();
+    progress.finish();
     Ok(TrainOutcome {
         params: net.params()?,
         epochs: reports,

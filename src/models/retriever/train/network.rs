@@ -24,7 +24,7 @@ use crate::kernels::train::triplet::triplet_margin;
 use crate::kernels::{Activation, Matrix, Rows, Span};
 
 /// Which output the triplet loss sees.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum LossOn {
     /// The L2-normalised embedding (the retriever's output, compared by cosine at
     /// retrieval time): the default.

@@ -2,12 +2,12 @@
 //! (`ragdrive_memory::tfidf`, RAG-Driver's `retrieval/matching.py` bands), and per-epoch
 //! sampling of one positive and one negative per anchor.
 
-use indicatif::ProgressBar;
 use ragdrive_memory::tfidf::{mine, MiningConfig, TfidfMatrix};
 
 use super::data::TrainingSet;
 use super::network::TripletBatch;
 use super::rng::SplitMix64;
+use crate::progress::Progress;
 
 /// An anchor with the samples mined for it (indices into the training set).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -35,11 +35,14 @@ pub fn split(n: usize, fraction: f64, rng: &mut SplitMix64) -> (Vec<usize>, Vec<
 
 /// Mines positives and negatives among `subset` only (TF-IDF fitted on the subset's
 /// texts, as RAG-Driver fits it on its training set). Anchors left without a positive or
-/// a negative (possible in very small sets) are dropped.
-pub fn mine_subset(set: &TrainingSet, subset: &[usize], progress: Option<&ProgressBar>) -> Vec<Candidates> {
+/// a negative (possible in very small sets) are dropped. `progress` advances by the
+/// subset's size once it is mined (`tfidf::mine` reports to an indicatif bar only).
+pub fn mine_subset(set: &TrainingSet, subset: &[usize], progress: &dyn Progress) -> Vec<Candidates> {
     let texts: Vec<&str> = subset.iter().map(|&i| set.texts[i].as_str()).collect();
     let matrix = TfidfMatrix::fit_transform(&texts);
-    mine(&matrix, &MiningConfig::default(), progress)
+    let mined = mine(&matrix, &MiningConfig::default(), None);
+    progress.advance(subset.len() as u64, "");
+    mined
         .into_iter()
         .enumerate()
         .filter(|(_, m)| !m.positives.is_empty() && !m.negatives.is_empty())
