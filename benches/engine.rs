@@ -165,7 +165,9 @@ fn bench_decode(ctx: &GpuContext) {
     println!("measured GPU buffer copy bandwidth: {copy_gbs:.2} GB/s");
     for dir in ["fixtures/llama/f32-gqa", "fixtures/llama/f16"] {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(dir);
-        let lm = ragdrive::models::llama::LanguageModel::open(ctx, &path, WeightFormat::F16).unwrap();
+        let lm =
+            ragdrive::models::llama::LanguageModel::open(ctx, &path, WeightFormat::F16, &ragdrive::progress::Silent)
+                .unwrap();
         let tps = probe::decode_tokens_per_s(ctx, &lm.model, 32);
         let bound = copy_gbs * 1e9 / lm.model.weight_bytes() as f64;
         println!("{dir:>28}: {tps:8.1} tokens/s | bandwidth bound {bound:10.1} tokens/s | ratio {:5.3}", tps / bound);

@@ -24,6 +24,14 @@ pub struct WeightStore {
     shards: Vec<Shard>,
     /// Tensor name -> shard index.
     index: HashMap<String, usize>,
+    /// The files read: the shard index (if any), then the shards.
+    files: Vec<PathBuf>,
+}
+
+/// `model.safetensors.index.json`: which shard holds each tensor.
+#[derive(serde::Deserialize)]
+struct ShardIndex {
+    weight_map: HashMap<String, String>,
 }
 
 fn open_shard(path: &Path) -> Result<Shard> {
@@ -41,16 +49,10 @@ impl WeightStore {
     /// (shards), else `model.safetensors`, else every `*.safetensors` file in the directory.
     pub fn open_dir(dir: &Path) -> Result<Self> {
         let index_path = dir.join("model.safetensors.index.json");
-        let files: Vec<PathBuf> = if index_path.exists() {
-            let text =
-                std::fs::read_to_string(&index_path).with_context(|| format!("reading {}", index_path.display()))?;
-            let json: serde_json::Value =
-                serde_json::from_str(&text).with_context(|| format!("parsing {}", index_path.display()))?;
-            let map = json
-                .get("weight_map")
-                .and_then(|m| m.as_object())
-                .ok_or_else(|| anyhow!("{}: no `weight_map` object", index_path.display()))?;
-            let mut files: Vec<String> = map.values().filter_map(|v| v.as_str().map(str::to_owned)).collect();
+        let indexed = index_path.exists();
+        let files: Vec<PathBuf> = if indexed {
+            let index: ShardIndex = crate::models::config_file::read(&index_path)?;
+            let mut files: Vec<String> = index.weight_map.into_values().collect();
             files.sort();
             files.dedup();
             files.into_iter().map(|f| dir.join(f)).collect()
@@ -68,7 +70,11 @@ impl WeightStore {
         if files.is_empty() {
             bail!("{}: no safetensors weights found (expected model.safetensors or an index)", dir.display());
         }
-        Self::open_files(&files)
+        let mut store = Self::open_files(&files)?;
+        if indexed {
+            store.files.insert(0, index_path);
+        }
+        Ok(store)
     }
 
     pub fn open_files(files: &[PathBuf]) -> Result<Self> {
@@ -83,7 +89,12 @@ impl WeightStore {
             }
             shards.push(shard);
         }
-        Ok(Self { shards, index })
+        Ok(Self { shards, index, files: files.to_vec() })
+    }
+
+    /// The files this store was read from: the shard index (if any), then the shards.
+    pub fn files(&self) -> &[PathBuf] {
+        &self.files
     }
 
     pub fn contains(&self, name: &str) -> bool {

@@ -9,7 +9,7 @@ use std::process::Command;
 
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::fingerprint::retriever_fingerprint;
-use ragdrive::models::multimodal::MultimodalModel;
+use ragdrive::models::multimodal::{LoadOptions, MultimodalModel};
 use ragdrive::models::retriever::Retriever;
 use ragdrive::models::video_features::VideoTokenBudget;
 use ragdrive_memory::Memory;
@@ -44,12 +44,12 @@ fn files(dir: &Path) -> Vec<PathBuf> {
 #[test]
 fn bundled_assets_load_and_fit_together() {
     let a = assets();
-    let model =
-        MultimodalModel::open(ctx(), &a.join("model"), None, WeightFormat::F16, VideoTokenBudget::default()).unwrap();
+    let options = LoadOptions::new(WeightFormat::F16, VideoTokenBudget::default());
+    let model = MultimodalModel::open(ctx(), &a.join("model"), None, &options).unwrap();
     let memory = Memory::open(a.join("memory")).unwrap();
     memory.verify(None).unwrap();
     let header = memory.header();
-    assert_eq!(header.model_fingerprint, model.fingerprint, "the memory was built with the bundled model");
+    assert_eq!(header.model_fingerprint, model.vision.fingerprint, "the memory was built with the bundled model");
     assert_eq!(header.retriever_fingerprint, retriever_fingerprint(&a.join("retriever")).unwrap());
     let retriever = Retriever::load(ctx(), &a.join("retriever")).unwrap();
     assert_eq!(retriever.config.input_dim(), header.retrieval_input_dim as usize);

@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::llama::{LanguageModel, Sampling, Segment, Session};
+use ragdrive::progress::Silent;
 use ragdrive::weights::WeightStore;
 
 fn fixture(name: &str) -> PathBuf {
@@ -40,7 +41,7 @@ fn max_diff(a: &[f32], b: &[f32]) -> f32 {
 fn check_fixture(name: &str, format: WeightFormat, rel_tol: f32) {
     let dir = fixture(name);
     let r = reference(&dir);
-    let lm = LanguageModel::open(ctx(), &dir, format).unwrap();
+    let lm = LanguageModel::open(ctx(), &dir, format, &Silent).unwrap();
     let mut s = Session::new(ctx(), &lm.model, 128, Sampling::default()).unwrap();
     s.prefill(&[Segment::Tokens(&r.ids)]).unwrap();
     let logits = s.logits(r.ids.len()).unwrap();
@@ -89,7 +90,7 @@ fn f16_weights_on_gpu_within_stated_tolerance() {
 fn kv_cache_decode_equals_full_sequence() {
     let dir = fixture("f32-gqa");
     let r = reference(&dir);
-    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32).unwrap();
+    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).unwrap();
     let v = lm.model.cfg.vocab_size;
     let mut full = Session::new(ctx(), &lm.model, 64, Sampling::default()).unwrap();
     full.prefill(&[Segment::Tokens(&r.ids)]).unwrap();
@@ -110,7 +111,7 @@ fn kv_cache_decode_equals_full_sequence() {
 #[test]
 fn tokenizer_matches_hf_probes() {
     let dir = fixture("f32-gqa");
-    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32).unwrap();
+    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).unwrap();
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap()).unwrap();
     let probes = json["tokenizer"]["probes"].as_array().expect("tokenizer.probes in reference.json");
@@ -130,26 +131,34 @@ fn tokenizer_matches_hf_probes() {
 #[test]
 fn prompt_longer_than_context_is_an_error() {
     let dir = fixture("f16");
-    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32).unwrap();
+    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).unwrap();
     let mut s = Session::new(ctx(), &lm.model, 8, Sampling::default()).unwrap();
     let err = s.prefill(&[Segment::Tokens(&[1; 9])]).unwrap_err().to_string();
     assert!(err.contains("9") && err.contains("8"), "{err}");
     assert!(s.prefill(&[Segment::Tokens(&[100_000])]).is_err(), "ids outside the vocabulary");
 }
 
+/// Each edit of a working config.json, opened alone in a scratch directory (the config is
+/// validated before any weights are read).
 #[test]
 fn unsupported_configs_are_errors_naming_the_field() {
-    use ragdrive::models::llama::LlamaConfig;
-    let base = ragdrive::models::llama::load::read_config_json(&fixture("f16")).unwrap();
+    use ragdrive::models::model_dir::ModelDir;
+    let base: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fixture("f16").join("config.json")).unwrap()).unwrap();
+    let dir = std::env::temp_dir().join(format!("ragdrive-llama-config-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
     for (field, value, needle) in [
         ("hidden_act", serde_json::json!("gelu"), "hidden_act"),
         ("rope_scaling", serde_json::json!({"rope_type": "linear", "factor": 2.0}), "rope_scaling"),
         ("attention_bias", serde_json::json!(true), "attention_bias"),
         ("num_key_value_heads", serde_json::json!(3), "num_key_value_heads"),
+        ("num_hidden_layers", serde_json::json!("two"), "num_hidden_layers"),
     ] {
         let mut cfg = base.clone();
         cfg[field] = value;
-        let err = LlamaConfig::from_json(&cfg).unwrap_err().to_string();
-        assert!(err.contains(needle), "{field}: {err}");
+        std::fs::write(dir.join("config.json"), cfg.to_string()).unwrap();
+        let err = format!("{:#}", ModelDir::open(&dir, None).err().expect("the edited config is refused"));
+        assert!(err.contains(needle) && err.contains("config.json"), "{field}: {err}");
     }
+    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,9 +11,10 @@ use std::path::{Path, PathBuf};
 use clap::Parser;
 use ragdrive::cli::probe_mllm::{self, ProbeMllmArgs};
 use ragdrive::gpu::WeightFormat;
-use ragdrive::models::llama::{Sampling, Session};
-use ragdrive::models::multimodal::{positions, segments, MultimodalModel, Part};
+use ragdrive::models::llama::{LanguageModel, Sampling, Session};
+use ragdrive::models::multimodal::{positions, segments, LoadOptions, MultimodalModel, Part};
 use ragdrive::models::video_features::VideoTokenBudget;
+use ragdrive::progress::Silent;
 use ragdrive::weights::WeightStore;
 
 const PROMPT: &str = "USER: <video> What is the action of ego car? ASSISTANT:";
@@ -27,7 +28,8 @@ fn reference() -> WeightStore {
 }
 
 fn open(name: &str) -> MultimodalModel {
-    MultimodalModel::open(ctx(), &fixture(name), None, WeightFormat::F32, VideoTokenBudget::upstream()).unwrap()
+    let options = LoadOptions::new(WeightFormat::F32, VideoTokenBudget::upstream());
+    MultimodalModel::open(ctx(), &fixture(name), None, &options).unwrap()
 }
 
 fn ints(store: &WeightStore, name: &str) -> Vec<u32> {
@@ -45,8 +47,7 @@ fn rel_diff(a: &[f32], b: &[f32]) -> f32 {
 fn run(model: &MultimodalModel, parts: &[Part]) -> (Vec<f32>, Vec<u32>) {
     let r = reference();
     let pixels = r.f32("pixel_values_videos", &[1, 8, 3, 28, 28]).unwrap();
-    let encoded = model.encode_videos(ctx(), &pixels, 1).unwrap();
-    let videos = [model.upload_rows(ctx(), &encoded.projected).unwrap()];
+    let videos = model.encode_videos(ctx(), &pixels, 1).unwrap().rows;
     let n = positions(parts, model.rows_per_video());
     let mut session = Session::new(ctx(), &model.lm.model, n + 16, Sampling::default()).unwrap();
     session.prefill(&segments(parts, &videos).unwrap()).unwrap();
@@ -129,4 +130,23 @@ fn a_video_run_of_the_wrong_length_is_an_error() {
 fn a_prompt_without_the_marker_is_an_error() {
     let err = probe(&["--prompt", "USER: What is the action of ego car? ASSISTANT:"]).unwrap_err();
     assert!(format!("{err:#}").contains("0 video place(s) but 1 video(s)"), "{err:#}");
+}
+
+/// An original Video-LLaVA directory whose tower directory is not there (its
+/// `mm_video_tower` may be a hub name) still opens as a language model; the tower is an
+/// error that says how to give it.
+#[test]
+fn original_layout_without_its_tower_opens_the_decoder_only() {
+    let dir = std::env::temp_dir().join(format!("ragdrive-mllm-{}-no-tower", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for file in ["config.json", "model.safetensors", "tokenizer.json"] {
+        std::fs::copy(fixture("original").join(file), dir.join(file)).unwrap();
+    }
+    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).expect("the decoder opens");
+    assert_eq!(lm.model.cfg.hidden_size, 64);
+    let options = LoadOptions::new(WeightFormat::F32, VideoTokenBudget::upstream());
+    let err = MultimodalModel::open(ctx(), &dir, None, &options).err().expect("no tower here");
+    let _ = std::fs::remove_dir_all(&dir);
+    let msg = format!("{err:#}");
+    assert!(msg.contains("mm_video_tower") && msg.contains("--video-tower"), "{msg}");
 }

@@ -8,9 +8,10 @@ use common::ctx;
 
 use std::path::{Path, PathBuf};
 
-use ragdrive::gpu::WeightFormat;
-use ragdrive::models::video_features::{ClsPolicy, VideoTokenBudget};
-use ragdrive::models::vision::{Layout, VisionConfig, VisionModel, VisionTower};
+use ragdrive::gpu::{Recorder, WeightFormat};
+use ragdrive::models::model_dir::{Layout, ModelDir};
+use ragdrive::models::video_features::{ClsPolicy, VideoTokenBudget, VideoTokens};
+use ragdrive::models::vision::{VisionConfig, VisionModel, VisionTower};
 use ragdrive::weights::{write_f32_tensors, WeightStore};
 
 const F32_TOLERANCE: f32 = 1e-4;
@@ -90,10 +91,10 @@ fn languagebind_two_clips_stay_apart() {
 
 #[test]
 fn languagebind_feature_layer_selects_hidden_state() {
-    let mut cfg = VisionConfig::from_tower_dir(&fixture(LB)).expect("config");
+    let dir = ModelDir::open(&fixture(LB), None).expect("model directory");
+    let mut cfg = dir.vision().expect("config").clone();
     cfg.feature_layer = -1;
-    let store = WeightStore::open_dir(&fixture(LB)).expect("weights");
-    let tower = VisionTower::load(ctx(), &store, "vision_model.", cfg, WeightFormat::F32).expect("load");
+    let tower = VisionTower::load(&dir.tower_vars(ctx(), WeightFormat::F32).expect("weights"), cfg).expect("load");
     let out = tower.forward(ctx(), &reference(LB, "pixel_values", &[8, 3, 28, 28]), 8).expect("forward");
     assert_close(
         "languagebind last_hidden (layer -1)",
@@ -115,16 +116,14 @@ fn languagebind_needs_num_frames() {
 
 const HF: &str = "video_llava/hf";
 
-/// Tower hidden state, per-frame pooled rows and projected rows (upstream budget).
+/// Tower hidden state, per-frame pooled rows and projected rows (upstream budget), the
+/// rows made and projected on the GPU in the tower's submit.
 fn video_llava_outputs(model: &VisionModel) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let pixels = reference(HF, "pixel_values_videos", &[1, 8, 3, 28, 28]);
-    let out = model.tower.forward(ctx(), &pixels, 8).expect("forward");
     let tokens = VideoTokenBudget::upstream().layout(&model.tower.cfg, 8).expect("layout");
     assert_eq!(tokens.rows_per_video(), 40);
-    let rows = tokens.select(&out.hidden, 1).expect("select");
-    let projector = model.projector.as_ref().expect("projector");
-    let projected = projector.forward(ctx(), &rows, 40).expect("project");
-    (out.hidden, out.pooled_frames, projected)
+    let out = model.forward(ctx(), &pixels, 8, Some(&tokens)).expect("forward");
+    (out.tower.hidden, out.tower.pooled_frames, out.projected.expect("projected rows"))
 }
 
 #[test]
@@ -140,7 +139,7 @@ fn hf_video_llava_matches_reference() {
 #[test]
 fn original_layout_gives_identical_results() {
     let original = open("video_llava/original");
-    assert!(matches!(original.layout, Layout::OriginalVideoLlava { .. }));
+    assert_eq!(original.layout, Layout::OriginalVideoLlava);
     let (hidden, pooled, projected) = video_llava_outputs(&original);
     assert_close("original video_hidden", &hidden, &reference(HF, "video_hidden", &[8, 5, 32]), F32_TOLERANCE);
     assert_close("original projected", &projected, &reference(HF, "projected", &[40, 64]), F32_TOLERANCE);
@@ -245,7 +244,7 @@ fn video_tower_override_needs_original_layout() {
 
 /// The 7B tower geometry (LanguageBind video, ViT-L/14 at 224 px).
 fn vit_l14() -> VisionConfig {
-    let mut cfg = VisionConfig::from_tower_dir(&fixture(LB)).expect("config");
+    let mut cfg = ModelDir::open(&fixture(LB), None).expect("model directory").vision().expect("config").clone();
     (cfg.hidden_size, cfg.num_heads, cfg.num_layers, cfg.intermediate_size, cfg.image_size) = (1024, 16, 24, 4096, 224);
     cfg
 }
@@ -274,6 +273,17 @@ fn cls_policy_config_follows_the_config() {
     assert_eq!(tokens.rows_per_video(), 8 * 4);
 }
 
+/// The rows `tokens` makes of host features `hidden` of `videos` videos, on the GPU.
+fn select(tokens: &VideoTokens, hidden: &[f32], videos: usize, width: usize) -> Vec<f32> {
+    let input = ctx().upload(hidden).expect("upload");
+    let n = videos * tokens.rows_per_video() * width;
+    let out = ctx().zeros(n).expect("output");
+    let mut rec = Recorder::new(ctx());
+    tokens.record(&mut rec, &input, videos, &out).expect("record");
+    rec.submit().expect("submit");
+    ctx().read(&out, 0, n).expect("read")
+}
+
 #[test]
 fn pooling_averages_2x2_windows_and_keeps_cls() {
     // 2 frames, 4 x 4 grid (56 px / 14), width 1: token value = 100 * frame + token index.
@@ -281,11 +291,11 @@ fn pooling_averages_2x2_windows_and_keeps_cls() {
     (cfg.image_size, cfg.hidden_size) = (56, 1);
     let hidden: Vec<f32> = (0..2).flat_map(|f| (0..17).map(move |t| (100 * f + t) as f32)).collect();
     let tokens = VideoTokenBudget { cls: ClsPolicy::Keep, pool: 2, frames: Some(1) }.layout(&cfg, 2).expect("layout");
-    let rows = tokens.select(&hidden, 1).expect("select");
+    let rows = select(&tokens, &hidden, 1, 1);
     // Patch p at (y, x) is token 1 + 4y + x; window (0, 0) holds tokens 1, 2, 5, 6.
     assert_eq!(rows, vec![0.0, 3.5, 5.5, 11.5, 13.5]);
     let last = VideoTokenBudget { cls: ClsPolicy::Drop, pool: 1, frames: Some(1) }.layout(&cfg, 1).expect("layout");
-    assert_eq!(last.select(&hidden[..17], 1).expect("select"), (1..17).map(|t| t as f32).collect::<Vec<_>>());
+    assert_eq!(select(&last, &hidden[..17], 1, 1), (1..17).map(|t| t as f32).collect::<Vec<_>>());
 }
 
 #[test]

@@ -71,7 +71,7 @@ fn run_config(args: &EvalArgs, scheduler: &Scheduler) -> Value {
     let memory = scheduler.retrieval.as_ref().map(|r| r.memory);
     let p = &args.pipeline;
     serde_json::to_value(RunConfig {
-        model_fingerprint: scheduler.model.fingerprint.clone(),
+        model_fingerprint: scheduler.model.vision.fingerprint.clone(),
         memory: memory.map(|m| m.dir().display().to_string()),
         memory_generation: memory.map(|m| m.generation()),
         k: scheduler.options.k,

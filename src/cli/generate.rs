@@ -8,11 +8,12 @@ use clap::Args;
 use serde::Serialize;
 
 use super::pixel_input::{one_video_prompt, PixelInput};
+use super::progress::Bars;
 use super::video_budget::VideoBudgetArgs;
 use super::{ids_from_args, WeightsArg};
 use crate::gpu::GpuContext;
 use crate::models::llama::{choose_format, LanguageModel, Sampling, Session};
-use crate::models::multimodal::{positions, segments, MultimodalModel, Part, VideoRows};
+use crate::models::multimodal::{positions, segments, LoadOptions, MultimodalModel, Part, VideoRows};
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
@@ -79,14 +80,15 @@ fn prepare(args: &GenerateArgs, ctx: &GpuContext) -> Result<Prepared> {
     let format = choose_format(ctx, args.weights.map(Into::into));
     eprintln!("{}; weights {format:?}", ctx.describe());
     if !args.video.is_given() {
-        let lm = LanguageModel::open(ctx, &args.model, format)?;
+        let lm = LanguageModel::open(ctx, &args.model, format, &Bars::loading())?;
         let ids = match &args.prompt {
             Some(text) => lm.encode(text, true)?,
             None => ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?,
         };
         return Ok(Prepared { lm, parts: vec![Part::Tokens(ids)], videos: Vec::new(), rows_per_video: 0 });
     }
-    let model = MultimodalModel::open(ctx, &args.model, args.video_tower.as_deref(), format, args.budget.budget())?;
+    let options = LoadOptions { progress: &Bars::loading(), ..LoadOptions::new(format, args.budget.budget()) };
+    let model = MultimodalModel::open(ctx, &args.model, args.video_tower.as_deref(), &options)?;
     let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
     let (parts, videos) = one_video_prompt(ctx, &model, args.prompt.as_deref(), ids, &args.video)?;
     let rows_per_video = model.rows_per_video();

@@ -39,7 +39,7 @@ use serde::{Deserialize, Serialize};
 
 use super::WeightsArg;
 use crate::gpu::GpuContext;
-use crate::models::fingerprint::{model_fingerprint, retriever_fingerprint};
+use crate::models::fingerprint::retriever_fingerprint;
 use crate::models::retriever::Retriever;
 use crate::models::vision::VisionModel;
 use crate::retrieval::{
@@ -261,7 +261,7 @@ impl ClipEncoder {
     }
 
     pub fn fingerprint(&self) -> Result<String> {
-        model_fingerprint(&self.model, &self.model_dir)
+        Ok(self.model.fingerprint.clone())
     }
 
     /// Width of the pooled video embedding.

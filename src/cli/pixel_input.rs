@@ -99,6 +99,5 @@ pub fn one_video_prompt(
     if frames != model.frames_per_video() {
         bail!("the video has {frames} frames; this model takes {} per video", model.frames_per_video());
     }
-    let encoded = model.encode_videos(ctx, &pixels, 1)?;
-    Ok((parts, vec![model.upload_rows(ctx, &encoded.projected)?]))
+    Ok((parts, model.encode_videos(ctx, &pixels, 1)?.rows))
 }

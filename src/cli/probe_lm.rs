@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 
+use super::progress::Bars;
 use super::{ids_from_args, WeightsArg};
 use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::llama::{LanguageModel, Sampling, Segment, Session};
@@ -30,7 +31,7 @@ pub struct ProbeLmArgs {
 
 pub fn run(args: &ProbeLmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let lm = LanguageModel::open(&ctx, &args.model, WeightFormat::from(args.weights))?;
+    let lm = LanguageModel::open(&ctx, &args.model, WeightFormat::from(args.weights), &Bars::loading())?;
     let ids = ids_from_args(args.ids.as_deref(), args.ids_file.as_deref())?;
     let mut session = Session::new(&ctx, &lm.model, lm.model.cfg.max_position_embeddings, Sampling::default())?;
     session.prefill(&[Segment::Tokens(&ids)])?;

@@ -12,11 +12,12 @@ use anyhow::Result;
 use clap::Args;
 
 use super::pixel_input::{one_video_prompt, PixelInput};
+use super::progress::Bars;
 use super::video_budget::VideoBudgetArgs;
 use super::{ids_from_args, WeightsArg};
 use crate::gpu::GpuContext;
 use crate::models::llama::{Sampling, Session};
-use crate::models::multimodal::{positions, segments, MultimodalModel};
+use crate::models::multimodal::{positions, segments, LoadOptions, MultimodalModel};
 use crate::weights::write_f32_tensors;
 
 #[derive(Debug, Args)]
@@ -51,13 +52,9 @@ pub struct ProbeMllmArgs {
 
 pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let model = MultimodalModel::open(
-        &ctx,
-        &args.model,
-        args.video_tower.as_deref(),
-        args.weights.into(),
-        args.budget.budget(),
-    )?;
+    let options =
+        LoadOptions { progress: &Bars::loading(), ..LoadOptions::new(args.weights.into(), args.budget.budget()) };
+    let model = MultimodalModel::open(&ctx, &args.model, args.video_tower.as_deref(), &options)?;
     let ids = || ids_from_args(args.ids.as_deref(), args.ids_file.as_deref());
     let (parts, videos) = one_video_prompt(&ctx, &model, args.prompt.as_deref(), ids, &args.input)?;
     let n = positions(&parts, model.rows_per_video());

@@ -55,20 +55,19 @@ pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let model = VisionModel::open(&ctx, &args.model, args.video_tower.as_deref(), args.weights.into())?;
     let cfg = &model.tower.cfg;
     let (pixels, frames, preprocessed) = args.input.load(cfg)?;
-    let out = model.tower.forward(&ctx, &pixels, frames)?;
+    let tokens = model.projector.as_ref().map(|_| args.budget.budget().layout(cfg, frames)).transpose()?;
+    let features = model.forward(&ctx, &pixels, frames, tokens.as_ref())?;
+    let out = &features.tower;
     let mut tensors: Vec<(&str, Vec<usize>, &[f32])> = vec![
         ("hidden", vec![out.frames, out.tokens, out.width], &out.hidden),
         ("pooled", vec![out.width], &out.pooled),
         ("pooled_per_frame", vec![out.frames, out.width], &out.pooled_frames),
     ];
-    let projected = match &model.projector {
-        Some(projector) => {
-            let tokens = args.budget.budget().layout(cfg, frames)?;
-            let rows = tokens.select(&out.hidden, 1)?;
-            let projected = projector.forward(&ctx, &rows, tokens.rows_per_video())?;
-            Some((vec![tokens.rows_per_video(), projector.out_width()], projected))
+    let projected = match (&features.projected, &model.projector, &tokens) {
+        (Some(data), Some(projector), Some(tokens)) => {
+            Some((vec![tokens.rows_per_video(), projector.out_width()], data))
         }
-        None => None,
+        _ => None,
     };
     if let Some((shape, data)) = &projected {
         tensors.push(("projected", shape.clone(), data));

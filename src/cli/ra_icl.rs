@@ -8,11 +8,12 @@ use clap::Args;
 use ragdrive_memory::Memory;
 
 use super::memory::{check_built_with, frame_geometry, memory_retriever, resolve_model_dirs};
+use super::progress::Bars;
 use super::video_budget::VideoBudgetArgs;
 use super::WeightsArg;
 use crate::gpu::GpuContext;
 use crate::models::llama::choose_format;
-use crate::models::multimodal::MultimodalModel;
+use crate::models::multimodal::{LoadOptions, MultimodalModel};
 use crate::pipeline::{Options, Retrieval, Scheduler, TurnMode};
 use crate::retrieval::RetrievalKey;
 
@@ -85,10 +86,11 @@ impl PipelineArgs {
         };
         let format = choose_format(ctx, self.weights.map(Into::into));
         eprintln!("{}; weights {format:?}", ctx.describe());
-        let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), format, self.budget.budget())
+        let options = LoadOptions { progress: &Bars::loading(), ..LoadOptions::new(format, self.budget.budget()) };
+        let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), &options)
             .with_context(|| format!("opening model {}", model_dir.display()))?;
         if let Some(memory) = &memory {
-            check_built_with(memory, &model_dir, &model.fingerprint, frame_geometry(&model.preprocess()))?;
+            check_built_with(memory, &model_dir, &model.vision.fingerprint, frame_geometry(&model.preprocess()))?;
         }
         Ok(Opened { model, memory })
     }

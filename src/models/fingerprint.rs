@@ -9,39 +9,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
-use crate::models::vision::{Layout, VisionModel};
-
-/// Fingerprint of the video tower + projector of a model directory opened as `model`:
-/// `config.json`, the safetensors files and their index, and for an original
-/// Video-LLaVA directory the same files of its tower directory .
-pub fn model_fingerprint(model: &VisionModel, dir: &Path) -> Result<String> {
-    let mut files = weight_files(dir)?;
-    if let Layout::OriginalVideoLlava { tower_dir } = &model.layout {
-        files.extend(weight_files(tower_dir)?);
-    }
-    files_fingerprint(&files)
-}
-
-/// Fingerprint of a retriever directory (`retriever.json`, `retriever.safetensors`).
+/// Fingerprint of a retriever directory (`retriever.json`, `retriever.safetensors`). A
+/// model directory's is `ModelDir::fingerprint`, over the files it opened.
 pub fn retriever_fingerprint(dir: &Path) -> Result<String> {
     use crate::models::retriever::{CONFIG_FILE, WEIGHTS_FILE};
     files_fingerprint(&[dir.join(CONFIG_FILE), dir.join(WEIGHTS_FILE)])
-}
-
-/// `config.json`, `*.safetensors` and `model.safetensors.index.json` of `dir`, by name.
-fn weight_files(dir: &Path) -> Result<Vec<PathBuf>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("reading directory {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            p.is_file()
-                && p.file_name().and_then(|n| n.to_str()).is_some_and(|n| {
-                    n == "config.json" || n == "model.safetensors.index.json" || n.ends_with(".safetensors")
-                })
-        })
-        .collect();
-    files.sort();
-    Ok(files)
 }
 
 const FULL_HASH_LIMIT: u64 = 64 << 20;

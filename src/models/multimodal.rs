@@ -1,6 +1,6 @@
 //! A Video-LLaVA model as RAG-Driver runs it: the LLaMA decoder, the video tower with its
 //! projector, and the video-token budget, plus the two ways of splicing projected video
-//! rows into the LLM input (REFERENCE.md section 2):
+//! rows into the LLM input (docs/prompt.md):
 //! - at `<video>` markers in prompt text (original Video-LLaVA): the text is split on the
 //!   marker, each piece tokenized separately, only the first with BOS, and each marker
 //!   replaced by one video's rows ([`MultimodalModel::text_parts`]);
@@ -15,10 +15,11 @@ use ragdrive_data::frames::PreprocessConfig;
 use ragdrive_data::prompt::VIDEO_MARKER;
 
 use super::llama::{LanguageModel, Segment};
+use super::model_dir::ModelDir;
 use super::video_features::{VideoTokenBudget, VideoTokens};
 use super::vision::VisionModel;
-use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
-use crate::models::fingerprint::model_fingerprint;
+use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat};
+use crate::progress::{Progress, Silent};
 
 /// One part of a multimodal prompt: token ids, or the rows of the `n`-th video.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -40,17 +41,43 @@ pub fn positions(parts: &[Part], rows_per_video: usize) -> usize {
 
 /// What the video tower and projector give for a batch of videos.
 pub struct EncodedVideos {
-    /// [videos * rows_per_video, llm_hidden]: the projected rows, video-major.
-    pub projected: Vec<f32>,
-    /// [videos, tower_width]: the pooled clip embeddings (the retriever's video key).
+    /// Each video's projected rows, on the GPU.
+    pub rows: Vec<VideoRows>,
+    /// [videos, tower_width]: the pooled clip embeddings (the retriever's video key), read
+    /// back.
     pub pooled: Vec<f32>,
-    pub videos: usize,
 }
 
 /// Projected rows of one video on the GPU, ready to be a prefill segment.
 pub struct VideoRows {
+    /// [rows, llm_hidden].
     pub buf: GpuBuffer,
     pub rows: usize,
+}
+
+impl VideoRows {
+    /// The rows, read back (e.g. for the memory's cache of encoded videos).
+    pub fn read(&self, ctx: &GpuContext) -> Result<Vec<f32>> {
+        ctx.read(&self.buf, 0, self.buf.len)
+    }
+}
+
+/// How [`MultimodalModel::open`] loads a model.
+pub struct LoadOptions<'a> {
+    /// Storage of the decoder's weight matrices.
+    pub decoder: WeightFormat,
+    /// Storage of the tower's and the projector's weight matrices.
+    pub tower: WeightFormat,
+    pub budget: VideoTokenBudget,
+    /// Receives the decoder's loading (one step per tensor).
+    pub progress: &'a dyn Progress,
+}
+
+impl LoadOptions<'static> {
+    /// Every weight matrix in `format`, silently.
+    pub fn new(format: WeightFormat, budget: VideoTokenBudget) -> Self {
+        Self { decoder: format, tower: format, budget, progress: &Silent }
+    }
 }
 
 pub struct MultimodalModel {
@@ -60,9 +87,6 @@ pub struct MultimodalModel {
     pub tokens: VideoTokens,
     /// HF port: the id whose runs receive video rows.
     pub video_token_index: Option<u32>,
-    /// `fingerprint::model_fingerprint` of the tower and projector: what a memory built with
-    /// this model records.
-    pub fingerprint: String,
     /// Identifies the weights and the budget that produce a video's rows (the key of the
     /// memory's cache of encoded example videos).
     pub video_fingerprint: String,
@@ -70,40 +94,34 @@ pub struct MultimodalModel {
 
 impl MultimodalModel {
     /// Opens a Video-LLaVA directory (HF `video_llava` or original layout; see
-    /// `vision::model_dir`). The projector's output width must be the LLM's hidden size.
-    pub fn open(
-        ctx: &GpuContext,
-        dir: &Path,
-        video_tower: Option<&Path>,
-        format: WeightFormat,
-        budget: VideoTokenBudget,
-    ) -> Result<Self> {
-        let vision = VisionModel::open(ctx, dir, video_tower, format)?;
-        let Some(projector) = &vision.projector else {
+    /// `models::model_dir`). The projector's output width must be the LLM's hidden size.
+    pub fn open(ctx: &GpuContext, dir: &Path, video_tower: Option<&Path>, options: &LoadOptions) -> Result<Self> {
+        Self::load(ctx, &ModelDir::open(dir, video_tower)?, options)
+    }
+
+    /// Loads the decoder, the tower and the projector of an opened directory.
+    pub fn load(ctx: &GpuContext, dir: &ModelDir, options: &LoadOptions) -> Result<Self> {
+        if dir.projector().is_none() {
             bail!(
                 "{}: a video tower alone, with no projector and no language model; give a Video-LLaVA model directory",
-                dir.display()
+                dir.path.display()
             );
-        };
-        let lm = LanguageModel::open(ctx, dir, format)?;
+        }
+        let vision = VisionModel::load(ctx, dir, options.tower)?;
+        let lm = LanguageModel::load(ctx, dir, options.decoder, options.progress)?;
+        let projector = vision.projector.as_ref().expect("checked above");
         if projector.out_width() != lm.model.cfg.hidden_size {
             bail!(
                 "{}: the projector gives rows of {} but the language model's hidden size is {}",
-                dir.display(),
+                dir.path.display(),
                 projector.out_width(),
                 lm.model.cfg.hidden_size
             );
         }
+        let budget = options.budget;
         let tokens = budget.layout(&vision.tower.cfg, vision.tower.cfg.frames_per_video())?;
-        let video_token_index = match lm.config_json.get("video_token_index") {
-            None | Some(serde_json::Value::Null) => None,
-            Some(v) => Some(v.as_u64().and_then(|v| u32::try_from(v).ok()).with_context(|| {
-                format!("{}/config.json: `video_token_index` = {v} is not a token id", dir.display())
-            })?),
-        };
-        let fingerprint = model_fingerprint(&vision, dir)?;
-        let video_fingerprint = format!("{fingerprint} {budget:?}");
-        Ok(Self { lm, vision, tokens, video_token_index, fingerprint, video_fingerprint })
+        let video_fingerprint = format!("{} {budget:?}", vision.fingerprint);
+        Ok(Self { lm, vision, tokens, video_token_index: dir.video_token_index, video_fingerprint })
     }
 
     /// How clips are prepared for this model's tower.
@@ -119,17 +137,33 @@ impl MultimodalModel {
         self.tokens.rows_per_video()
     }
 
-    /// Runs the tower over `videos` clips (pixels [videos * frames, 3, S, S], normalised,
-    /// one submit) and projects each video's selected rows.
+    /// Runs the tower over `videos` clips (pixels [videos * frames, 3, S, S], normalised)
+    /// and projects each video's rows, in one submit: the rows stay on the GPU, only the
+    /// pooled embeddings come back.
     pub fn encode_videos(&self, ctx: &GpuContext, pixels: &[f32], videos: usize) -> Result<EncodedVideos> {
-        let out = self.vision.tower.forward_clips(ctx, pixels, videos, self.frames_per_video())?;
-        let rows = self.tokens.select(&out.hidden, videos)?;
-        let projector = self.vision.projector.as_ref().expect("checked at open");
-        let projected = projector.forward(ctx, &rows, videos * self.rows_per_video())?;
-        Ok(EncodedVideos { projected, pooled: out.pooled, videos })
+        let frames = self.frames_per_video();
+        let pixels = self.vision.tower.upload_pixels(ctx, pixels, videos, frames)?;
+        let mut rec = Recorder::new(ctx);
+        let states = self.vision.tower.record(ctx, &mut rec, &pixels, videos, frames)?;
+        let projected = self.vision.record_projected(ctx, &mut rec, &states, &self.tokens)?;
+        let (rows, per_video) = (self.rows_per_video(), self.rows_per_video() * self.lm.model.cfg.hidden_size);
+        let rows = if videos == 1 {
+            vec![VideoRows { buf: projected, rows }]
+        } else {
+            (0..videos)
+                .map(|v| {
+                    let buf = ctx.scratch(per_video)?;
+                    rec.copy(&projected, v * per_video, &buf, 0, per_video);
+                    Ok(VideoRows { buf, rows })
+                })
+                .collect::<Result<_>>()?
+        };
+        rec.submit()?;
+        Ok(EncodedVideos { rows, pooled: states.pooled(ctx)? })
     }
 
-    /// Uploads one video's projected rows ([rows_per_video, hidden]).
+    /// Uploads one video's projected rows ([rows_per_video, hidden]), e.g. from the
+    /// memory's cache of encoded videos.
     pub fn upload_rows(&self, ctx: &GpuContext, projected: &[f32]) -> Result<VideoRows> {
         let rows = self.rows_per_video();
         let width = self.lm.model.cfg.hidden_size;

@@ -4,7 +4,7 @@
 //! Upstream Video-LLaVA feeds every token of every frame (CLS kept): for the 7B model
 //! 8 frames x 257 tokens = 2056 rows per video, and RAG-Driver's prompt holds three videos
 //! (two retrieved examples and the query), 6168 rows: more than Vicuna's 4096-token context
-//! (REFERENCE.md section 5). The budget reduces the rows per video by
+//! (docs/prompt.md). The budget reduces the rows per video by
 //! - dropping CLS (`cls`),
 //! - averaging `pool` x `pool` windows of the patch grid (16 x 16 -> 8 x 8 for pool 2, like
 //!   `avg_pool2d` with kernel = stride = pool; CLS is never pooled),
@@ -17,9 +17,14 @@
 //! tokens of RAG-Driver's 4096 for the text (the prompt text of two examples and a query
 //! is a few hundred tokens). [`VideoTokenBudget::upstream`] reproduces Video-LLaVA exactly
 //! (CLS kept, no pooling, all frames) and is what the reference fixtures use.
+//!
+//! The rows are made on the GPU, between the tower and the projector
+//! ([`VideoTokens::record`], the `video_rows` kernel).
 
 use anyhow::{bail, Result};
 
+use crate::gpu::{GpuBuffer, Recorder};
+use crate::kernels::video_rows::{video_rows, VideoRowsLayout};
 use crate::models::vision::{ConfigSelect, VisionConfig};
 
 /// Whether a video's rows start with each frame's CLS token.
@@ -103,15 +108,27 @@ pub struct VideoTokens {
 }
 
 impl VideoTokens {
+    /// The kernel's view of the budget for `videos` videos.
+    fn kernel_layout(&self, videos: usize) -> VideoRowsLayout<'_> {
+        VideoRowsLayout {
+            videos,
+            frames_per_video: self.frames_per_video,
+            frame_ids: &self.frame_ids,
+            grid: self.grid,
+            pool: self.pool,
+            keep_cls: self.keep_cls,
+            width: self.width,
+        }
+    }
+
     /// Rows per kept frame: CLS (if kept) + (grid / pool)^2 pooled patches.
     pub fn rows_per_frame(&self) -> usize {
-        let side = self.grid / self.pool;
-        self.keep_cls as usize + side * side
+        self.kernel_layout(1).rows_per_frame()
     }
 
     /// LLM input rows one video takes.
     pub fn rows_per_video(&self) -> usize {
-        self.frame_ids.len() * self.rows_per_frame()
+        self.kernel_layout(1).rows()
     }
 
     /// The frames kept, as indices into a video's frames.
@@ -119,45 +136,11 @@ impl VideoTokens {
         &self.frame_ids
     }
 
-    /// hidden [videos * frames, 1 + grid^2, width] -> [videos * rows_per_video, width]:
-    /// per video, kept frames in order; per frame, CLS (if kept) then the pooled patches
-    /// row-major.
-    pub fn select(&self, hidden: &[f32], videos: usize) -> Result<Vec<f32>> {
-        let (g, p, d) = (self.grid, self.pool, self.width);
-        let tokens = 1 + g * g;
-        let frame_len = tokens * d;
-        if hidden.len() != videos * self.frames_per_video * frame_len {
-            bail!(
-                "video features: {} values, expected {videos} videos x {} frames x {tokens} tokens x {d}",
-                hidden.len(),
-                self.frames_per_video
-            );
-        }
-        let mut out = Vec::with_capacity(videos * self.rows_per_video() * d);
-        let scale = 1.0 / (p * p) as f32;
-        for video in hidden.chunks_exact(self.frames_per_video * frame_len) {
-            for &f in &self.frame_ids {
-                let frame = &video[f * frame_len..(f + 1) * frame_len];
-                if self.keep_cls {
-                    out.extend_from_slice(&frame[..d]);
-                }
-                let patch = |y: usize, x: usize| &frame[(1 + y * g + x) * d..(2 + y * g + x) * d];
-                for wy in 0..g / p {
-                    for wx in 0..g / p {
-                        let mut acc = vec![0.0f32; d];
-                        for y in wy * p..(wy + 1) * p {
-                            for x in wx * p..(wx + 1) * p {
-                                for (a, v) in acc.iter_mut().zip(patch(y, x)) {
-                                    *a += v;
-                                }
-                            }
-                        }
-                        out.extend(acc.iter().map(|a| a * scale));
-                    }
-                }
-            }
-        }
-        Ok(out)
+    /// Records hidden [videos * frames, 1 + grid^2, width] -> out [videos * rows_per_video,
+    /// width]: per video, kept frames in order; per frame, CLS (if kept) then the pooled
+    /// patches row-major.
+    pub fn record(&self, rec: &mut Recorder, hidden: &GpuBuffer, videos: usize, out: &GpuBuffer) -> Result<()> {
+        video_rows(rec, &self.kernel_layout(videos), hidden, out)
     }
 
     /// Fails unless `videos` videos and `text_tokens` text tokens fit a context of

@@ -2,12 +2,14 @@
 //! (REFERENCE.md sections 1 and 2).
 //!
 //! Steps and GPU submits of one query:
-//! 1. the query's frames through the video tower and projector (one submit for the tower,
-//!    one for the projector);
+//! 1. the query's frames through the video tower, the video-token budget and the projector
+//!    in one submit; the projected rows stay on the GPU, only the pooled embedding is read
+//!    back;
 //! 2. retrieval: the hybrid key (retriever MLP, one submit) and exact cosine top-k over the
 //!    memory (one submit), the query's own entry excluded when it is in the memory;
-//! 3. the retrieved examples' videos from the memory's cache of encoded videos, else from
-//!    their stored frames, all uncached examples in one tower forward;
+//! 3. the retrieved examples' videos from the memory's cache of encoded videos (uploaded),
+//!    else from their stored frames, all uncached examples in one forward, their rows read
+//!    back once for the cache;
 //! 4. the prompt `Conversation::turn_prefix(0)` split at `<video>` (examples' videos, then
 //!    the query's), prefilled in one submit; the action decoded greedily (one submit per
 //!    token, only the id read back);
@@ -199,8 +201,8 @@ pub struct PreparedPrompt {
     pub conversation: Conversation,
     pub examples: Vec<Example>,
     pub parts: Vec<Part>,
-    /// Projected rows per video, in the prompt's order (examples, then the query).
-    pub videos: Vec<Vec<f32>>,
+    /// Projected rows per video on the GPU, in the prompt's order (examples, then the query).
+    pub videos: Vec<VideoRows>,
     pub stats: PromptStats,
 }
 
@@ -256,7 +258,7 @@ impl<'a> Scheduler<'a> {
             timings.example_videos_s += start.elapsed().as_secs_f64();
             gpu_lap(self.ctx, timings, |g| &mut g.example_videos_s)?;
         }
-        videos.push(encoded.projected);
+        videos.extend(encoded.rows);
 
         let icl: Vec<IclExample> = examples
             .iter()
@@ -307,14 +309,16 @@ impl<'a> Scheduler<'a> {
             .collect())
     }
 
-    /// The examples' projected rows: from the memory's cache, else encoded from their
-    /// stored frames (all missing ones in one tower forward) and put into the cache.
-    fn example_videos(&self, memory: &Memory, examples: &mut [Example]) -> Result<Vec<Vec<f32>>> {
+    /// The examples' projected rows on the GPU: from the memory's cache, else encoded from
+    /// their stored frames (all missing ones in one forward) and put into the cache.
+    fn example_videos(&self, memory: &Memory, examples: &mut [Example]) -> Result<Vec<VideoRows>> {
         let model = self.model;
         let cache = VideoCache::new(memory.dir());
         let fingerprint = &model.video_fingerprint;
-        let mut videos: Vec<Option<Vec<f32>>> =
-            examples.iter().map(|e| cache.get(&e.id, fingerprint).map(|v| v.data)).collect();
+        let mut videos: Vec<Option<VideoRows>> = examples
+            .iter()
+            .map(|e| cache.get(&e.id, fingerprint).map(|v| model.upload_rows(self.ctx, &v.data)).transpose())
+            .collect::<Result<_>>()?;
         for (e, v) in examples.iter_mut().zip(&videos) {
             e.cached = v.is_some();
         }
@@ -333,13 +337,11 @@ impl<'a> Scheduler<'a> {
                 pixels.extend(clip.normalised());
             }
             let encoded = model.encode_videos(self.ctx, &pixels, missing.len())?;
-            let per_video = encoded.projected.len() / missing.len();
             let width = model.lm.model.cfg.hidden_size;
-            for (j, &i) in missing.iter().enumerate() {
-                let rows = encoded.projected[j * per_video..(j + 1) * per_video].to_vec();
+            for (rows, &i) in encoded.rows.into_iter().zip(&missing) {
+                let data = rows.read(self.ctx)?;
                 // The cache is derived data: a read-only memory directory only costs time.
-                if let Err(e) = cache.put(&examples[i].id, fingerprint, (per_video / width) as u32, width as u32, &rows)
-                {
+                if let Err(e) = cache.put(&examples[i].id, fingerprint, rows.rows as u32, width as u32, &data) {
                     eprintln!("note: cannot cache the encoded video of {:?}: {e}", examples[i].id);
                 }
                 videos[i] = Some(rows);
@@ -378,8 +380,6 @@ impl<'a> Scheduler<'a> {
             .map(|t| lm.encode(&conversation.turn_text_after_eos(t), false))
             .collect::<Result<_>>()?;
         self.check_fits(&stats, &later)?;
-        let gpu_videos: Vec<VideoRows> =
-            videos.iter().map(|v| model.upload_rows(self.ctx, v)).collect::<Result<_>>()?;
 
         let mut session = Session::new(self.ctx, &lm.model, self.context, Sampling::default())?;
         // Everything encoded so far, for TurnMode::Recompute.
@@ -388,11 +388,11 @@ impl<'a> Scheduler<'a> {
         for (t, question) in QUESTIONS.iter().enumerate() {
             let t0 = Instant::now();
             match (t, self.options.turn_mode) {
-                (0, _) => session.prefill(&segments(&parts, &gpu_videos)?)?,
+                (0, _) => session.prefill(&segments(&parts, &videos)?)?,
                 (_, TurnMode::KvCache) => session.prefill(&[Segment::Tokens(&later[t - 1])])?,
                 (_, TurnMode::Recompute) => {
                     session.rewind(0);
-                    session.prefill(&segments(&history, &gpu_videos)?)?;
+                    session.prefill(&segments(&history, &videos)?)?;
                 }
             }
             // Submits return at once; wait so that the prefill is timed, not the first token.

@@ -1,10 +1,66 @@
-//! LLaMA / Vicuna configuration from an HF `config.json`: `model_type` `llama` directly, the
-//! `text_config` of HF `video_llava`, and the top level of original Video-LLaVA (`llava`,
-//! LlavaLlamaForCausalLM, a LlamaConfig subclass). Unsupported settings are errors naming
-//! the field.
+//! LLaMA / Vicuna settings from a `config.json` object: the top level for `model_type`
+//! `llama` and for original Video-LLaVA (`llava`, LlavaLlamaForCausalLM, a LlamaConfig
+//! subclass), the `text_config` object for HF `video_llava`. Absent fields take
+//! transformers' `LlamaConfig` defaults; unsupported settings are errors naming the field.
 
-use anyhow::{anyhow, bail, Result};
-use serde_json::Value;
+use anyhow::{bail, Result};
+use serde::Deserialize;
+
+use crate::models::config_file::Place;
+
+/// The language-model fields of a config object, as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+pub struct TextConfigJson {
+    pub model_type: Option<String>,
+    pub hidden_act: Option<String>,
+    pub attention_bias: Option<bool>,
+    pub mlp_bias: Option<bool>,
+    pub pretraining_tp: Option<u64>,
+    /// transformers 4 keeps `rope_theta` at the top level, transformers 5 inside
+    /// `rope_parameters`.
+    pub rope_theta: Option<f64>,
+    pub rope_scaling: Option<RopeJson>,
+    pub rope_parameters: Option<RopeJson>,
+    pub vocab_size: Option<usize>,
+    pub hidden_size: Option<usize>,
+    pub intermediate_size: Option<usize>,
+    pub num_hidden_layers: Option<usize>,
+    pub num_attention_heads: Option<usize>,
+    pub num_key_value_heads: Option<usize>,
+    pub head_dim: Option<usize>,
+    pub rms_norm_eps: Option<f64>,
+    pub max_position_embeddings: Option<usize>,
+    pub tie_word_embeddings: Option<bool>,
+    pub bos_token_id: Option<TokenIds>,
+    pub eos_token_id: Option<TokenIds>,
+}
+
+/// `rope_scaling` / `rope_parameters`.
+#[derive(Debug, Clone, Deserialize)]
+pub struct RopeJson {
+    pub rope_type: Option<String>,
+    /// The older spelling of `rope_type`.
+    #[serde(rename = "type")]
+    pub kind: Option<String>,
+    pub rope_theta: Option<f64>,
+}
+
+/// A token id field given as one id or a list (`eos_token_id` may be either).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub enum TokenIds {
+    One(u32),
+    Many(Vec<u32>),
+}
+
+impl TokenIds {
+    pub fn ids(&self) -> Vec<u32> {
+        match self {
+            Self::One(id) => vec![*id],
+            Self::Many(ids) => ids.clone(),
+        }
+    }
+}
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct LlamaConfig {
@@ -23,150 +79,76 @@ pub struct LlamaConfig {
     pub eos_token_ids: Vec<u32>,
 }
 
-fn usize_field(cfg: &Value, name: &str, default: Option<usize>) -> Result<usize> {
-    match cfg.get(name) {
-        Some(v) => v
-            .as_u64()
-            .map(|x| x as usize)
-            .ok_or_else(|| anyhow!("config field `{name}` must be a non-negative integer, got {v}")),
-        None => default.ok_or_else(|| anyhow!("config field `{name}` is missing")),
-    }
-}
-
-/// A token id field given as one number or a list (`eos_token_id` may be either).
-pub(crate) fn ids_field(v: Option<&Value>) -> Vec<u32> {
-    match v {
-        Some(Value::Number(n)) => n.as_u64().map(|x| vec![x as u32]).unwrap_or_default(),
-        Some(Value::Array(a)) => a.iter().filter_map(|x| x.as_u64().map(|x| x as u32)).collect(),
-        _ => Vec::new(),
-    }
-}
-
-/// The part of a config.json that describes the language model.
-pub fn text_config(root: &Value) -> Result<&Value> {
-    match root.get("model_type").and_then(Value::as_str) {
-        Some("llama") | Some("llava") | Some("llava_llama") | None => Ok(root),
-        Some("video_llava") | Some("llava_next_video") => {
-            root.get("text_config").ok_or_else(|| anyhow!("config field `text_config` is missing"))
+impl TextConfigJson {
+    /// The settings of the object at `place`; `tie_word_embeddings` falls back to
+    /// `outer_tie` (HF `video_llava` writes it at the top level).
+    pub fn validate(&self, place: &Place, outer_tie: Option<bool>) -> Result<LlamaConfig> {
+        if let Some(t) = self.model_type.as_deref().filter(|t| !matches!(*t, "llama" | "llava" | "llava_llama")) {
+            bail!("{}: `{t}` is not supported (llama)", place.field("model_type"));
         }
-        Some(other) => bail!("config field `model_type` = `{other}` is not supported (llama, video_llava, llava)"),
+        let act = self.hidden_act.as_deref().unwrap_or("silu");
+        if act != "silu" {
+            bail!("{}: `{act}` is not supported (silu)", place.field("hidden_act"));
+        }
+        for (flag, value) in [("attention_bias", self.attention_bias), ("mlp_bias", self.mlp_bias)] {
+            if value == Some(true) {
+                bail!("{}: true is not supported (LLaMA has no biases)", place.field(flag));
+            }
+        }
+        if let Some(tp) = self.pretraining_tp.filter(|&tp| tp != 1) {
+            bail!("{}: {tp} is not supported (1)", place.field("pretraining_tp"));
+        }
+        // Only the default (unscaled) rope type is implemented.
+        let mut rope_theta = self.rope_theta;
+        for (key, rope) in [("rope_scaling", &self.rope_scaling), ("rope_parameters", &self.rope_parameters)] {
+            if let Some(rope) = rope {
+                let kind = rope.rope_type.as_deref().or(rope.kind.as_deref()).unwrap_or("default");
+                if kind != "default" {
+                    bail!("{}: `{kind}` is not supported (default)", place.field(format!("{key}.rope_type")));
+                }
+                rope_theta = rope.rope_theta.or(rope_theta);
+            }
+        }
+        let hidden_size = self.hidden_size.unwrap_or(4096);
+        let num_heads = self.num_attention_heads.unwrap_or(32);
+        if num_heads == 0 {
+            bail!("{}: must be positive", place.field("num_attention_heads"));
+        }
+        let num_kv_heads = self.num_key_value_heads.unwrap_or(num_heads);
+        if num_kv_heads == 0 || !num_heads.is_multiple_of(num_kv_heads) {
+            bail!(
+                "{}: {num_kv_heads} must divide num_attention_heads = {num_heads}",
+                place.field("num_key_value_heads")
+            );
+        }
+        let head_dim = self.head_dim.unwrap_or(hidden_size / num_heads);
+        if !head_dim.is_multiple_of(2) || head_dim > 256 || head_dim == 0 {
+            bail!("{}: {head_dim} is not supported (even, at most 256)", place.field("head_dim"));
+        }
+        Ok(LlamaConfig {
+            vocab_size: self.vocab_size.unwrap_or(32000),
+            hidden_size,
+            intermediate_size: self.intermediate_size.unwrap_or(11008),
+            num_layers: self.num_hidden_layers.unwrap_or(32),
+            num_heads,
+            num_kv_heads,
+            head_dim,
+            rms_norm_eps: self.rms_norm_eps.unwrap_or(1e-6) as f32,
+            rope_theta: rope_theta.unwrap_or(10000.0),
+            max_position_embeddings: self.max_position_embeddings.unwrap_or(2048),
+            tie_word_embeddings: self.tie_word_embeddings.or(outer_tie).unwrap_or(false),
+            bos_token_id: self.bos_token_id.as_ref().and_then(|ids| ids.ids().first().copied()),
+            eos_token_ids: self.eos_token_id.as_ref().map(TokenIds::ids).unwrap_or_default(),
+        })
     }
 }
 
 impl LlamaConfig {
-    pub fn from_json(root: &Value) -> Result<Self> {
-        let cfg = text_config(root)?;
-        if let Some(t) = cfg.get("model_type").and_then(Value::as_str) {
-            if !matches!(t, "llama" | "llava" | "llava_llama") {
-                bail!("config field `text_config.model_type` = `{t}` is not supported (llama)");
-            }
-        }
-        let act = cfg.get("hidden_act").and_then(Value::as_str).unwrap_or("silu");
-        if act != "silu" {
-            bail!("config field `hidden_act` = `{act}` is not supported (silu)");
-        }
-        for flag in ["attention_bias", "mlp_bias"] {
-            if cfg.get(flag).and_then(Value::as_bool).unwrap_or(false) {
-                bail!("config field `{flag}` = true is not supported (LLaMA has no biases)");
-            }
-        }
-        if let Some(tp) = cfg.get("pretraining_tp").and_then(Value::as_u64) {
-            if tp != 1 {
-                bail!("config field `pretraining_tp` = {tp} is not supported (1)");
-            }
-        }
-        // RoPE: `rope_theta` at top level (transformers 4) or inside `rope_parameters`
-        // (transformers 5); only the default (unscaled) rope type is implemented.
-        let mut rope_theta = cfg.get("rope_theta").and_then(Value::as_f64);
-        for key in ["rope_scaling", "rope_parameters"] {
-            if let Some(rp) = cfg.get(key).filter(|v| !v.is_null()) {
-                let kind = rp.get("rope_type").or_else(|| rp.get("type")).and_then(Value::as_str).unwrap_or("default");
-                if kind != "default" {
-                    bail!("config field `{key}.rope_type` = `{kind}` is not supported (default)");
-                }
-                if let Some(t) = rp.get("rope_theta").and_then(Value::as_f64) {
-                    rope_theta = Some(t);
-                }
-            }
-        }
-        let hidden_size = usize_field(cfg, "hidden_size", Some(4096))?;
-        let num_heads = usize_field(cfg, "num_attention_heads", Some(32))?;
-        if num_heads == 0 {
-            bail!("config field `num_attention_heads` must be positive");
-        }
-        let num_kv_heads = usize_field(cfg, "num_key_value_heads", Some(num_heads))?;
-        if num_kv_heads == 0 || num_heads % num_kv_heads != 0 {
-            bail!("config field `num_key_value_heads` = {num_kv_heads} must divide num_attention_heads = {num_heads}");
-        }
-        let head_dim = match cfg.get("head_dim").filter(|v| !v.is_null()) {
-            Some(_) => usize_field(cfg, "head_dim", None)?,
-            None => hidden_size / num_heads,
-        };
-        if head_dim % 2 != 0 || head_dim > 256 || head_dim == 0 {
-            bail!("config field `head_dim` = {head_dim} is not supported (even, at most 256)");
-        }
-        let eos = ids_field(cfg.get("eos_token_id"));
-        Ok(Self {
-            vocab_size: usize_field(cfg, "vocab_size", Some(32000))?,
-            hidden_size,
-            intermediate_size: usize_field(cfg, "intermediate_size", Some(11008))?,
-            num_layers: usize_field(cfg, "num_hidden_layers", Some(32))?,
-            num_heads,
-            num_kv_heads,
-            head_dim,
-            rms_norm_eps: cfg.get("rms_norm_eps").and_then(Value::as_f64).unwrap_or(1e-6) as f32,
-            rope_theta: rope_theta.unwrap_or(10000.0),
-            max_position_embeddings: usize_field(cfg, "max_position_embeddings", Some(2048))?,
-            tie_word_embeddings: cfg
-                .get("tie_word_embeddings")
-                .or_else(|| root.get("tie_word_embeddings"))
-                .and_then(Value::as_bool)
-                .unwrap_or(false),
-            bos_token_id: ids_field(cfg.get("bos_token_id")).first().copied(),
-            eos_token_ids: eos,
-        })
-    }
-
     pub fn q_width(&self) -> usize {
         self.num_heads * self.head_dim
     }
 
     pub fn kv_width(&self) -> usize {
         self.num_kv_heads * self.head_dim
-    }
-}
-
-/// Where the language-model tensors live: one of the layouts of REFERENCE.md section 7.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct TensorNames {
-    /// Prefix of `embed_tokens`, `layers.N.*` and `norm` (e.g. `model.`).
-    pub body: String,
-    /// Full name of the LM head weight.
-    pub lm_head: String,
-}
-
-impl TensorNames {
-    /// Detects the layout from the tensor names present: plain `model.*` + `lm_head`,
-    /// the HF port's `language_model.model.*` + `language_model.lm_head`, or transformers
-    /// 5's `model.language_model.*` + `lm_head`.
-    pub fn detect(has: impl Fn(&str) -> bool) -> Result<Self> {
-        for (body, head) in [
-            ("model.", "lm_head.weight"),
-            ("language_model.model.", "language_model.lm_head.weight"),
-            ("model.language_model.", "lm_head.weight"),
-        ] {
-            if has(&format!("{body}embed_tokens.weight")) {
-                return Ok(Self { body: body.to_string(), lm_head: head.to_string() });
-            }
-        }
-        bail!("no language-model tensors found (looked for model.embed_tokens.weight, language_model.model.embed_tokens.weight, model.language_model.embed_tokens.weight)")
-    }
-
-    pub fn get(&self, rest: &str) -> String {
-        format!("{}{rest}", self.body)
-    }
-
-    pub fn layer(&self, i: usize, rest: &str) -> String {
-        format!("{}layers.{i}.{rest}", self.body)
     }
 }

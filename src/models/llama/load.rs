@@ -1,36 +1,36 @@
-//! Opening an HF-layout model directory: config.json, weights, optional tokenizer.json and
-//! generation_config.json.
+//! The language model of a model directory with what generation needs beside the weights:
+//! the tokenizer (`tokenizer.json`, optional) and the stop ids (`generation_config.json`,
+//! optional).
 
 use std::path::Path;
 
-use anyhow::{anyhow, Context, Result};
-use indicatif::{ProgressBar, ProgressStyle};
+use anyhow::{anyhow, Result};
+use serde::Deserialize;
 
-use super::config::{ids_field, LlamaConfig};
+use super::config::TokenIds;
 use super::model::Llama;
 use crate::gpu::{GpuContext, WeightFormat};
-use crate::weights::WeightStore;
+use crate::models::config_file;
+use crate::models::model_dir::ModelDir;
+use crate::progress::Progress;
 
-/// Reads and parses `dir/config.json`.
-pub fn read_config_json(dir: &Path) -> Result<serde_json::Value> {
-    let path = dir.join("config.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+/// The part of `generation_config.json` read here.
+#[derive(Deserialize)]
+struct GenerationConfigJson {
+    eos_token_id: Option<TokenIds>,
 }
 
-/// Stop ids from generation_config.json (if present) or the config's eos ids.
-fn eos_ids(dir: &Path, cfg: &LlamaConfig) -> Result<Vec<u32>> {
+/// Stop ids from generation_config.json (if present and non-empty), else the config's.
+fn eos_ids(dir: &Path, config_eos: &[u32]) -> Result<Vec<u32>> {
     let path = dir.join("generation_config.json");
     if path.exists() {
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        let json: serde_json::Value =
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
-        let ids = ids_field(json.get("eos_token_id"));
+        let json: GenerationConfigJson = config_file::read(&path)?;
+        let ids = json.eos_token_id.as_ref().map(TokenIds::ids).unwrap_or_default();
         if !ids.is_empty() {
             return Ok(ids);
         }
     }
-    Ok(cfg.eos_token_ids.clone())
+    Ok(config_eos.to_vec())
 }
 
 /// A loaded language model with what generation needs beside the weights.
@@ -38,7 +38,6 @@ pub struct LanguageModel {
     pub model: Llama,
     pub tokenizer: Option<tokenizers::Tokenizer>,
     pub eos_ids: Vec<u32>,
-    pub config_json: serde_json::Value,
 }
 
 /// The weight format to use: the request, else f16 where the adapter can unpack it.
@@ -47,31 +46,26 @@ pub fn choose_format(ctx: &GpuContext, requested: Option<WeightFormat>) -> Weigh
 }
 
 impl LanguageModel {
-    /// Loads a model directory with a progress bar on stderr for large checkpoints.
-    pub fn open(ctx: &GpuContext, dir: &Path, format: WeightFormat) -> Result<Self> {
-        let config_json = read_config_json(dir)?;
-        let cfg = LlamaConfig::from_json(&config_json).with_context(|| format!("{}/config.json", dir.display()))?;
-        let store = WeightStore::open_dir(dir)?;
-        let tensors = 3 + 9 * cfg.num_layers as u64;
-        let bar = if tensors > 40 {
-            ProgressBar::new(tensors).with_style(
-                ProgressStyle::with_template("loading {bar:30} {pos}/{len} {msg}").expect("static template"),
-            )
-        } else {
-            ProgressBar::hidden()
-        };
-        let model = Llama::load(ctx, &store, cfg.clone(), format, &|name| {
-            bar.inc(1);
-            bar.set_message(name.to_string());
-        })?;
-        bar.finish_and_clear();
-        let tok_path = dir.join("tokenizer.json");
+    /// Opens `dir` ([`ModelDir::open`]) and loads its language model.
+    pub fn open(ctx: &GpuContext, dir: &Path, format: WeightFormat, progress: &dyn Progress) -> Result<Self> {
+        Self::load(ctx, &ModelDir::open(dir, None)?, format, progress)
+    }
+
+    /// Loads the language model of an opened directory, reporting each tensor to
+    /// `progress` (one job, `loading`).
+    pub fn load(ctx: &GpuContext, dir: &ModelDir, format: WeightFormat, progress: &dyn Progress) -> Result<Self> {
+        let cfg = dir.text()?.clone();
+        progress.start("loading", Llama::tensor_count(&cfg));
+        let model = Llama::load(&dir.vars(ctx, format).with_progress(progress), cfg);
+        progress.finish();
+        let model = model?;
+        let tok_path = dir.path.join("tokenizer.json");
         let tokenizer = if tok_path.exists() {
             Some(tokenizers::Tokenizer::from_file(&tok_path).map_err(|e| anyhow!("{}: {e}", tok_path.display()))?)
         } else {
             None
         };
-        Ok(Self { eos_ids: eos_ids(dir, &cfg)?, model, tokenizer, config_json })
+        Ok(Self { eos_ids: eos_ids(&dir.path, &model.cfg.eos_token_ids)?, model, tokenizer })
     }
 
     pub fn tokenizer(&self) -> Result<&tokenizers::Tokenizer> {

@@ -12,8 +12,8 @@
 
 use anyhow::{bail, Context, Result};
 
-use super::config::{LlamaConfig, TensorNames};
-use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat};
+use super::config::LlamaConfig;
+use crate::gpu::{GpuBuffer, GpuContext, Recorder};
 use crate::kernels::attention::{attention, Attention, Strided};
 use crate::kernels::elementwise::{add_inplace, silu_mul};
 use crate::kernels::embedding::embedding;
@@ -21,7 +21,7 @@ use crate::kernels::matmul::linear;
 use crate::kernels::norm::rms_norm;
 use crate::kernels::rope::{rope, RopeTable};
 use crate::kernels::{Matrix, Rows, Span};
-use crate::weights::WeightStore;
+use crate::models::var_builder::VarBuilder;
 
 struct Layer {
     attn_norm: GpuBuffer,
@@ -37,7 +37,6 @@ struct Layer {
 
 pub struct Llama {
     pub cfg: LlamaConfig,
-    pub format: WeightFormat,
     embed: Matrix,
     layers: Vec<Layer>,
     norm: GpuBuffer,
@@ -72,53 +71,71 @@ struct Scratch {
     act: GpuBuffer,
 }
 
+/// Where the language-model tensors live: plain `model.*` + `lm_head`, the HF port's
+/// `language_model.model.*` + `language_model.lm_head`, or transformers 5's
+/// `model.language_model.*` + `lm_head` (docs/checkpoints.md).
+struct TensorNames {
+    /// Scope of `embed_tokens`, `layers.N.*` and `norm`.
+    body: &'static str,
+    /// Full name of the LM head weight.
+    lm_head: &'static str,
+}
+
+impl TensorNames {
+    const LAYOUTS: [TensorNames; 3] = [
+        TensorNames { body: "model", lm_head: "lm_head.weight" },
+        TensorNames { body: "language_model.model", lm_head: "language_model.lm_head.weight" },
+        TensorNames { body: "model.language_model", lm_head: "lm_head.weight" },
+    ];
+
+    /// The first layout whose embedding table `vb` holds.
+    fn detect(vb: &VarBuilder) -> Result<&'static Self> {
+        Self::LAYOUTS.iter().find(|names| vb.pp(names.body).contains("embed_tokens.weight")).with_context(|| {
+            let looked: Vec<String> =
+                Self::LAYOUTS.iter().map(|names| format!("{}.embed_tokens.weight", names.body)).collect();
+            format!("no language-model tensors found (looked for {})", looked.join(", "))
+        })
+    }
+}
+
 impl Llama {
-    /// Loads the language model from a checkpoint. `progress` is called with each tensor
-    /// name as it is uploaded.
-    pub fn load(
-        ctx: &GpuContext,
-        store: &WeightStore,
-        cfg: LlamaConfig,
-        format: WeightFormat,
-        progress: &dyn Fn(&str),
-    ) -> Result<Self> {
-        let names = TensorNames::detect(|n| store.contains(n))?;
+    /// Tensors a checkpoint of `cfg` holds (the LM head counted even when tied).
+    pub fn tensor_count(cfg: &LlamaConfig) -> u64 {
+        3 + 9 * cfg.num_layers as u64
+    }
+
+    /// Loads the language model from the root of a checkpoint (matrices in `vb`'s format).
+    pub fn load(vb: &VarBuilder, cfg: LlamaConfig) -> Result<Self> {
+        let names = TensorNames::detect(vb)?;
+        let body = vb.pp(names.body);
         let (h, i, v) = (cfg.hidden_size, cfg.intermediate_size, cfg.vocab_size);
-        let matrix = |name: String, rows: usize, cols: usize| -> Result<Matrix> {
-            progress(&name);
-            let data = store.f32(&name, &[rows, cols])?;
-            Matrix::upload(ctx, &data, rows, cols, format).with_context(|| format!("uploading `{name}`"))
-        };
-        let vector = |name: String, len: usize| -> Result<GpuBuffer> {
-            progress(&name);
-            ctx.upload(&store.f32(&name, &[len])?)
-        };
-        let embed = matrix(names.get("embed_tokens.weight"), v, h)?;
+        let embed = body.matrix("embed_tokens.weight", &[v, h])?;
         let mut layers = Vec::with_capacity(cfg.num_layers);
         for l in 0..cfg.num_layers {
-            let t = |rest: &str| names.layer(l, rest);
+            let layer = body.pp(format!("layers.{l}"));
+            let (attn, mlp) = (layer.pp("self_attn"), layer.pp("mlp"));
             layers.push(Layer {
-                attn_norm: vector(t("input_layernorm.weight"), h)?,
-                q: matrix(t("self_attn.q_proj.weight"), cfg.q_width(), h)?,
-                k: matrix(t("self_attn.k_proj.weight"), cfg.kv_width(), h)?,
-                v: matrix(t("self_attn.v_proj.weight"), cfg.kv_width(), h)?,
-                o: matrix(t("self_attn.o_proj.weight"), h, cfg.q_width())?,
-                mlp_norm: vector(t("post_attention_layernorm.weight"), h)?,
-                gate: matrix(t("mlp.gate_proj.weight"), i, h)?,
-                up: matrix(t("mlp.up_proj.weight"), i, h)?,
-                down: matrix(t("mlp.down_proj.weight"), h, i)?,
+                attn_norm: layer.tensor("input_layernorm.weight", &[h])?,
+                q: attn.matrix("q_proj.weight", &[cfg.q_width(), h])?,
+                k: attn.matrix("k_proj.weight", &[cfg.kv_width(), h])?,
+                v: attn.matrix("v_proj.weight", &[cfg.kv_width(), h])?,
+                o: attn.matrix("o_proj.weight", &[h, cfg.q_width()])?,
+                mlp_norm: layer.tensor("post_attention_layernorm.weight", &[h])?,
+                gate: mlp.matrix("gate_proj.weight", &[i, h])?,
+                up: mlp.matrix("up_proj.weight", &[i, h])?,
+                down: mlp.matrix("down_proj.weight", &[h, i])?,
             });
         }
-        let norm = vector(names.get("norm.weight"), h)?;
-        let lm_head = if store.contains(&names.lm_head) {
-            Some(matrix(names.lm_head.clone(), v, h)?)
+        let norm = body.tensor("norm.weight", &[h])?;
+        let lm_head = if vb.contains(names.lm_head) {
+            Some(vb.matrix(names.lm_head, &[v, h])?)
         } else if cfg.tie_word_embeddings {
             None
         } else {
             bail!("tensor `{}` is missing and `tie_word_embeddings` is false", names.lm_head);
         };
-        let rope = RopeTable::new(ctx, cfg.head_dim, cfg.rope_theta, cfg.max_position_embeddings)?;
-        Ok(Self { cfg, format, embed, layers, norm, lm_head, rope })
+        let rope = RopeTable::new(vb.ctx(), cfg.head_dim, cfg.rope_theta, cfg.max_position_embeddings)?;
+        Ok(Self { cfg, embed, layers, norm, lm_head, rope })
     }
 
     /// An empty cache for up to `context` positions (at most max_position_embeddings).
@@ -153,7 +170,7 @@ impl Llama {
     }
 
     /// Records the embedding lookup of `n` token ids stored at `ids[offset..]` into `out`.
-    pub fn embed_ids(
+    pub fn record_embedding(
         &self,
         rec: &mut Recorder,
         ids: &GpuBuffer,

@@ -157,7 +157,7 @@ impl<'m> Session<'m> {
                     self.model.check_ids(t)?;
                     ctx.write(&self.ids, self.cache.len + row, t)?;
                     let tmp = ctx.scratch(t.len() * h)?;
-                    self.model.embed_ids(&mut rec, &self.ids, self.cache.len + row, t.len(), &tmp)?;
+                    self.model.record_embedding(&mut rec, &self.ids, self.cache.len + row, t.len(), &tmp)?;
                     rec.copy(&tmp, 0, &x, row * h, t.len() * h);
                 }
                 Segment::Embeddings { buf, rows } => {
@@ -235,7 +235,7 @@ impl<'m> Session<'m> {
     /// Records the token whose id sits at `ids[pos]`: its embedding, gathered from the id on
     /// the GPU, goes through the decoder into `x1` and the cache.
     fn record_feed(&mut self, rec: &mut Recorder, pos: usize, x1: &GpuBuffer) -> Result<()> {
-        self.model.embed_ids(rec, &self.ids, pos, 1, x1)?;
+        self.model.record_embedding(rec, &self.ids, pos, 1, x1)?;
         self.model.record_layers(self.ctx, rec, x1, 1, &mut self.cache)
     }
 

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 /// The configuration file's name inside a retriever directory.
 pub const CONFIG_FILE: &str = "retriever.json";
 
-/// The retriever's layout (REFERENCE.md section 4): an optional LayerNorm over the
+/// The retriever's layout (docs/retrieval.md): an optional LayerNorm over the
 /// `video_dim + signal_dim` inputs, then Linear layers of output widths `dims` with erf
 /// GELU between them (none after the last), then L2 normalisation. RAG-Driver's public
 /// code is `video_dim` 1024, `signal_dim` 28, `dims` [2048, 4096, 2048, 4096, 8192].
@@ -93,8 +93,7 @@ impl RetrieverConfig {
     /// Reads and validates `DIR/retriever.json`.
     pub fn load(dir: &Path) -> Result<Self> {
         let path = dir.join(CONFIG_FILE);
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        let config: Self = serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        let config: Self = crate::models::config_file::read(&path)?;
         config.validate().with_context(|| format!("invalid {}", path.display()))?;
         Ok(config)
     }

@@ -2,16 +2,17 @@
 
 use std::path::Path;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 
 use super::config::RetrieverConfig;
-use super::params::RetrieverParams;
-use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat};
+use super::params::{check_tensor_names, WEIGHTS_FILE};
+use crate::gpu::{GpuContext, Recorder, WeightFormat};
 use crate::kernels::elementwise::unary;
 use crate::kernels::l2norm::l2_normalize;
-use crate::kernels::matmul::linear;
-use crate::kernels::norm::layer_norm;
-use crate::kernels::{Activation, Matrix, Rows, Span};
+use crate::kernels::{Activation, Rows, Span};
+use crate::models::layers::{LayerNorm, Linear};
+use crate::models::var_builder::VarBuilder;
+use crate::weights::WeightStore;
 
 /// Rows embedded per submission (bounded further by the binding limit for wide layers).
 const ROWS_PER_PASS: usize = 1024;
@@ -19,8 +20,8 @@ const ROWS_PER_PASS: usize = 1024;
 /// A loaded retriever: weights resident on the GPU (f32).
 pub struct Retriever {
     pub config: RetrieverConfig,
-    norm: Option<(GpuBuffer, GpuBuffer)>,
-    layers: Vec<(Matrix, GpuBuffer)>,
+    norm: Option<LayerNorm>,
+    layers: Vec<Linear>,
 }
 
 /// Checks that `input` holds `n` finite rows of `width` values, naming the first bad row.
@@ -35,25 +36,25 @@ pub fn check_rows(input: &[f32], n: usize, width: usize, what: &str) -> Result<(
 }
 
 impl Retriever {
-    /// Loads `DIR/retriever.json` and `DIR/retriever.safetensors` onto the GPU.
+    /// Loads `DIR/retriever.json` and `DIR/retriever.safetensors` (exactly the tensors of
+    /// `params::param_specs`) onto the GPU.
     pub fn load(ctx: &GpuContext, dir: &Path) -> Result<Self> {
-        Self::from_params(ctx, &RetrieverParams::load(dir)?)
+        let config = RetrieverConfig::load(dir)?;
+        let path = dir.join(WEIGHTS_FILE);
+        let store = WeightStore::open_files(std::slice::from_ref(&path))?;
+        Self::from_store(ctx, &store, config).with_context(|| format!("loading {}", path.display()))
     }
 
-    pub fn from_params(ctx: &GpuContext, params: &RetrieverParams) -> Result<Self> {
-        let config = params.config.clone();
-        let norm = match params.norm() {
-            Some((w, b)) => Some((ctx.upload(w)?, ctx.upload(b)?)),
-            None => None,
+    fn from_store(ctx: &GpuContext, store: &WeightStore, config: RetrieverConfig) -> Result<Self> {
+        check_tensor_names(store, &config)?;
+        let vb = VarBuilder::new(ctx, store, WeightFormat::F32);
+        let norm = if config.layer_norm {
+            Some(vb.pp("norm").layer_norm(config.input_dim(), config.layer_norm_eps as f32)?)
+        } else {
+            None
         };
         let layers = (0..config.dims.len())
-            .map(|i| {
-                let (w, b) = params.linear(i);
-                Ok((
-                    Matrix::upload(ctx, w, config.dims[i], config.layer_input_dim(i), WeightFormat::F32)?,
-                    ctx.upload(b)?,
-                ))
-            })
+            .map(|i| vb.pp("layers").linear(i, config.dims[i], config.layer_input_dim(i), true))
             .collect::<Result<_>>()?;
         Ok(Self { config, norm, layers })
     }
@@ -79,26 +80,19 @@ impl Retriever {
         ctx.write(&x, 0, input)?;
         let mut rec = Recorder::new(ctx);
         let mut h = x;
-        if let Some((gamma, beta)) = &self.norm {
+        if let Some(norm) = &self.norm {
             let normed = ctx.scratch(rows * in_dim)?;
-            layer_norm(
-                &mut rec,
-                Rows::dense(&h, rows, in_dim),
-                in_dim,
-                gamma,
-                beta,
-                self.config.layer_norm_eps as f32,
-                &normed,
-            )?;
+            norm.record(&mut rec, Rows::dense(&h, rows, in_dim), &normed)?;
             h = normed;
         }
         let last = self.layers.len() - 1;
-        for (i, (w, b)) in self.layers.iter().enumerate() {
-            let z = ctx.scratch(rows * w.rows)?;
-            linear(&mut rec, Rows::dense(&h, rows, w.cols), w, Some(b), Rows::dense(&z, rows, w.rows))?;
+        for (i, layer) in self.layers.iter().enumerate() {
+            let (in_width, out_width) = (layer.in_width(), layer.out_width());
+            let z = ctx.scratch(rows * out_width)?;
+            layer.record(&mut rec, Rows::dense(&h, rows, in_width), Rows::dense(&z, rows, out_width))?;
             h = if i < last {
-                let a = ctx.scratch(rows * w.rows)?;
-                unary(&mut rec, Activation::Gelu, rows * w.rows, Span::of(&z), Span::of(&a))?;
+                let a = ctx.scratch(rows * out_width)?;
+                unary(&mut rec, Activation::Gelu, rows * out_width, Span::of(&z), Span::of(&a))?;
                 a
             } else {
                 z

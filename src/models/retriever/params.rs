@@ -48,6 +48,24 @@ pub fn param_specs(config: &RetrieverConfig) -> Vec<ParamSpec> {
     specs
 }
 
+/// Fails unless every tensor of `store` is one that `config` needs (missing and mis-shaped
+/// ones are found when they are read).
+pub fn check_tensor_names(store: &WeightStore, config: &RetrieverConfig) -> Result<()> {
+    let specs = param_specs(config);
+    let expected: HashSet<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+    let mut unexpected: Vec<&str> = store.names().filter(|n| !expected.contains(n)).collect();
+    unexpected.sort_unstable();
+    if let Some(name) = unexpected.first() {
+        bail!(
+            "unexpected tensor `{name}`: the config has {} Linear layers and layer_norm = {} (expected tensors: {})",
+            config.dims.len(),
+            config.layer_norm,
+            specs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    Ok(())
+}
+
 /// A retriever's parameters (or gradients), in [`param_specs`] order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RetrieverParams {
@@ -75,18 +93,7 @@ impl RetrieverParams {
     /// Reads every parameter from `store`, which must hold exactly the tensors `config`
     /// needs with their shapes (errors name the tensor).
     pub fn from_store(store: &WeightStore, config: &RetrieverConfig) -> Result<Self> {
-        let specs = param_specs(config);
-        let expected: HashSet<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-        let mut unexpected: Vec<&str> = store.names().filter(|n| !expected.contains(n)).collect();
-        unexpected.sort_unstable();
-        if let Some(name) = unexpected.first() {
-            bail!(
-                "unexpected tensor `{name}`: the config has {} Linear layers and layer_norm = {} (expected tensors: {})",
-                config.dims.len(),
-                config.layer_norm,
-                specs.iter().map(|s| s.name.as_str()).collect::<Vec<_>>().join(", ")
-            );
-        }
+        check_tensor_names(store, config)?;
         Self::from_fn(config, |spec| store.f32(&spec.name, &spec.shape))
     }
 

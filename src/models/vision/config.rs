@@ -1,4 +1,5 @@
-//! The video tower's settings, read from the three config layouts met in practice:
+//! The video tower's settings, read from the config layouts met in practice (by
+//! `models::model_dir`):
 //! - LanguageBind `config.json` (`LanguageBindVideoConfig`): the tower under `vision_config`;
 //! - a flat `CLIPVisionConfig` (`model_type: clip_vision_model`, e.g. a tower directory);
 //! - HF `video_llava` `config.json`: `vision_config` plus top-level `vision_feature_layer` /
@@ -9,13 +10,13 @@
 //! Absent tower fields take transformers' `CLIPVisionConfig` defaults (HF writes configs as
 //! a diff against them); `num_frames` is required when `add_time_attn` is set.
 
-use std::path::Path;
-
 use anyhow::{bail, Result};
 use ragdrive_data::frames::PreprocessConfig;
+use serde::Deserialize;
 
 use crate::kernels::Activation;
-use crate::models::json_fields::{read_object, Fields};
+use crate::models::config_file::Place;
+use crate::models::model_dir::ConfigJson;
 
 /// Which tokens the *config* asks for as features. Video-LLaVA applies this to images only:
 /// for videos both the HF port and the original keep CLS whatever the config says
@@ -27,6 +28,23 @@ pub enum ConfigSelect {
     ClsAndPatches,
     /// Patch tokens only (`default`, `patch`).
     Patches,
+}
+
+/// A tower config object (`vision_config`, or a flat `CLIPVisionConfig`), as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+pub struct VisionConfigJson {
+    pub hidden_size: Option<usize>,
+    pub intermediate_size: Option<usize>,
+    pub num_attention_heads: Option<usize>,
+    pub num_hidden_layers: Option<usize>,
+    pub num_channels: Option<usize>,
+    pub image_size: Option<usize>,
+    pub patch_size: Option<usize>,
+    pub layer_norm_eps: Option<f64>,
+    pub hidden_act: Option<String>,
+    pub add_time_attn: Option<bool>,
+    pub num_frames: Option<usize>,
+    pub lora_r: Option<i64>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -51,59 +69,41 @@ pub struct VisionConfig {
     pub select: ConfigSelect,
 }
 
-impl VisionConfig {
-    /// A tower directory's `config.json`: LanguageBind (`vision_config` inside) or a flat
-    /// `clip_vision_model` config.
-    pub fn from_tower_dir(dir: &Path) -> Result<Self> {
-        let path = dir.join("config.json");
-        let obj = read_object(&path)?;
-        let top = Fields::new(&obj, &path);
-        match top.object("vision_config")? {
-            Some(vision) => Self::from_tower_fields(&vision),
-            None => match top.opt_str("model_type")? {
-                Some("clip_vision_model") => Self::from_tower_fields(&top),
-                other => bail!(
-                    "{}: not a video tower config (no `vision_config`, model_type {other:?}; expected LanguageBind or clip_vision_model)",
-                    path.display()
-                ),
-            },
-        }
-    }
-
-    /// Reads a tower config object (`vision_config`, or a flat `CLIPVisionConfig`).
-    /// Feature selection starts at the Video-LLaVA defaults (layer -2, CLS kept).
-    pub fn from_tower_fields(f: &Fields) -> Result<Self> {
-        let hidden_size = f.positive("hidden_size", Some(768))?;
-        let num_heads = f.positive("num_attention_heads", Some(12))?;
+impl VisionConfigJson {
+    /// The tower settings of the object at `place`, with Video-LLaVA's default feature
+    /// selection (layer -2, CLS kept).
+    pub fn validate(&self, place: &Place) -> Result<VisionConfig> {
+        let size = |value, default, field| place.positive(field, value, Some(default));
+        let hidden_size = size(self.hidden_size, 768, "hidden_size")?;
+        let num_heads = size(self.num_attention_heads, 12, "num_attention_heads")?;
         if !hidden_size.is_multiple_of(num_heads) {
-            bail!("{}: {hidden_size} is not a multiple of num_attention_heads {num_heads}", f.name("hidden_size"));
+            bail!("{}: {hidden_size} is not a multiple of num_attention_heads {num_heads}", place.field("hidden_size"));
         }
-        let image_size = f.positive("image_size", Some(224))?;
-        let patch_size = f.positive("patch_size", Some(32))?;
+        let image_size = size(self.image_size, 224, "image_size")?;
+        let patch_size = size(self.patch_size, 32, "patch_size")?;
         if !image_size.is_multiple_of(patch_size) {
-            bail!("{}: {image_size} is not a multiple of patch_size {patch_size}", f.name("image_size"));
+            bail!("{}: {image_size} is not a multiple of patch_size {patch_size}", place.field("image_size"));
         }
-        let act = f.opt_str("hidden_act")?.unwrap_or("quick_gelu");
-        let activation = Activation::from_config(act).map_err(|e| anyhow::anyhow!("{}: {e}", f.name("hidden_act")))?;
-        let temporal_frames = match f.opt_bool("add_time_attn")? {
-            Some(true) => Some(f.positive("num_frames", None)?),
+        let act = self.hidden_act.as_deref().unwrap_or("quick_gelu");
+        let activation =
+            Activation::from_config(act).map_err(|e| anyhow::anyhow!("{}: {e}", place.field("hidden_act")))?;
+        let temporal_frames = match self.add_time_attn {
+            Some(true) => Some(place.positive("num_frames", self.num_frames, None)?),
             _ => None,
         };
-        if let Some(r) = f.opt_i64("lora_r")? {
-            if r != 0 {
-                bail!("{}: {r}: LoRA adapters are not supported; merge them into the weights first", f.name("lora_r"));
-            }
+        if let Some(r) = self.lora_r.filter(|&r| r != 0) {
+            bail!("{}: {r}: LoRA adapters are not supported; merge them into the weights first", place.field("lora_r"));
         }
-        let eps = f.opt_f64("layer_norm_eps")?.unwrap_or(1e-5);
+        let eps = self.layer_norm_eps.unwrap_or(1e-5);
         if eps.is_nan() || eps <= 0.0 {
-            bail!("{}: must be positive, found {eps}", f.name("layer_norm_eps"));
+            bail!("{}: must be positive, found {eps}", place.field("layer_norm_eps"));
         }
-        Ok(Self {
+        Ok(VisionConfig {
             hidden_size,
-            intermediate_size: f.positive("intermediate_size", Some(3072))?,
+            intermediate_size: size(self.intermediate_size, 3072, "intermediate_size")?,
             num_heads,
-            num_layers: f.positive("num_hidden_layers", Some(12))?,
-            num_channels: f.positive("num_channels", Some(3))?,
+            num_layers: size(self.num_hidden_layers, 12, "num_hidden_layers")?,
+            num_channels: size(self.num_channels, 3, "num_channels")?,
             image_size,
             patch_size,
             layer_norm_eps: eps as f32,
@@ -113,38 +113,41 @@ impl VisionConfig {
             select: ConfigSelect::ClsAndPatches,
         })
     }
+}
 
-    /// HF `video_llava` top-level fields: `vision_feature_layer` (an integer; a list of
-    /// layers is not supported) and `vision_feature_select_strategy` (`default` | `full`).
-    pub fn with_hf_selection(mut self, top: &Fields) -> Result<Self> {
-        if let Some(layer) = top.opt_i64("vision_feature_layer")? {
+impl VisionConfig {
+    /// HF `video_llava` top-level fields (at `top`): `vision_feature_layer` (an integer; a
+    /// list of layers is not supported) and `vision_feature_select_strategy` (`default` |
+    /// `full`).
+    pub fn with_hf_selection(mut self, json: &ConfigJson, top: &Place) -> Result<Self> {
+        if let Some(layer) = json.vision_feature_layer {
             self.feature_layer = layer;
         }
-        self.select = match top.opt_str("vision_feature_select_strategy")?.unwrap_or("default") {
+        self.select = match json.vision_feature_select_strategy.as_deref().unwrap_or("default") {
             "default" => ConfigSelect::Patches,
             "full" => ConfigSelect::ClsAndPatches,
             other => bail!(
                 "{}: unsupported value `{other}` (supported: default, full)",
-                top.name("vision_feature_select_strategy")
+                top.field("vision_feature_select_strategy")
             ),
         };
-        self.check_feature_layer(&top.name("vision_feature_layer"))?;
+        self.check_feature_layer(&top.field("vision_feature_layer"))?;
         Ok(self)
     }
 
-    /// Original Video-LLaVA fields: `mm_vision_select_layer` (default -2) and
+    /// Original Video-LLaVA fields (at `top`): `mm_vision_select_layer` (default -2) and
     /// `mm_vision_select_feature` (`patch` | `cls_patch`, default `patch`).
-    pub fn with_llava_selection(mut self, top: &Fields) -> Result<Self> {
-        self.feature_layer = top.opt_i64("mm_vision_select_layer")?.unwrap_or(-2);
-        self.select = match top.opt_str("mm_vision_select_feature")?.unwrap_or("patch") {
+    pub fn with_llava_selection(mut self, json: &ConfigJson, top: &Place) -> Result<Self> {
+        self.feature_layer = json.mm_vision_select_layer.unwrap_or(-2);
+        self.select = match json.mm_vision_select_feature.as_deref().unwrap_or("patch") {
             "patch" => ConfigSelect::Patches,
             "cls_patch" => ConfigSelect::ClsAndPatches,
             other => bail!(
                 "{}: unsupported value `{other}` (supported: patch, cls_patch)",
-                top.name("mm_vision_select_feature")
+                top.field("mm_vision_select_feature")
             ),
         };
-        self.check_feature_layer(&top.name("mm_vision_select_layer"))?;
+        self.check_feature_layer(&top.field("mm_vision_select_layer"))?;
         Ok(self)
     }
 
@@ -176,10 +179,6 @@ impl VisionConfig {
     /// Tokens per frame: CLS + grid^2 patches.
     pub fn tokens(&self) -> usize {
         1 + self.grid() * self.grid()
-    }
-
-    pub fn head_dim(&self) -> usize {
-        self.hidden_size / self.num_heads
     }
 
     /// Frames per video: the temporal tower's `num_frames`, else the 8 frames Video-LLaVA

@@ -1,9 +1,10 @@
-//! The video tower (CLIP ViT / LanguageBind video) and the model directories it comes from.
+//! The video tower (CLIP ViT / LanguageBind video) and, in Video-LLaVA directories, the
+//! projector after it.
 
 pub mod config;
-pub mod model_dir;
+pub mod model;
 pub mod tower;
 
 pub use config::{ConfigSelect, VisionConfig};
-pub use model_dir::{Layout, VisionModel};
-pub use tower::{VisionOutput, VisionTower};
+pub use model::{VideoFeatures, VisionModel};
+pub use tower::{TowerStates, VisionOutput, VisionTower};

@@ -1,22 +1,24 @@
 //! The CLIP ViT video tower on the GPU: HF `CLIPVisionModel`, optionally with LanguageBind's
-//! temporal attention (`add_time_attn`), in the order of REFERENCE.md section 5 and
-//! `tools/fixtures_vision/README.md` ("Forward semantics").
+//! temporal attention (`add_time_attn`), in the order of `tools/fixtures_vision/README.md`
+//! ("Forward semantics").
 //!
 //! Notation: F frames in all (clips x T frames per clip, clip-major), N = 1 + grid^2 tokens
 //! per frame (CLS first, patches row-major), D width, H heads, I MLP width. Activations are
-//! [F, N, D] row-major throughout; the whole forward is recorded into one submit and only
-//! the selected hidden state and the per-frame pooled rows are read back.
+//! [F, N, D] row-major throughout. [`VisionTower::record`] records the whole forward and
+//! leaves the selected hidden state and the per-frame pooled rows on the GPU
+//! ([`TowerStates`]), for the video rows and the projector to follow in the same submit;
+//! [`VisionTower::forward_clips`] is the host-in, host-out form.
 
 use anyhow::{bail, Result};
 
 use super::config::VisionConfig;
-use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat};
+use crate::gpu::{GpuBuffer, GpuContext, Recorder};
 use crate::kernels::attention::{attention, Attention, Strided};
 use crate::kernels::elementwise::{add_broadcast_inplace, add_inplace, unary};
 use crate::kernels::im2col::{im2col, PatchGeometry};
 use crate::kernels::{matmul, Activation, Matrix, Rows, Span};
 use crate::models::layers::{LayerNorm, Linear};
-use crate::weights::WeightStore;
+use crate::models::var_builder::VarBuilder;
 
 /// What one forward returns.
 #[derive(Clone, Debug)]
@@ -155,13 +157,13 @@ pub struct VisionTower {
 }
 
 impl SelfAttention {
-    fn load(ctx: &GpuContext, store: &WeightStore, prefix: &str, d: usize, format: WeightFormat) -> Result<Self> {
-        let proj = |name: &str| Linear::load(ctx, store, &format!("{prefix}{name}"), d, d, true, format);
+    fn load(vb: &VarBuilder, d: usize) -> Result<Self> {
+        let proj = |name: &str| vb.linear(name, d, d, true);
         Ok(Self { q: proj("q_proj")?, k: proj("k_proj")?, v: proj("v_proj")?, out: proj("out_proj")? })
     }
 
-    /// out [F*N, D] = out_proj(attention(q(x), k(x), v(x))) over `seq` sequences.
-    fn forward(
+    /// Records out [F*N, D] = out_proj(attention(q(x), k(x), v(x))) over `seq` sequences.
+    fn record(
         &self,
         rec: &mut Recorder,
         x: &GpuBuffer,
@@ -171,9 +173,9 @@ impl SelfAttention {
         out: &GpuBuffer,
     ) -> Result<()> {
         let (rows, d) = (s.rows(), s.width);
-        self.q.forward(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.q, rows, d))?;
-        self.k.forward(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.k, rows, d))?;
-        self.v.forward(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.v, rows, d))?;
+        self.q.record(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.q, rows, d))?;
+        self.k.record(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.k, rows, d))?;
+        self.v.record(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.v, rows, d))?;
         let head_dim = d / s.heads;
         let scale = (head_dim as f32).powf(-0.5);
         // One dispatch covers all frames; the temporal layout needs one per clip, since
@@ -204,92 +206,80 @@ impl SelfAttention {
                 },
             )?;
         }
-        self.out.forward(rec, Rows::dense(&tmp.attended, rows, d), Rows::dense(out, rows, d))
+        self.out.record(rec, Rows::dense(&tmp.attended, rows, d), Rows::dense(out, rows, d))
     }
 }
 
 impl Mlp {
-    /// out [F*N, D] = fc2(act(fc1(x))).
-    fn forward(&self, rec: &mut Recorder, x: &GpuBuffer, s: &Shape, tmp: &Scratch, out: &GpuBuffer) -> Result<()> {
+    fn load(vb: &VarBuilder, cfg: &VisionConfig) -> Result<Self> {
+        let (d, i) = (cfg.hidden_size, cfg.intermediate_size);
+        Ok(Self { fc1: vb.linear("fc1", i, d, true)?, fc2: vb.linear("fc2", d, i, true)?, act: cfg.activation })
+    }
+
+    /// Records out [F*N, D] = fc2(act(fc1(x))).
+    fn record(&self, rec: &mut Recorder, x: &GpuBuffer, s: &Shape, tmp: &Scratch, out: &GpuBuffer) -> Result<()> {
         let (rows, d, i) = (s.rows(), s.width, self.fc1.out_width());
-        self.fc1.forward(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.mlp_in, rows, i))?;
+        self.fc1.record(rec, Rows::dense(x, rows, d), Rows::dense(&tmp.mlp_in, rows, i))?;
         unary(rec, self.act, rows * i, Span::of(&tmp.mlp_in), Span::of(&tmp.mlp_act))?;
-        self.fc2.forward(rec, Rows::dense(&tmp.mlp_act, rows, i), Rows::dense(out, rows, d))
+        self.fc2.record(rec, Rows::dense(&tmp.mlp_act, rows, i), Rows::dense(out, rows, d))
     }
 }
 
 impl EncoderLayer {
-    fn load(
-        ctx: &GpuContext,
-        store: &WeightStore,
-        prefix: &str,
-        cfg: &VisionConfig,
-        format: WeightFormat,
-    ) -> Result<Self> {
+    /// Loads one `encoder.layers.N` scope.
+    fn load(vb: &VarBuilder, cfg: &VisionConfig) -> Result<Self> {
         let (d, eps) = (cfg.hidden_size, cfg.layer_norm_eps);
         let temporal = match cfg.temporal_frames {
-            Some(t) => Some(Temporal::load(ctx, store, prefix, cfg, t, format)?),
-            None => {
-                let name = format!("{prefix}temporal_embedding");
-                if store.contains(&name) {
-                    bail!("the checkpoint has `{name}` but the config does not set add_time_attn: wrong config for these weights");
-                }
-                None
-            }
+            Some(t) => Some(Temporal::load(vb, cfg, t)?),
+            None if vb.contains("temporal_embedding") => bail!(
+                "the checkpoint has `{}` but the config does not set add_time_attn: wrong config for these weights",
+                vb.name("temporal_embedding")
+            ),
+            None => None,
         };
         Ok(Self {
             temporal,
-            layer_norm1: LayerNorm::load(ctx, store, &format!("{prefix}layer_norm1"), d, eps)?,
-            self_attn: SelfAttention::load(ctx, store, &format!("{prefix}self_attn."), d, format)?,
-            layer_norm2: LayerNorm::load(ctx, store, &format!("{prefix}layer_norm2"), d, eps)?,
-            mlp: Mlp {
-                fc1: Linear::load(ctx, store, &format!("{prefix}mlp.fc1"), cfg.intermediate_size, d, true, format)?,
-                fc2: Linear::load(ctx, store, &format!("{prefix}mlp.fc2"), d, cfg.intermediate_size, true, format)?,
-                act: cfg.activation,
-            },
+            layer_norm1: vb.pp("layer_norm1").layer_norm(d, eps)?,
+            self_attn: SelfAttention::load(&vb.pp("self_attn"), d)?,
+            layer_norm2: vb.pp("layer_norm2").layer_norm(d, eps)?,
+            mlp: Mlp::load(&vb.pp("mlp"), cfg)?,
         })
     }
 
-    /// h [F, N, D] -> h, in place.
-    fn forward(&self, rec: &mut Recorder, h: &GpuBuffer, s: &Shape, tmp: &Scratch) -> Result<()> {
+    /// Records h [F, N, D] -> h, in place.
+    fn record(&self, rec: &mut Recorder, h: &GpuBuffer, s: &Shape, tmp: &Scratch) -> Result<()> {
         if let Some(temporal) = &self.temporal {
-            temporal.forward(rec, h, s, tmp)?;
+            temporal.record(rec, h, s, tmp)?;
         }
         // h = h + self_attn(layer_norm1(h)) over the tokens of each frame
-        self.layer_norm1.forward(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
-        self.self_attn.forward(rec, &tmp.normed, s, Sequences::TokensOfFrame, tmp, &tmp.block_out)?;
+        self.layer_norm1.record(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
+        self.self_attn.record(rec, &tmp.normed, s, Sequences::TokensOfFrame, tmp, &tmp.block_out)?;
         add_inplace(rec, s.values(), Span::of(&tmp.block_out), Span::of(h))?;
         // h = h + mlp(layer_norm2(h))
-        self.layer_norm2.forward(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
-        self.mlp.forward(rec, &tmp.normed, s, tmp, &tmp.block_out)?;
+        self.layer_norm2.record(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
+        self.mlp.record(rec, &tmp.normed, s, tmp, &tmp.block_out)?;
         add_inplace(rec, s.values(), Span::of(&tmp.block_out), Span::of(h))
     }
 }
 
 impl Temporal {
-    fn load(
-        ctx: &GpuContext,
-        store: &WeightStore,
-        prefix: &str,
-        cfg: &VisionConfig,
-        frames: usize,
-        format: WeightFormat,
-    ) -> Result<Self> {
+    /// Loads the temporal part of one `encoder.layers.N` scope, for `frames` frames.
+    fn load(vb: &VarBuilder, cfg: &VisionConfig, frames: usize) -> Result<Self> {
         let (d, n) = (cfg.hidden_size, cfg.tokens());
-        let table = store.f32(&format!("{prefix}temporal_embedding"), &[1, frames, d])?;
+        let table = vb.host("temporal_embedding", &[1, frames, d])?;
         let embedding: Vec<f32> =
             table.chunks_exact(d).flat_map(|row| row.iter().copied().cycle().take(n * d)).collect();
         Ok(Self {
-            embedding: ctx.upload(&embedding)?,
-            norm: LayerNorm::load(ctx, store, &format!("{prefix}temporal_layer_norm1"), d, cfg.layer_norm_eps)?,
-            attn: SelfAttention::load(ctx, store, &format!("{prefix}temporal_attn."), d, format)?,
+            embedding: vb.ctx().upload(&embedding)?,
+            norm: vb.pp("temporal_layer_norm1").layer_norm(d, cfg.layer_norm_eps)?,
+            attn: SelfAttention::load(&vb.pp("temporal_attn"), d)?,
         })
     }
 
-    /// h [F, N, D] -> h, in place:
+    /// Records h [F, N, D] -> h, in place:
     /// h += temporal_embedding[t] (frame t, every token);
     /// h = h + temporal_attn(temporal_layer_norm1(h)) over the frames at each token position.
-    fn forward(&self, rec: &mut Recorder, h: &GpuBuffer, s: &Shape, tmp: &Scratch) -> Result<()> {
+    fn record(&self, rec: &mut Recorder, h: &GpuBuffer, s: &Shape, tmp: &Scratch) -> Result<()> {
         add_broadcast_inplace(
             rec,
             s.values(),
@@ -297,37 +287,35 @@ impl Temporal {
             Span::of(&self.embedding),
             Span::of(h),
         )?;
-        self.norm.forward(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
-        self.attn.forward(rec, &tmp.normed, s, Sequences::FramesAtToken, tmp, &tmp.block_out)?;
+        self.norm.record(rec, Rows::dense(h, s.rows(), s.width), &tmp.normed)?;
+        self.attn.record(rec, &tmp.normed, s, Sequences::FramesAtToken, tmp, &tmp.block_out)?;
         add_inplace(rec, s.values(), Span::of(&tmp.block_out), Span::of(h))
     }
 }
 
 impl Embeddings {
-    fn load(
-        ctx: &GpuContext,
-        store: &WeightStore,
-        prefix: &str,
-        cfg: &VisionConfig,
-        format: WeightFormat,
-    ) -> Result<Self> {
+    /// Loads the `embeddings` scope.
+    fn load(vb: &VarBuilder, cfg: &VisionConfig) -> Result<Self> {
         let (d, c, p, n) = (cfg.hidden_size, cfg.num_channels, cfg.patch_size, cfg.tokens());
-        let conv = format!("{prefix}embeddings.patch_embedding");
-        if store.contains(&format!("{conv}.bias")) {
-            bail!("`{conv}.bias` is present: CLIP's patch embedding has no bias and this engine does not apply one");
+        let conv = vb.pp("patch_embedding");
+        if conv.contains("bias") {
+            bail!(
+                "`{}` is present: CLIP's patch embedding has no bias and this engine does not apply one",
+                conv.name("bias")
+            );
         }
-        let weight = store.f32(&format!("{conv}.weight"), &[d, c, p, p])?;
-        let class = store.f32(&format!("{prefix}embeddings.class_embedding"), &[d])?;
-        let mut base = store.f32(&format!("{prefix}embeddings.position_embedding.weight"), &[n, d])?;
+        let patch = conv.matrix("weight", &[d, c, p, p])?;
+        let class = vb.host("class_embedding", &[d])?;
+        let mut base = vb.host("position_embedding.weight", &[n, d])?;
         for (b, c) in base.iter_mut().zip(&class) {
             *b += c;
         }
-        Ok(Self { patch: Matrix::upload(ctx, &weight, d, c * p * p, format)?, base: ctx.upload(&base)? })
+        Ok(Self { patch, base: vb.ctx().upload(&base)? })
     }
 
-    /// pixels [F, C, S, S] -> out [F, N, D], via `patches` [F * grid^2, C*P*P]. `out` must
-    /// be zero-filled: CLS rows stay zero until the base is added.
-    fn forward(
+    /// Records pixels [F, C, S, S] -> out [F, N, D], via `patches` [F * grid^2, C*P*P].
+    /// `out` must be zero-filled: CLS rows stay zero until the base is added.
+    fn record(
         &self,
         rec: &mut Recorder,
         g: PatchGeometry,
@@ -348,48 +336,97 @@ impl Embeddings {
     }
 }
 
+/// What a recorded forward leaves on the GPU (valid once the recording is submitted).
+pub struct TowerStates {
+    /// [frames, tokens, width]: `hidden_states[feature_index]`, all tokens, CLS first; no
+    /// `post_layernorm` (as Video-LLaVA's features).
+    pub hidden: GpuBuffer,
+    /// [frames, width]: `post_layernorm` of each frame's CLS after the last layer.
+    pub pooled_frames: GpuBuffer,
+    pub clips: usize,
+    pub frames_per_clip: usize,
+    pub tokens: usize,
+    pub width: usize,
+}
+
+impl TowerStates {
+    fn frames(&self) -> usize {
+        self.clips * self.frames_per_clip
+    }
+
+    /// rows [clips * frames, width] -> [clips, width], the mean over each clip's frames
+    /// (an f32 sum, then one division).
+    fn mean_over_frames(&self, rows: &[f32]) -> Vec<f32> {
+        let (frames, width) = (self.frames_per_clip, self.width);
+        let mut out = vec![0.0f32; self.clips * width];
+        for (c, clip) in rows.chunks_exact(frames * width).enumerate() {
+            let acc = &mut out[c * width..(c + 1) * width];
+            for frame in clip.chunks_exact(width) {
+                for (a, v) in acc.iter_mut().zip(frame) {
+                    *a += v;
+                }
+            }
+            for a in acc.iter_mut() {
+                *a /= frames as f32;
+            }
+        }
+        out
+    }
+
+    /// [clips, width]: the pooled clip embeddings, read back.
+    pub fn pooled(&self, ctx: &GpuContext) -> Result<Vec<f32>> {
+        Ok(self.mean_over_frames(&ctx.read::<f32>(&self.pooled_frames, 0, self.frames() * self.width)?))
+    }
+
+    /// Everything, read back.
+    pub fn read(&self, ctx: &GpuContext) -> Result<VisionOutput> {
+        let pooled_frames = ctx.read::<f32>(&self.pooled_frames, 0, self.frames() * self.width)?;
+        Ok(VisionOutput {
+            hidden: ctx.read::<f32>(&self.hidden, 0, self.frames() * self.tokens * self.width)?,
+            pooled: self.mean_over_frames(&pooled_frames),
+            pooled_frames,
+            clips: self.clips,
+            frames: self.frames(),
+            tokens: self.tokens,
+            width: self.width,
+        })
+    }
+}
+
 impl VisionTower {
-    /// Loads the tower's tensors under `prefix` (e.g. `vision_model.`), checking every shape
-    /// against `cfg`. Linear and conv weights are stored in `format`; norms, biases and
+    /// Loads the tower from its scope (e.g. `vision_model`), checking every shape against
+    /// `cfg`. Linear and conv weights are stored in `vb`'s format; norms, biases and
     /// embeddings stay f32.
-    pub fn load(
-        ctx: &GpuContext,
-        store: &WeightStore,
-        prefix: &str,
-        cfg: VisionConfig,
-        format: WeightFormat,
-    ) -> Result<Self> {
+    pub fn load(vb: &VarBuilder, cfg: VisionConfig) -> Result<Self> {
         cfg.feature_index()?;
         let (d, eps) = (cfg.hidden_size, cfg.layer_norm_eps);
-        let layers = (0..cfg.num_layers)
-            .map(|i| EncoderLayer::load(ctx, store, &format!("{prefix}encoder.layers.{i}."), &cfg, format))
-            .collect::<Result<Vec<_>>>()?;
-        let extra = format!("{prefix}encoder.layers.{}.layer_norm1.weight", cfg.num_layers);
-        if store.contains(&extra) {
-            bail!("the checkpoint has `{extra}`: more layers than num_hidden_layers = {}", cfg.num_layers);
+        let encoder_layer = |i: usize| vb.pp(format!("encoder.layers.{i}"));
+        let layers = (0..cfg.num_layers).map(|i| EncoderLayer::load(&encoder_layer(i), &cfg)).collect::<Result<_>>()?;
+        let extra = encoder_layer(cfg.num_layers);
+        if extra.contains("layer_norm1.weight") {
+            bail!(
+                "the checkpoint has `{}`: more layers than num_hidden_layers = {}",
+                extra.name("layer_norm1.weight"),
+                cfg.num_layers
+            );
         }
         Ok(Self {
-            embeddings: Embeddings::load(ctx, store, prefix, &cfg, format)?,
-            pre_layrnorm: LayerNorm::load(ctx, store, &format!("{prefix}pre_layrnorm"), d, eps)?,
+            embeddings: Embeddings::load(&vb.pp("embeddings"), &cfg)?,
+            pre_layrnorm: vb.pp("pre_layrnorm").layer_norm(d, eps)?,
             layers,
-            post_layernorm: LayerNorm::load(ctx, store, &format!("{prefix}post_layernorm"), d, eps)?,
+            post_layernorm: vb.pp("post_layernorm").layer_norm(d, eps)?,
             cfg,
         })
     }
 
-    /// Frames per clip this tower requires (LanguageBind: `num_frames`), if any.
-    pub fn frames_per_clip(&self) -> Option<usize> {
-        self.cfg.temporal_frames
-    }
-
-    /// One video: pixels [frames, C, S, S] (normalised). A temporal tower needs
+    /// One video: pixels [frames, C, S, S] (normalised), read back. A temporal tower needs
     /// frames = `num_frames`.
     pub fn forward(&self, ctx: &GpuContext, pixels: &[f32], frames: usize) -> Result<VisionOutput> {
         self.forward_clips(ctx, pixels, 1, frames)
     }
 
     /// `clips` videos of `frames_per_clip` frames each: pixels [clips * frames, C, S, S],
-    /// clip-major. Frames of different clips never attend to each other.
+    /// clip-major, uploaded, run in one submit and read back.
     pub fn forward_clips(
         &self,
         ctx: &GpuContext,
@@ -397,29 +434,64 @@ impl VisionTower {
         clips: usize,
         frames_per_clip: usize,
     ) -> Result<VisionOutput> {
+        let pixels = self.upload_pixels(ctx, pixels, clips, frames_per_clip)?;
+        let mut rec = Recorder::new(ctx);
+        let states = self.record(ctx, &mut rec, &pixels, clips, frames_per_clip)?;
+        rec.submit()?;
+        states.read(ctx)
+    }
+
+    /// Uploads pixels [clips * frames_per_clip, C, S, S], checking their count.
+    pub fn upload_pixels(
+        &self,
+        ctx: &GpuContext,
+        pixels: &[f32],
+        clips: usize,
+        frames_per_clip: usize,
+    ) -> Result<GpuBuffer> {
+        self.check_clips(clips, frames_per_clip)?;
         let cfg = &self.cfg;
-        if clips == 0 || frames_per_clip == 0 {
-            bail!("video tower: no frames given");
-        }
-        if let Some(t) = cfg.temporal_frames {
-            if frames_per_clip != t {
-                bail!("video tower: {frames_per_clip} frames per video, but this tower's temporal attention is built for num_frames = {t}");
-            }
-        }
-        let s = Shape { clips, frames_per_clip, tokens: cfg.tokens(), width: cfg.hidden_size, heads: cfg.num_heads };
+        let frames = clips * frames_per_clip;
         let frame_len = cfg.num_channels * cfg.image_size * cfg.image_size;
-        if pixels.len() != s.frames() * frame_len {
+        if pixels.len() != frames * frame_len {
             bail!(
-                "video tower: {} pixel values, expected {} frames x {} x {} x {} = {}",
+                "video tower: {} pixel values, expected {frames} frames x {} x {} x {} = {}",
                 pixels.len(),
-                s.frames(),
                 cfg.num_channels,
                 cfg.image_size,
                 cfg.image_size,
-                s.frames() * frame_len
+                frames * frame_len
             );
         }
-        let feature_index = cfg.feature_index()?;
+        ctx.upload(pixels)
+    }
+
+    fn check_clips(&self, clips: usize, frames_per_clip: usize) -> Result<()> {
+        if clips == 0 || frames_per_clip == 0 {
+            bail!("video tower: no frames given");
+        }
+        match self.cfg.temporal_frames {
+            Some(t) if frames_per_clip != t => bail!(
+                "video tower: {frames_per_clip} frames per video, but this tower's temporal attention is built for num_frames = {t}"
+            ),
+            _ => Ok(()),
+        }
+    }
+
+    /// Records the forward of `clips` videos of `frames_per_clip` frames each (pixels as
+    /// [`VisionTower::upload_pixels`] gives them). Frames of different clips never attend
+    /// to each other.
+    pub fn record(
+        &self,
+        ctx: &GpuContext,
+        rec: &mut Recorder,
+        pixels: &GpuBuffer,
+        clips: usize,
+        frames_per_clip: usize,
+    ) -> Result<TowerStates> {
+        self.check_clips(clips, frames_per_clip)?;
+        let cfg = &self.cfg;
+        let s = Shape { clips, frames_per_clip, tokens: cfg.tokens(), width: cfg.hidden_size, heads: cfg.num_heads };
         let geometry = PatchGeometry {
             frames: s.frames(),
             channels: cfg.num_channels,
@@ -427,7 +499,10 @@ impl VisionTower {
             width: cfg.image_size,
             patch: cfg.patch_size,
         };
-        let pixels = ctx.upload(pixels)?;
+        if pixels.len != s.frames() * geometry.channels * geometry.height * geometry.width {
+            bail!("video tower: a pixel buffer of {} values for {} frames", pixels.len, s.frames());
+        }
+        let feature_index = cfg.feature_index()?;
         let patches = ctx.scratch(s.frames() * geometry.patches_per_frame() * geometry.row_len())?;
         let embedded = ctx.zeros(s.values())?;
         let h = ctx.scratch(s.values())?;
@@ -435,15 +510,14 @@ impl VisionTower {
         let pooled_frames = ctx.scratch(s.frames() * s.width)?;
         let tmp = Scratch::new(ctx, &s, cfg.intermediate_size)?;
 
-        let mut rec = Recorder::new(ctx);
-        self.embeddings.forward(&mut rec, geometry, &pixels, &patches, &s, &embedded)?;
+        self.embeddings.record(rec, geometry, pixels, &patches, &s, &embedded)?;
         // hidden_states[0] = pre_layrnorm(embeddings)
-        self.pre_layrnorm.forward(&mut rec, Rows::dense(&embedded, s.rows(), s.width), &h)?;
+        self.pre_layrnorm.record(rec, Rows::dense(&embedded, s.rows(), s.width), &h)?;
         if feature_index == 0 {
             rec.copy(&h, 0, &selected, 0, s.values());
         }
         for (i, layer) in self.layers.iter().enumerate() {
-            layer.forward(&mut rec, &h, &s, &tmp)?;
+            layer.record(rec, &h, &s, &tmp)?;
             // hidden_states[i + 1] = output of layer i
             if feature_index == i + 1 {
                 rec.copy(&h, 0, &selected, 0, s.values());
@@ -451,30 +525,7 @@ impl VisionTower {
         }
         // pooled per frame = post_layernorm(CLS of the last layer's output)
         let cls_rows = Rows { buf: &h, offset: 0, rows: s.frames(), stride: s.tokens * s.width };
-        self.post_layernorm.forward(&mut rec, cls_rows, &pooled_frames)?;
-        rec.submit()?;
-
-        let hidden = ctx.read::<f32>(&selected, 0, s.values())?;
-        let pooled_frames = ctx.read::<f32>(&pooled_frames, 0, s.frames() * s.width)?;
-        let pooled = mean_over_frames(&pooled_frames, clips, frames_per_clip, s.width);
-        Ok(VisionOutput { hidden, pooled_frames, pooled, clips, frames: s.frames(), tokens: s.tokens, width: s.width })
+        self.post_layernorm.record(rec, cls_rows, &pooled_frames)?;
+        Ok(TowerStates { hidden: selected, pooled_frames, clips, frames_per_clip, tokens: s.tokens, width: s.width })
     }
-}
-
-/// rows [clips * frames, width] -> [clips, width], the mean over each clip's frames
-/// (an f32 sum, then one division).
-fn mean_over_frames(rows: &[f32], clips: usize, frames: usize, width: usize) -> Vec<f32> {
-    let mut out = vec![0.0f32; clips * width];
-    for (c, clip) in rows.chunks_exact(frames * width).enumerate() {
-        let acc = &mut out[c * width..(c + 1) * width];
-        for frame in clip.chunks_exact(width) {
-            for (a, v) in acc.iter_mut().zip(frame) {
-                *a += v;
-            }
-        }
-        for a in acc.iter_mut() {
-            *a /= frames as f32;
-        }
-    }
-    out
 }

@@ -1,0 +1,101 @@
+//! Tensors of a checkpoint by scoped name, in the spirit of candle's `VarBuilder`: a model
+//! loads `vb.pp("self_attn").linear("q_proj", out, in, true)` instead of formatting
+//! `"{prefix}.self_attn.q_proj.weight"` at each call. Every read checks the stored shape
+//! against the expected one, so a missing or mis-shaped tensor is an error naming it.
+
+use std::fmt::Display;
+
+use anyhow::{Context, Result};
+
+use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
+use crate::kernels::Matrix;
+use crate::models::layers::{LayerNorm, Linear};
+use crate::progress::{Progress, Silent};
+use crate::weights::WeightStore;
+
+/// A view of a [`WeightStore`] under a name prefix, uploading to one GPU context. Weight
+/// matrices are stored in `format`; vectors (norms, biases, embeddings) stay f32.
+#[derive(Clone)]
+pub struct VarBuilder<'a> {
+    ctx: &'a GpuContext,
+    store: &'a WeightStore,
+    format: WeightFormat,
+    progress: &'a dyn Progress,
+    /// Names below this builder are `{prefix}.{name}` (or `name` at the root).
+    prefix: String,
+}
+
+impl<'a> VarBuilder<'a> {
+    /// The root of `store` (no prefix).
+    pub fn new(ctx: &'a GpuContext, store: &'a WeightStore, format: WeightFormat) -> Self {
+        Self { ctx, store, format, progress: &Silent, prefix: String::new() }
+    }
+
+    /// The same builder, advancing `progress` by one step per tensor read (named in the
+    /// report); the caller starts and finishes the job.
+    pub fn with_progress(self, progress: &'a dyn Progress) -> Self {
+        Self { progress, ..self }
+    }
+
+    /// The scope `name` below this one (`name` may itself hold dots).
+    pub fn pp(&self, name: impl Display) -> Self {
+        Self { prefix: self.name(name), ..self.clone() }
+    }
+
+    pub fn ctx(&self) -> &'a GpuContext {
+        self.ctx
+    }
+
+    /// The full name of `name` in this scope.
+    pub fn name(&self, name: impl Display) -> String {
+        if self.prefix.is_empty() {
+            name.to_string()
+        } else {
+            format!("{}.{name}", self.prefix)
+        }
+    }
+
+    pub fn contains(&self, name: impl Display) -> bool {
+        self.store.contains(&self.name(name))
+    }
+
+    /// Reads `name` as f32 values on the host, checking its shape.
+    pub fn host(&self, name: impl Display, shape: &[usize]) -> Result<Vec<f32>> {
+        self.read(&self.name(name), shape)
+    }
+
+    fn read(&self, full_name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        self.progress.advance(1, full_name);
+        self.store.f32(full_name, shape)
+    }
+
+    /// Uploads `name` (f32), checking its shape.
+    pub fn tensor(&self, name: impl Display, shape: &[usize]) -> Result<GpuBuffer> {
+        self.ctx.upload(&self.host(name, shape)?)
+    }
+
+    /// Uploads the weight matrix `name` of shape `shape` in this builder's format, as
+    /// `shape[0]` rows of the remaining dimensions flattened (a conv weight [D, C, P, P]
+    /// becomes [D, C*P*P]).
+    pub fn matrix(&self, name: impl Display, shape: &[usize]) -> Result<Matrix> {
+        let full = self.name(name);
+        let data = self.read(&full, shape)?;
+        let rows = shape[0];
+        let cols = shape[1..].iter().product();
+        Matrix::upload(self.ctx, &data, rows, cols, self.format).with_context(|| format!("uploading `{full}`"))
+    }
+
+    /// PyTorch `nn.Linear(in_width, out_width, bias)` under `name`: `name.weight`
+    /// [out_width, in_width] and, with `bias`, `name.bias` [out_width].
+    pub fn linear(&self, name: impl Display, out_width: usize, in_width: usize, bias: bool) -> Result<Linear> {
+        let vb = self.pp(name);
+        let weight = vb.matrix("weight", &[out_width, in_width])?;
+        let bias = if bias { Some(vb.tensor("bias", &[out_width])?) } else { None };
+        Ok(Linear { weight, bias })
+    }
+
+    /// PyTorch `nn.LayerNorm(width, eps)` in this scope: `weight` and `bias` [width].
+    pub fn layer_norm(&self, width: usize, eps: f32) -> Result<LayerNorm> {
+        Ok(LayerNorm { weight: self.tensor("weight", &[width])?, bias: self.tensor("bias", &[width])?, width, eps })
+    }
+}
