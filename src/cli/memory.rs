@@ -8,7 +8,7 @@
 //!   its retrieval input (pooled video ++ 28 signal values) and embedded by the retriever;
 //!   the entries (with their preprocessed u8 frames) are streamed into one atomic commit.
 //!   The header records the model's and the retriever's fingerprints
-//!   ([`crate::models::fingerprint::model_fingerprint`], [`crate::models::fingerprint::retriever_fingerprint`]).
+//!   ([`crate::models::model_dir::ModelDir::fingerprint`], [`crate::models::fingerprint::retriever_fingerprint`]).
 //! - `add --memory MEM --data MORE.jsonl [--replace]`: the same pipeline; ids already in the
 //!   memory are refused (before anything is encoded) unless `--replace`. The model and
 //!   retriever are the ones the memory was built with (`MEM/sources.json`, written by

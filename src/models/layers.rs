@@ -27,7 +27,7 @@ impl Linear {
     }
 }
 
-/// `LayerNorm(width, eps)` with its affine `weight` and `bias` [width].
+/// `LayerNorm(width, eps)` with its affine `weight` and `bias` `[width]`.
 pub struct LayerNorm {
     pub weight: GpuBuffer,
     pub bias: GpuBuffer,

@@ -86,7 +86,7 @@ impl<'a> VarBuilder<'a> {
     }
 
     /// PyTorch `nn.Linear(in_width, out_width, bias)` under `name`: `name.weight`
-    /// [out_width, in_width] and, with `bias`, `name.bias` [out_width].
+    /// [out_width, in_width] and, with `bias`, `name.bias` `[out_width]`.
     pub fn linear(&self, name: impl Display, out_width: usize, in_width: usize, bias: bool) -> Result<Linear> {
         let vb = self.pp(name);
         let weight = vb.matrix("weight", &[out_width, in_width])?;
@@ -94,7 +94,7 @@ impl<'a> VarBuilder<'a> {
         Ok(Linear { weight, bias })
     }
 
-    /// PyTorch `nn.LayerNorm(width, eps)` in this scope: `weight` and `bias` [width].
+    /// PyTorch `nn.LayerNorm(width, eps)` in this scope: `weight` and `bias` `[width]`.
     pub fn layer_norm(&self, width: usize, eps: f32) -> Result<LayerNorm> {
         Ok(LayerNorm { weight: self.tensor("weight", &[width])?, bias: self.tensor("bias", &[width])?, width, eps })
     }
