@@ -14,3 +14,4 @@ mod naga_validation;
 mod norm;
 mod topk;
 mod train;
+mod video_rows;

@@ -25,6 +25,7 @@ use ragdrive_data::manifest::{read_manifest, Clip};
 use serde::Deserialize;
 
 use super::print::{print_inference, print_opened};
+use super::progress::Bars;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -113,7 +114,7 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
         ..Default::default()
     };
     let ctx = GpuContext::new(adapter)?;
-    let pipeline = Pipeline::open(&ctx, options)?;
+    let pipeline = Pipeline::open(&ctx, options, &Bars::loading())?;
     print_opened(&ctx, &pipeline);
     let scheduler = pipeline.scheduler(&ctx)?;
     let memory_len = pipeline.memory.as_ref().map_or(0, |m| m.len());

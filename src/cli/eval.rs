@@ -40,7 +40,7 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
     let manifest = ManifestClips::read_explained(&args.data)?;
     let clips = manifest.clips.iter().take(args.limit.unwrap_or(usize::MAX)).collect();
     let ctx = GpuContext::new(adapter)?;
-    let pipeline = Pipeline::open(&ctx, args.pipeline.options())?;
+    let pipeline = Pipeline::open(&ctx, args.pipeline.options(), &Bars::loading())?;
     print_opened(&ctx, &pipeline);
     let mut run = EvalRun::open(&ctx, &pipeline, clips, &args.data, &args.out)?;
     let (done, total) = (run.done(), run.clips().len());

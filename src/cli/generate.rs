@@ -11,6 +11,7 @@ use serde::Serialize;
 
 use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::{prompt_input, PixelInput};
+use super::progress::Bars;
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
@@ -76,7 +77,7 @@ pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
         sampling: Sampling { temperature: args.temperature, top_p: args.top_p, seed: args.seed },
         context: args.context,
     };
-    let out = generate(&ctx, &options)?;
+    let out = generate(&ctx, &options, &Bars::loading())?;
     eprintln!("{}; weights {:?}", ctx.describe(), out.weights);
     if args.json {
         let text = out.text.unwrap_or_default();

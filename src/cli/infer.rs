@@ -14,6 +14,7 @@ use ragdrive::pipeline::Query;
 use super::inputs::QueryArgs;
 use super::pipeline_args::PipelineArgs;
 use super::print::{print_inference, print_opened};
+use super::progress::Bars;
 
 #[derive(Args, Debug)]
 pub struct InferArgs {
@@ -32,7 +33,7 @@ pub struct InferArgs {
 pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
     let query = QueryClip::load(&args.query.source()?)?;
     let ctx = GpuContext::new(adapter)?;
-    let pipeline = Pipeline::open(&ctx, args.pipeline.options())?;
+    let pipeline = Pipeline::open(&ctx, args.pipeline.options(), &Bars::loading())?;
     print_opened(&ctx, &pipeline);
     let scheduler = pipeline.scheduler(&ctx)?;
     let q = Query::from_clip(&pipeline.model, &query.clip)?;

@@ -10,6 +10,7 @@ use ragdrive::weights::write_f32_tensors;
 
 use super::args::WeightsArgs;
 use super::inputs::prompt_ids;
+use super::progress::Bars;
 
 #[derive(Debug, Args)]
 pub struct ProbeLmArgs {
@@ -31,7 +32,7 @@ pub struct ProbeLmArgs {
 pub fn run(args: &ProbeLmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let ids = prompt_ids(args.ids.as_deref(), args.ids_file.as_deref())?;
-    let out = lm_logits(&ctx, &args.model, args.weights.format(), &ids)?;
+    let out = lm_logits(&ctx, &args.model, args.weights.format(), &ids, &Bars::loading())?;
     write_f32_tensors(&args.out, &[("logits", vec![out.positions, out.vocab], &out.logits)])?;
     eprintln!("wrote logits [{}, {}] to {}", out.positions, out.vocab, args.out.display());
     Ok(())

@@ -16,6 +16,7 @@ use ragdrive::weights::write_f32_tensors;
 
 use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::{prompt_input, PixelInput};
+use super::progress::Bars;
 
 #[derive(Debug, Args)]
 #[command(group(clap::ArgGroup::new("video_input").required(true).args(["pixels", "frames", "video"])))]
@@ -54,7 +55,7 @@ pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
         budget: args.budget.budget(),
     };
     let prompt = prompt_input(args.prompt.as_deref(), args.ids.as_deref(), args.ids_file.as_deref())?;
-    let out = mllm_logits(&ctx, &model, &prompt, &args.input.required()?)?;
+    let out = mllm_logits(&ctx, &model, &prompt, &args.input.required()?, &Bars::loading())?;
     let (n, vocab) = (out.positions, out.vocab);
     write_f32_tensors(&args.out, &[("logits", vec![n, vocab], &out.logits)])?;
     eprintln!(

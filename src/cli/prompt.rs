@@ -14,6 +14,7 @@ use serde::Serialize;
 use super::inputs::QueryArgs;
 use super::pipeline_args::PipelineArgs;
 use super::print::print_opened;
+use super::progress::Bars;
 
 #[derive(Args, Debug)]
 pub struct PromptArgs {
@@ -48,7 +49,7 @@ struct PromptReport {
 pub fn run(args: &PromptArgs, adapter: Option<&str>) -> Result<()> {
     let query = QueryClip::load(&args.query.source()?)?;
     let ctx = GpuContext::new(adapter)?;
-    let pipeline = Pipeline::open(&ctx, args.pipeline.options())?;
+    let pipeline = Pipeline::open(&ctx, args.pipeline.options(), &Bars::loading())?;
     print_opened(&ctx, &pipeline);
     let scheduler = pipeline.scheduler(&ctx)?;
     let q = Query::from_clip(&pipeline.model, &query.clip)?;

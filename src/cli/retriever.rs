@@ -178,7 +178,7 @@ fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
         ..TrainOptions::default()
     };
     eprintln!("training on {} samples of {} values on {}", set.len(), set.input_dim, ctx.describe());
-    let outcome = train(&ctx, &set, &options, !args.quiet)?;
+    let outcome = train(&ctx, &set, &options, &Bars::shown_if(!args.quiet))?;
     outcome.params.save(&args.out)?;
     match outcome.epochs.last() {
         Some(last) => eprintln!(

@@ -15,6 +15,7 @@ pub mod norm;
 pub mod rope;
 pub mod topk;
 pub mod train;
+pub mod video_rows;
 pub mod views;
 
 use crate::gpu::Kernel;
@@ -40,4 +41,5 @@ pub const ALL: &[&Kernel] = &[
     &train::column_sums::COLUMN_SUMS,
     &train::gemm::GEMM,
     &train::triplet::TRIPLET,
+    &video_rows::VIDEO_ROWS,
 ];

@@ -13,7 +13,6 @@ use ragdrive_memory::FrameGeometry;
 
 use super::manifest::ManifestClips;
 use crate::gpu::{GpuContext, WeightFormat};
-use crate::models::fingerprint::model_fingerprint;
 use crate::models::llama::choose_format;
 use crate::models::retriever::train::data::TrainingSet;
 use crate::models::vision::VisionModel;
@@ -61,7 +60,7 @@ impl ClipEncoder {
     }
 
     pub fn fingerprint(&self) -> Result<String> {
-        model_fingerprint(&self.model, &self.model_dir)
+        Ok(self.model.fingerprint.clone())
     }
 
     /// Width of the pooled video embedding.

@@ -50,7 +50,7 @@ fn run_config(pipeline: &Pipeline, scheduler: &Scheduler, data: &Path) -> Value 
     let memory = scheduler.retrieval.as_ref().map(|r| r.memory);
     let o = &pipeline.options;
     serde_json::to_value(RunConfig {
-        model_fingerprint: scheduler.model.fingerprint.clone(),
+        model_fingerprint: scheduler.model.vision.fingerprint.clone(),
         memory: memory.map(|m| m.dir().display().to_string()),
         memory_generation: memory.map(|m| m.generation()),
         k: scheduler.options.k,

@@ -9,8 +9,9 @@ use anyhow::Result;
 use super::video_input::{one_video_prompt, PromptInput, VideoInput};
 use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::llama::{choose_format, LanguageModel, Sampling, Session};
-use crate::models::multimodal::{positions, segments, MultimodalModel, Part, VideoRows};
+use crate::models::multimodal::{positions, segments, LoadOptions, MultimodalModel, Part, VideoRows};
 use crate::models::video_features::VideoTokenBudget;
+use crate::progress::Progress;
 
 #[derive(Debug, Clone)]
 pub struct GenerateOptions {
@@ -47,27 +48,32 @@ struct Prepared {
     rows_per_video: usize,
 }
 
-fn prepare(ctx: &GpuContext, options: &GenerateOptions, format: WeightFormat) -> Result<Prepared> {
+fn prepare(
+    ctx: &GpuContext,
+    options: &GenerateOptions,
+    format: WeightFormat,
+    progress: &dyn Progress,
+) -> Result<Prepared> {
     let Some(video) = &options.video else {
-        let lm = LanguageModel::open(ctx, &options.model, format)?;
+        let lm = LanguageModel::open(ctx, &options.model, format, progress)?;
         let ids = match &options.prompt {
             PromptInput::Text(text) => lm.encode(text, true)?,
             PromptInput::Ids(ids) => ids.clone(),
         };
         return Ok(Prepared { lm, parts: vec![Part::Tokens(ids)], videos: Vec::new(), rows_per_video: 0 });
     };
-    let model =
-        MultimodalModel::open(ctx, &options.model, options.video_tower.as_deref(), format, format, options.budget)?;
+    let load = LoadOptions { progress, ..LoadOptions::new(format, options.budget) };
+    let model = MultimodalModel::open(ctx, &options.model, options.video_tower.as_deref(), &load)?;
     let (parts, videos) = one_video_prompt(ctx, &model, &options.prompt, video)?;
     let rows_per_video = model.rows_per_video();
     Ok(Prepared { lm: model.lm, parts, videos, rows_per_video })
 }
 
 /// Continues the prompt; stops at an EOS id, at the text `</s>` in the decoded
-/// continuation, or after `max_new_tokens`.
-pub fn generate(ctx: &GpuContext, options: &GenerateOptions) -> Result<Generated> {
+/// continuation, or after `max_new_tokens`; `progress` receives the model's loading.
+pub fn generate(ctx: &GpuContext, options: &GenerateOptions, progress: &dyn Progress) -> Result<Generated> {
     let weights = choose_format(ctx, options.weights);
-    let Prepared { lm, parts, videos, rows_per_video } = prepare(ctx, options, weights)?;
+    let Prepared { lm, parts, videos, rows_per_video } = prepare(ctx, options, weights, progress)?;
     let prompt_positions = positions(&parts, rows_per_video);
     let context = options.context.unwrap_or(lm.model.cfg.max_position_embeddings);
     let mut session = Session::new(ctx, &lm.model, context, options.sampling.clone())?;

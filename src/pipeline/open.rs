@@ -11,9 +11,10 @@ use super::scheduler::{Options, Retrieval, Scheduler};
 use super::sources::{check_built_with, memory_weights, MemorySources};
 use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::llama::choose_format;
-use crate::models::multimodal::MultimodalModel;
+use crate::models::multimodal::{LoadOptions, MultimodalModel};
 use crate::models::retriever::Retriever;
 use crate::models::video_features::VideoTokenBudget;
+use crate::progress::Progress;
 use crate::retrieval::RetrievalKey;
 
 /// Where the model, memory and retriever come from and how queries run.
@@ -51,7 +52,8 @@ pub struct Pipeline {
 impl Pipeline {
     /// Opens the model and (for `run.k > 0`) the memory and retriever, checking that the
     /// memory was built with this model's tower and its embeddings with this retriever.
-    pub fn open(ctx: &GpuContext, options: PipelineOptions) -> Result<Self> {
+    /// Opens model, memory and retriever; `progress` receives the decoder's loading.
+    pub fn open(ctx: &GpuContext, options: PipelineOptions, progress: &dyn Progress) -> Result<Self> {
         let memory = match (&options.memory, options.run.k) {
             (_, 0) => None,
             (Some(dir), _) => Some(Memory::open(dir)?),
@@ -67,12 +69,12 @@ impl Pipeline {
             Some(memory) => memory_weights(memory.dir())?,
             None => weights,
         };
-        let model =
-            MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), weights, tower_weights, options.budget)
-                .with_context(|| format!("opening model {}", model_dir.display()))?;
+        let load = LoadOptions { decoder: weights, tower: tower_weights, budget: options.budget, progress };
+        let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), &load)
+            .with_context(|| format!("opening model {}", model_dir.display()))?;
         let retriever = match &memory {
             Some(memory) => {
-                check_built_with(memory, &model_dir, &model.fingerprint, frame_geometry(&model.preprocess()))?;
+                check_built_with(memory, &model_dir, &model.vision.fingerprint, frame_geometry(&model.preprocess()))?;
                 match options.key {
                     RetrievalKey::Hybrid => Some(options.sources.retriever(ctx, memory)?),
                     RetrievalKey::Video => None,

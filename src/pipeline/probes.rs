@@ -12,10 +12,12 @@ use crate::gpu::{GpuContext, WeightFormat};
 use crate::kernels::topk::MAX_K;
 use crate::kernels::Matrix;
 use crate::models::llama::{choose_format, LanguageModel, Sampling, Segment, Session};
-use crate::models::multimodal::{positions, segments, MultimodalModel};
+use crate::models::model_dir::Layout;
+use crate::models::multimodal::{positions, segments, LoadOptions, MultimodalModel};
 use crate::models::retriever::io::read_matrix;
 use crate::models::video_features::VideoTokenBudget;
-use crate::models::vision::{Layout, VisionModel};
+use crate::models::vision::VisionModel;
+use crate::progress::Progress;
 use crate::retrieval::{exact_topk, normalise_rows};
 
 /// A model directory as the probes open it.
@@ -39,8 +41,14 @@ pub struct Logits {
 }
 
 /// `probe lm`: the logits of the language model in `model_dir` for every position of `ids`.
-pub fn lm_logits(ctx: &GpuContext, model_dir: &Path, weights: Option<WeightFormat>, ids: &[u32]) -> Result<Logits> {
-    let lm = LanguageModel::open(ctx, model_dir, choose_format(ctx, weights))?;
+pub fn lm_logits(
+    ctx: &GpuContext,
+    model_dir: &Path,
+    weights: Option<WeightFormat>,
+    ids: &[u32],
+    progress: &dyn Progress,
+) -> Result<Logits> {
+    let lm = LanguageModel::open(ctx, model_dir, choose_format(ctx, weights), progress)?;
     let mut session = Session::new(ctx, &lm.model, lm.model.cfg.max_position_embeddings, Sampling::default())?;
     session.prefill(&[Segment::Tokens(ids)])?;
     let logits = session.logits(ids.len())?;
@@ -48,9 +56,16 @@ pub fn lm_logits(ctx: &GpuContext, model_dir: &Path, weights: Option<WeightForma
 }
 
 /// `probe mllm`: a Video-LLaVA model's logits for every position of a prompt with one video.
-pub fn mllm_logits(ctx: &GpuContext, model: &ProbeModel, prompt: &PromptInput, video: &VideoInput) -> Result<Logits> {
+pub fn mllm_logits(
+    ctx: &GpuContext,
+    model: &ProbeModel,
+    prompt: &PromptInput,
+    video: &VideoInput,
+    progress: &dyn Progress,
+) -> Result<Logits> {
     let format = choose_format(ctx, model.weights);
-    let mm = MultimodalModel::open(ctx, &model.dir, model.video_tower.as_deref(), format, format, model.budget)?;
+    let options = LoadOptions { progress, ..LoadOptions::new(format, model.budget) };
+    let mm = MultimodalModel::open(ctx, &model.dir, model.video_tower.as_deref(), &options)?;
     let (parts, videos) = one_video_prompt(ctx, &mm, prompt, video)?;
     let n = positions(&parts, mm.rows_per_video());
     let mut session = Session::new(ctx, &mm.lm.model, n, Sampling::default())?;
@@ -100,15 +115,14 @@ pub fn vision(ctx: &GpuContext, model: &ProbeModel, video: &VideoInput) -> Resul
     let vm = VisionModel::open(ctx, &model.dir, model.video_tower.as_deref(), choose_format(ctx, model.weights))?;
     let cfg = &vm.tower.cfg;
     let input = video.load(cfg)?;
-    let out = vm.tower.forward(ctx, &input.pixels, input.frames)?;
-    let projected = match &vm.projector {
-        Some(projector) => {
-            let tokens = model.budget.layout(cfg, input.frames)?;
-            let rows = tokens.select(&out.hidden, 1)?;
-            let projected = projector.forward(ctx, &rows, tokens.rows_per_video())?;
-            Some((vec![tokens.rows_per_video(), projector.out_width()], projected))
+    let tokens = vm.projector.as_ref().map(|_| model.budget.layout(cfg, input.frames)).transpose()?;
+    let features = vm.forward(ctx, &input.pixels, input.frames, tokens.as_ref())?;
+    let out = features.tower;
+    let projected = match (features.projected, &vm.projector, &tokens) {
+        (Some(data), Some(projector), Some(tokens)) => {
+            Some((vec![tokens.rows_per_video(), projector.out_width()], data))
         }
-        None => None,
+        _ => None,
     };
     let pixel_values = input
         .preprocessed

@@ -106,6 +106,5 @@ pub fn one_video_prompt(
     if input.frames != model.frames_per_video() {
         bail!("the video has {} frames; this model takes {} per video", input.frames, model.frames_per_video());
     }
-    let encoded = model.encode_videos(ctx, &input.pixels, 1)?;
-    Ok((parts, vec![model.upload_rows(ctx, &encoded.projected)?]))
+    Ok((parts, model.encode_videos(ctx, &input.pixels, 1)?.rows))
 }

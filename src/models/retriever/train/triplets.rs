@@ -7,6 +7,7 @@ use ragdrive_memory::tfidf::{mine, MiningConfig, TfidfMatrix};
 use super::data::TrainingSet;
 use super::network::TripletBatch;
 use super::rng::SplitMix64;
+use crate::progress::Progress;
 
 /// An anchor with the samples mined for it (indices into the training set).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -34,8 +35,9 @@ pub fn split(n: usize, fraction: f64, rng: &mut SplitMix64) -> (Vec<usize>, Vec<
 
 /// Mines positives and negatives among `subset` only (TF-IDF fitted on the subset's
 /// texts, as RAG-Driver fits it on its training set). Anchors left without a positive or
-/// a negative (possible in very small sets) are dropped.
-pub fn mine_subset(set: &TrainingSet, subset: &[usize], progress: &dyn crate::progress::Progress) -> Vec<Candidates> {
+/// a negative (possible in very small sets) are dropped. `progress` advances by one per
+/// anchor.
+pub fn mine_subset(set: &TrainingSet, subset: &[usize], progress: &dyn Progress) -> Vec<Candidates> {
     let texts: Vec<&str> = subset.iter().map(|&i| set.texts[i].as_str()).collect();
     let matrix = TfidfMatrix::fit_transform(&texts);
     mine(&matrix, &MiningConfig::default(), progress)
