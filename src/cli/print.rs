@@ -20,6 +20,9 @@ pub fn print_opened(ctx: &GpuContext, pipeline: &Pipeline) {
 
 /// Prints one inference as text, with the ground truth where known.
 pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
+    for note in inf.examples.iter().filter_map(|e| e.cache_note.as_ref()) {
+        eprintln!("note: {note}");
+    }
     for (n, ex) in inf.examples.iter().enumerate() {
         println!(
             "example {n}: {} (similarity {:.4}{})",

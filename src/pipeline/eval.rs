@@ -141,6 +141,9 @@ impl<'a> EvalRun<'a> {
         let result = (|| {
             for clip in todo {
                 let inference = self.scheduler.infer_clip(clip).with_context(|| format!("clip {:?}", clip.id))?;
+                for note in inference.examples.iter().filter_map(|e| e.cache_note.as_ref()) {
+                    progress.note(note);
+                }
                 self.lines.push(serde_json::to_string(&inference)?);
                 self.results.push(inference);
                 self.save()?;

@@ -32,7 +32,7 @@ use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::fingerprint::retriever_fingerprint;
 use crate::models::retriever::Retriever;
 use crate::progress::Progress;
-use crate::retrieval::{memory_signals, MemoryIndex, RetrievalKey, SIGNAL_KEY_LEN};
+use crate::retrieval::{MemoryIndex, RetrievalKey, SIGNAL_KEY_LEN};
 
 /// What [`build`] makes.
 #[derive(Debug, Clone)]
@@ -311,7 +311,7 @@ fn append_clips(
                     id: clip.id.clone(),
                     embedding: embeddings[j * d..(j + 1) * d].to_vec(),
                     retrieval_input: inputs[j * width..(j + 1) * width].to_vec(),
-                    signals: memory_signals(&clip.signals),
+                    signals: clip.signals,
                     action: clip.action.clone().unwrap_or_default(),
                     justification: clip.justification.clone().unwrap_or_default(),
                     source: source_text(&clip.source),

@@ -26,10 +26,10 @@
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use ragdrive_core::signals::Signals;
 use ragdrive_data::frames::{load_clip, PreprocessedClip};
 use ragdrive_data::manifest::Clip;
 use ragdrive_data::prompt::{Conversation, IclExample, QUESTIONS};
-use ragdrive_data::signals::Signals;
 use ragdrive_memory::{Memory, VideoCache};
 use serde::{Deserialize, Serialize};
 
@@ -120,10 +120,15 @@ pub struct Example {
     pub similarity: f32,
     pub action: String,
     pub justification: String,
-    #[serde(skip, default = "no_signals")]
+    /// Not in results files (read back as zeros: the prompt is not rebuilt from them).
+    #[serde(skip)]
     pub signals: Signals,
     /// Whether its video came from the cache of encoded videos.
     pub cached: bool,
+    /// Why its freshly encoded video could not be cached (derived data: it only costs time
+    /// next query), for the caller to show.
+    #[serde(skip)]
+    pub cache_note: Option<String>,
 }
 
 /// One question and its answer.
@@ -307,8 +312,9 @@ impl<'a> Scheduler<'a> {
                     similarity: hit.score,
                     action: r.action.clone(),
                     justification: r.justification.clone(),
-                    signals: prompt_signals(&r.signals),
+                    signals: r.signals,
                     cached: false,
+                    cache_note: None,
                 }
             })
             .collect())
@@ -347,7 +353,8 @@ impl<'a> Scheduler<'a> {
                 let data = rows.read(self.ctx)?;
                 // The cache is derived data: a read-only memory directory only costs time.
                 if let Err(e) = cache.put(&examples[i].id, fingerprint, rows.rows as u32, width as u32, &data) {
-                    eprintln!("note: cannot cache the encoded video of {:?}: {e}", examples[i].id);
+                    examples[i].cache_note =
+                        Some(format!("cannot cache the encoded video of {:?}: {e}", examples[i].id));
                 }
                 videos[i] = Some(rows);
             }
@@ -486,14 +493,4 @@ fn turn_budget(max_new: usize, context: usize, used: usize, later: &[Vec<u32>], 
     let reserved: usize = later[turn..].iter().map(Vec::len).sum::<usize>() + remaining_turns;
     let free = context.saturating_sub(used + reserved);
     max_new.min(free / remaining_turns).max(1)
-}
-
-/// A memory entry's signals as the prompt prints them.
-fn prompt_signals(s: &ragdrive_memory::Signals) -> Signals {
-    Signals { speed: s.speed, curvature: s.curvature, acceleration: s.acceleration, course: s.course }
-}
-
-/// Signals of an example read back from a results file (the prompt is not rebuilt from it).
-fn no_signals() -> Signals {
-    Signals { speed: [0.0; 8], curvature: [0.0; 8], acceleration: [0.0; 8], course: [0.0; 8] }
 }

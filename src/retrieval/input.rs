@@ -2,8 +2,8 @@
 //! observed signal values (docs/retrieval.md).
 
 use anyhow::{bail, Result};
+use ragdrive_core::signals::{Signals, KEY_LEN};
 use ragdrive_data::frames::PreprocessedClip;
-use ragdrive_data::signals::{Signals, KEY_LEN};
 
 use crate::gpu::GpuContext;
 use crate::models::vision::VisionTower;
@@ -29,16 +29,6 @@ pub fn retrieval_input(pooled: &[f32], signals: &Signals) -> Vec<f32> {
     row.extend_from_slice(pooled);
     row.extend_from_slice(&signals.key28());
     row
-}
-
-/// A manifest's signals in the memory's storage type (all 8 values of each series).
-pub fn memory_signals(signals: &Signals) -> ragdrive_memory::Signals {
-    ragdrive_memory::Signals {
-        speed: signals.speed,
-        curvature: signals.curvature,
-        acceleration: signals.acceleration,
-        course: signals.course,
-    }
 }
 
 /// Clips one tower forward takes: `limit` (default [`DEFAULT_CLIPS_PER_FORWARD`]), fewer
@@ -78,8 +68,7 @@ pub fn pooled_embeddings(
         for clip in batch {
             pixels.extend(clip.normalised());
         }
-        let output = tower.forward_clips(ctx, &pixels, batch.len(), frames)?;
-        out.extend_from_slice(&output.pooled);
+        out.extend(tower.pooled_clips(ctx, &pixels, batch.len(), frames)?);
     }
     Ok(out)
 }

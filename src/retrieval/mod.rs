@@ -24,5 +24,5 @@ mod input;
 mod key;
 
 pub use index::{exact_topk, MemoryIndex};
-pub use input::{clips_per_forward, memory_signals, pooled_embeddings, retrieval_input, SIGNAL_KEY_LEN};
+pub use input::{clips_per_forward, pooled_embeddings, retrieval_input, SIGNAL_KEY_LEN};
 pub use key::{key_rows, normalise_rows, RetrievalKey};

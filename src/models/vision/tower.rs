@@ -434,11 +434,28 @@ impl VisionTower {
         clips: usize,
         frames_per_clip: usize,
     ) -> Result<VisionOutput> {
+        self.run(ctx, pixels, clips, frames_per_clip)?.read(ctx)
+    }
+
+    /// The pooled clip embeddings [clips, width] (the retrieval key's video half) of
+    /// `clips` videos as for [`VisionTower::forward_clips`]; only they are read back.
+    pub fn pooled_clips(
+        &self,
+        ctx: &GpuContext,
+        pixels: &[f32],
+        clips: usize,
+        frames_per_clip: usize,
+    ) -> Result<Vec<f32>> {
+        self.run(ctx, pixels, clips, frames_per_clip)?.pooled(ctx)
+    }
+
+    /// Uploads the pixels and runs the tower in one submit; the states stay on the GPU.
+    fn run(&self, ctx: &GpuContext, pixels: &[f32], clips: usize, frames_per_clip: usize) -> Result<TowerStates> {
         let pixels = self.upload_pixels(ctx, pixels, clips, frames_per_clip)?;
         let mut rec = Recorder::new(ctx);
         let states = self.record(ctx, &mut rec, &pixels, clips, frames_per_clip)?;
         rec.submit()?;
-        states.read(ctx)
+        Ok(states)
     }
 
     /// Uploads pixels [clips * frames_per_clip, C, S, S], checking their count.
