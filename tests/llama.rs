@@ -4,7 +4,7 @@
 mod common;
 use common::ctx;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::llama::{LanguageModel, Sampling, Segment, Session};
@@ -21,7 +21,7 @@ struct Reference {
     greedy: Vec<u32>,
 }
 
-fn reference(dir: &PathBuf) -> Reference {
+fn reference(dir: &Path) -> Reference {
     let store = WeightStore::open_files(&[dir.join("reference.safetensors")]).unwrap();
     let ids: Vec<u32> = store.ints("ids").unwrap().0.iter().map(|&x| x as u32).collect();
     let greedy: Vec<u32> = store.ints("greedy").unwrap().0.iter().map(|&x| x as u32).collect();

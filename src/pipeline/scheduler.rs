@@ -105,7 +105,7 @@ impl Query {
         Ok(Self {
             id: Some(clip.id.clone()),
             frames,
-            signals: clip.signals.clone(),
+            signals: clip.signals,
             load_s: start.elapsed().as_secs_f64(),
         })
     }
