@@ -2,8 +2,8 @@
 //! reference implementations and tolerance checks.
 
 #[path = "../tests/common/mod.rs"]
-mod gpu_context;
-pub use gpu_context::ctx;
+mod shared;
+pub use shared::{assert_close, ctx};
 
 /// xorshift64*: deterministic test data without a dependency.
 pub struct Rng(u64);
@@ -32,31 +32,6 @@ impl Rng {
     pub fn below(&mut self, n: usize) -> usize {
         (self.next_u64() % n as u64) as usize
     }
-}
-
-pub fn max_abs(v: &[f32]) -> f32 {
-    v.iter().fold(0.0f32, |m, x| m.max(x.abs()))
-}
-
-/// Asserts max |got - want| <= rel * max(max|want|, 1e-30), naming the first bad index.
-pub fn assert_close(what: &str, got: &[f32], want: &[f32], rel: f32) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    let scale = max_abs(want).max(1e-30);
-    let (mut worst, mut at) = (0.0f32, 0);
-    for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        let d = (g - w).abs();
-        // Greater or unordered (NaN), as `!(d <= worst)`.
-        if !matches!(d.partial_cmp(&worst), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)) {
-            worst = d;
-            at = i;
-        }
-    }
-    assert!(
-        worst <= rel * scale,
-        "{what}: max |diff| {worst:e} at {at} (got {}, want {}) exceeds {rel:e} x max|want| {scale:e}",
-        got[at],
-        want[at]
-    );
 }
 
 /// Values as the f16 weight path stores them (round to nearest f16).

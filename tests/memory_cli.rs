@@ -3,10 +3,13 @@
 //! LanguageBind fixture tower (32-wide pooled output, 28 px, 8 frames), a tiny untrained
 //! retriever made by `retriever train --epochs 0`, and clips from `data synth --size 28`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+use common::{copy_dir, scratch};
 use ragdrive_memory::search::top_k;
 use ragdrive_memory::Memory;
 use serde_json::Value;
@@ -43,13 +46,6 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ragdrive-memory-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
 /// Synthetic clips, an untrained retriever and a memory of all clips, made once.
 struct Setup {
     data: PathBuf,
@@ -61,7 +57,7 @@ struct Setup {
 fn setup() -> &'static Setup {
     static SETUP: OnceLock<Setup> = OnceLock::new();
     SETUP.get_or_init(|| {
-        let root = temp("setup");
+        let root = scratch("setup");
         let data = root.join("data");
         ok(&[
             "data",
@@ -123,16 +119,6 @@ fn write_manifest(name: &str, lines: &[String]) -> PathBuf {
     let path = setup().data.join(name);
     std::fs::write(&path, lines.join("\n") + "\n").unwrap();
     path
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.path().is_file() {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
 }
 
 fn hits(json: &str) -> Vec<(usize, String, f32)> {
@@ -241,7 +227,7 @@ fn search_by_clip_finds_the_clip_itself_first() {
         assert!((got[0].2 - 1.0).abs() < 1e-4, "{key}: score {}", got[0].2);
     }
     // Flags override sources.json and must match the header's fingerprints.
-    let other = temp("other-retriever");
+    let other = scratch("other-retriever");
     ok(&[
         "retriever",
         "train",
@@ -270,7 +256,7 @@ fn add_refuses_duplicates_unless_replace() {
     let lines = manifest_lines();
     let first = write_manifest("first6.jsonl", &lines[..6]);
     let rest = write_manifest("from4.jsonl", &lines[4..]);
-    let dir = temp("add");
+    let dir = scratch("add");
     let mem = dir.join("mem");
     ok(&["memory", "build", "--model", TOWER, "--retriever", s(&st.retriever), "--data", s(&first), "--out", s(&mem)]);
     let err = fails(&["memory", "add", "--memory", s(&mem), "--data", s(&rest)]);
@@ -300,7 +286,7 @@ fn manifest_clip_without_action_is_an_error_naming_the_line() {
     clip.remove("action");
     lines[2] = serde_json::to_string(&clip).unwrap();
     let bad = write_manifest("no-action.jsonl", &lines[..4]);
-    let out = temp("no-action").join("mem");
+    let out = scratch("no-action").join("mem");
     let err = fails(&[
         "memory",
         "build",
@@ -322,7 +308,7 @@ fn manifest_clip_without_action_is_an_error_naming_the_line() {
 #[test]
 fn untrained_baseline_training_reembed_and_neighbours() {
     let st = setup();
-    let dir = temp("train");
+    let dir = scratch("train");
     // --epochs 0 from the memory's stored inputs = the weights --data computed.
     let again = dir.join("r0-again");
     ok(&[
@@ -407,7 +393,7 @@ fn untrained_baseline_training_reembed_and_neighbours() {
 #[test]
 fn a_memory_records_its_tower_weights_and_clip_queries_use_them() {
     let st = setup();
-    let dir = temp("weights");
+    let dir = scratch("weights");
     let clip_file = st.data.join("query-7.json");
     std::fs::write(&clip_file, &manifest_lines()[7]).unwrap();
     let sources = |mem: &Path| -> Value {

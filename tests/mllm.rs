@@ -4,9 +4,9 @@
 //! port's ids; `<video>` in prompt text for the original layout), plus the errors.
 
 mod common;
-use common::ctx;
+use common::{ctx, fixture};
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 
 use ragdrive::gpu::WeightFormat;
@@ -18,17 +18,13 @@ use ragdrive::weights::WeightStore;
 
 const PROMPT: &str = "USER: <video> What is the action of ego car? ASSISTANT:";
 
-fn fixture(name: &str) -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/video_llava")).join(name)
-}
-
 fn reference() -> WeightStore {
-    WeightStore::open_files(&[fixture("hf").join("reference.safetensors")]).unwrap()
+    WeightStore::open_files(&[fixture("video_llava/hf").join("reference.safetensors")]).unwrap()
 }
 
 fn open(name: &str) -> MultimodalModel {
     let options = LoadOptions::new(WeightFormat::F32, VideoTokenBudget::upstream());
-    MultimodalModel::open(ctx(), &fixture(name), None, &options).unwrap()
+    MultimodalModel::open(ctx(), &fixture(&format!("video_llava/{name}")), None, &options).unwrap()
 }
 
 fn ints(store: &WeightStore, name: &str) -> Vec<u32> {
@@ -70,7 +66,7 @@ fn hf_port_ids_with_a_video_run_match_transformers() {
 #[test]
 fn original_layout_splits_prompt_text_at_the_video_marker() {
     let model = open("original");
-    let pieces = WeightStore::open_files(&[fixture("original").join("reference.safetensors")]).unwrap();
+    let pieces = WeightStore::open_files(&[fixture("video_llava/original").join("reference.safetensors")]).unwrap();
     let parts = model.text_parts(PROMPT, true).unwrap();
     assert_eq!(
         parts,
@@ -87,10 +83,10 @@ fn original_layout_splits_prompt_text_at_the_video_marker() {
 /// with `extra` flags; the error is its stderr.
 fn probe(extra: &[&str]) -> Result<PathBuf, String> {
     let out = std::env::temp_dir().join(format!("ragdrive-mllm-{}-{}.safetensors", std::process::id(), extra.len()));
-    let pixels = fixture("hf").join("reference.safetensors");
+    let pixels = fixture("video_llava/hf").join("reference.safetensors");
     let run = Command::new(env!("CARGO_BIN_EXE_ragdrive"))
         .args(["probe", "mllm", "--weights", "f32", "--model"])
-        .arg(fixture("hf"))
+        .arg(fixture("video_llava/hf"))
         .arg("--pixels")
         .arg(&pixels)
         .arg("--out")
@@ -109,7 +105,7 @@ fn probe(extra: &[&str]) -> Result<PathBuf, String> {
 
 #[test]
 fn probe_mllm_writes_the_reference_logits() {
-    let ids = fixture("hf").join("ids_file.safetensors");
+    let ids = fixture("video_llava/hf").join("ids_file.safetensors");
     let out = probe(&["--ids-file", ids.to_str().unwrap(), "--video-cls", "keep", "--video-pool", "1"]).unwrap();
     let got = WeightStore::open_files(&[out]).unwrap().f32("logits", &[78, 402]).unwrap();
     let diff = rel_diff(&got, &reference().f32("logits", &[78, 402]).unwrap());
@@ -119,7 +115,7 @@ fn probe_mllm_writes_the_reference_logits() {
 #[test]
 fn a_video_run_of_the_wrong_length_is_an_error() {
     // The default budget (drop CLS, pool 2) gives 8 rows, the ids hold a run of 40.
-    let ids = fixture("hf").join("ids_file.safetensors");
+    let ids = fixture("video_llava/hf").join("ids_file.safetensors");
     let err = probe(&["--ids-file", ids.to_str().unwrap()]).unwrap_err();
     assert!(err.contains("run of 40 video tokens") && err.contains("8 rows"), "{err}");
 }
@@ -138,7 +134,7 @@ fn original_layout_without_its_tower_opens_the_decoder_only() {
     let dir = std::env::temp_dir().join(format!("ragdrive-mllm-{}-no-tower", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for file in ["config.json", "model.safetensors", "tokenizer.json"] {
-        std::fs::copy(fixture("original").join(file), dir.join(file)).unwrap();
+        std::fs::copy(fixture("video_llava/original").join(file), dir.join(file)).unwrap();
     }
     let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).expect("the decoder opens");
     assert_eq!(lm.model.cfg.hidden_size, 64);

@@ -7,10 +7,13 @@
 //! - `eval` resumes without recomputing finished clips and refuses other settings;
 //! - a prompt longer than the context fails with the token counts.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
+use common::copy_dir;
 use serde_json::Value;
 
 fn bin(args: &[&str]) -> Output {
@@ -88,18 +91,6 @@ fn setup() -> &'static Setup {
         std::fs::write(&query, std::fs::read_to_string(&manifest).unwrap().lines().nth(2).unwrap()).unwrap();
         Setup { dir, memory, data: manifest, query }
     })
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.path().is_dir() {
-            copy_dir(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
-    }
 }
 
 /// Python's `round(x, 2)` printed by `str()`, for the values of these fixtures.

@@ -3,7 +3,7 @@
 //! the normalised and on the raw output, and the errors for bad retriever directories.
 
 mod common;
-use common::ctx;
+use common::{ctx, fixture, scratch};
 
 use std::path::{Path, PathBuf};
 
@@ -11,10 +11,6 @@ use ragdrive::kernels::train::adam::Adam;
 use ragdrive::models::retriever::train::network::{LossOn, Objective, TrainableRetriever, TripletBatch};
 use ragdrive::models::retriever::{param_specs, Retriever, RetrieverConfig, RetrieverParams};
 use ragdrive::weights::{write_f32_tensors, WeightStore};
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/retriever")).join(name)
-}
 
 fn tensor(store: &WeightStore, name: &str) -> Vec<f32> {
     let shape = store.shape(name).unwrap_or_else(|| panic!("fixture tensor `{name}` missing"));
@@ -32,8 +28,9 @@ fn assert_rel(what: &str, got: &[f32], want: &[f32], rel: f64) -> f64 {
 
 fn check_embed(dir: &str) {
     let ctx = ctx();
-    let retriever = Retriever::load(ctx, &fixture(dir)).unwrap();
-    let reference = WeightStore::open_files(&[fixture(dir).join("reference.safetensors")]).unwrap();
+    let retriever = Retriever::load(ctx, &fixture(&format!("retriever/{dir}"))).unwrap();
+    let reference =
+        WeightStore::open_files(&[fixture(&format!("retriever/{dir}")).join("reference.safetensors")]).unwrap();
     let input = tensor(&reference, "input");
     let want = tensor(&reference, "embedding");
     let n = input.len() / retriever.config.input_dim();
@@ -77,9 +74,9 @@ fn compare_params(what: &str, got: &RetrieverParams, want: &RetrieverParams, noi
 
 fn check_two_steps(file: &str, loss_on: LossOn) {
     let ctx = ctx();
-    let initial = RetrieverParams::load(&fixture("tiny")).unwrap();
+    let initial = RetrieverParams::load(&fixture("retriever/tiny")).unwrap();
     let config = initial.config.clone();
-    let reference = WeightStore::open_files(&[fixture("tiny").join(file)]).unwrap();
+    let reference = WeightStore::open_files(&[fixture("retriever/tiny").join(file)]).unwrap();
     let batch = TripletBatch::from_parts(
         &tensor(&reference, "anchor"),
         &tensor(&reference, "positive"),
@@ -138,18 +135,16 @@ fn two_adam_steps_match_pytorch_loss_on_raw_output() {
 
 /// A scratch copy of the `tiny` retriever directory to break in a test.
 fn scratch_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ragdrive-retriever-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch(&format!("retriever-{name}"));
     for file in ["retriever.json", "retriever.safetensors"] {
-        std::fs::copy(fixture("tiny").join(file), dir.join(file)).unwrap();
+        std::fs::copy(fixture("retriever/tiny").join(file), dir.join(file)).unwrap();
     }
     dir
 }
 
 /// Rewrites the scratch directory's weights with `edit` applied to (name, shape, values).
 fn rewrite_weights(dir: &Path, edit: impl Fn(&mut Vec<(String, Vec<usize>, Vec<f32>)>)) {
-    let params = RetrieverParams::load(&fixture("tiny")).unwrap();
+    let params = RetrieverParams::load(&fixture("retriever/tiny")).unwrap();
     let mut tensors: Vec<(String, Vec<usize>, Vec<f32>)> =
         param_specs(&params.config).into_iter().zip(params.values).map(|(s, v)| (s.name, s.shape, v)).collect();
     edit(&mut tensors);
@@ -220,7 +215,7 @@ fn config_widths_must_match_the_weights() {
 #[test]
 fn embed_rejects_bad_input() {
     let ctx = ctx();
-    let retriever = Retriever::load(ctx, &fixture("tiny")).unwrap();
+    let retriever = Retriever::load(ctx, &fixture("retriever/tiny")).unwrap();
     let msg = retriever.embed(ctx, &[0.0; 43], 1).unwrap_err().to_string();
     assert!(msg.contains("43 values are not 1 rows of 44"), "{msg}");
     let mut input = vec![0.5f32; 88];
@@ -231,7 +226,7 @@ fn embed_rejects_bad_input() {
 
 #[test]
 fn saved_parameters_load_back_identically() {
-    let params = RetrieverParams::load(&fixture("ln-off")).unwrap();
+    let params = RetrieverParams::load(&fixture("retriever/ln-off")).unwrap();
     let dir = std::env::temp_dir().join(format!("ragdrive-retriever-test-save-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     params.save(&dir).unwrap();

@@ -4,7 +4,7 @@
 //! held-out loss going down, errors).
 
 mod common;
-use common::ctx;
+use common::{ctx, fixture, scratch};
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -15,17 +15,6 @@ use ragdrive::models::retriever::train::rng::SplitMix64;
 use ragdrive::models::retriever::RetrieverParams;
 use ragdrive::pipeline::probes::topk;
 use ragdrive::weights::{write_f32_tensors, WeightStore};
-
-fn temp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ragdrive-retriever-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn fixture(name: &str) -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/retriever")).join(name)
-}
 
 /// Runs `ragdrive ARGS...`; the error is its stderr.
 fn ragdrive(args: &[&str]) -> Result<(), String> {
@@ -49,13 +38,13 @@ fn run_cli(args: &[&str]) -> Result<(), String> {
 
 #[test]
 fn embed_command_writes_the_reference_embedding() {
-    let dir = temp("embed");
+    let dir = scratch("embed");
     let out = dir.join("emb.safetensors");
-    let input = fixture("tiny").join("reference.safetensors");
+    let input = fixture("retriever/tiny").join("reference.safetensors");
     run_cli(&[
         "embed",
         "--retriever",
-        fixture("tiny").to_str().unwrap(),
+        fixture("retriever/tiny").to_str().unwrap(),
         "--input",
         input.to_str().unwrap(),
         "--out",
@@ -70,13 +59,13 @@ fn embed_command_writes_the_reference_embedding() {
 
 #[test]
 fn embed_command_rejects_wrong_width() {
-    let dir = temp("embed-width");
+    let dir = scratch("embed-width");
     let input = dir.join("in.safetensors");
     write_f32_tensors(&input, &[("input", vec![2, 40], &[0.5; 80])]).unwrap();
     let err = run_cli(&[
         "embed",
         "--retriever",
-        fixture("tiny").to_str().unwrap(),
+        fixture("retriever/tiny").to_str().unwrap(),
         "--input",
         input.to_str().unwrap(),
         "--out",
@@ -111,7 +100,7 @@ fn cpu_topk(db: &[f32], queries: &[f32], dim: usize, k: usize) -> Vec<Vec<usize>
 
 #[test]
 fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
-    let dir = temp("topk");
+    let dir = scratch("topk");
     let mut rng = SplitMix64::new(7);
     let (n, q, dim, k) = (3001, 5, 67, 4);
     let db = random_rows(&mut rng, n, dim);
@@ -160,7 +149,7 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
 
 #[test]
 fn probe_topk_names_a_zero_row() {
-    let dir = temp("topk-zero");
+    let dir = scratch("topk-zero");
     let db_path = dir.join("db.safetensors");
     let mut db = vec![1.0f32; 12];
     db[4..8].fill(0.0);
@@ -252,7 +241,7 @@ fn write_training_memory(dir: &Path) -> PathBuf {
 
 #[test]
 fn train_from_memory_equals_train_from_files() {
-    let dir = temp("train-memory");
+    let dir = scratch("train-memory");
     let (inputs, texts) = write_training_set(&dir);
     let memory = write_training_memory(&dir);
     let common = ["--epochs", "1", "--batch", "32", "--dims", "8", "--seed", "2", "--quiet"];
@@ -276,7 +265,7 @@ fn train_from_memory_equals_train_from_files() {
 
 #[test]
 fn train_command_is_deterministic_and_saves_a_loadable_retriever() {
-    let dir = temp("train");
+    let dir = scratch("train");
     let (inputs, texts) = write_training_set(&dir);
     let mut saved = Vec::new();
     for run in ["a", "b"] {
@@ -312,7 +301,7 @@ fn train_command_is_deterministic_and_saves_a_loadable_retriever() {
 fn training_lowers_the_held_out_loss() {
     use ragdrive::models::retriever::train::{train, TrainOptions};
     use ragdrive::progress::Silent;
-    let dir = temp("train-loss");
+    let dir = scratch("train-loss");
     let (inputs, texts) = write_training_set(&dir);
     let set = TrainingSet::from_files(&inputs, &texts).unwrap();
     let options =
@@ -330,7 +319,7 @@ fn training_lowers_the_held_out_loss() {
 
 #[test]
 fn train_command_needs_a_model_for_data_and_names_bad_texts() {
-    let dir = temp("train-errors");
+    let dir = scratch("train-errors");
     // --data is encoded by the video tower of --model (tests/memory_cli.rs runs it).
     let err = run_cli(&["train", "--data", "clips.jsonl", "--out", dir.join("o").to_str().unwrap()]).unwrap_err();
     assert!(err.contains("--model"), "{err}");

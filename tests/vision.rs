@@ -4,7 +4,7 @@
 //! Tolerance: max |diff| <= 1e-4 x max |reference| in f32 (f16 weights: 1e-2).
 
 mod common;
-use common::ctx;
+use common::{assert_close, ctx, fixture};
 
 use std::path::{Path, PathBuf};
 
@@ -16,34 +16,10 @@ use ragdrive::weights::{write_f32_tensors, WeightStore};
 
 const F32_TOLERANCE: f32 = 1e-4;
 
-fn fixture(rel: &str) -> PathBuf {
-    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures")).join(rel)
-}
-
 /// A reference tensor with its expected shape.
 fn reference(dir: &str, name: &str, shape: &[usize]) -> Vec<f32> {
     let store = WeightStore::open_files(&[fixture(dir).join("reference.safetensors")]).expect("reference file opens");
     store.f32(name, shape).unwrap_or_else(|e| panic!("{dir}: {e:#}"))
-}
-
-/// Asserts max |got - want| <= rel x max |want| and prints the measured ratio.
-fn assert_close(what: &str, got: &[f32], want: &[f32], rel: f32) {
-    assert_eq!(got.len(), want.len(), "{what}: length");
-    let scale = want.iter().fold(0.0f32, |m, x| m.max(x.abs()));
-    let (at, worst) = got.iter().zip(want).map(|(g, w)| (g - w).abs()).enumerate().fold((0, 0.0f32), |b, (i, d)| {
-        if d > b.1 || d.is_nan() {
-            (i, d)
-        } else {
-            b
-        }
-    });
-    eprintln!("{what}: max |diff| {worst:.3e}, max |ref| {scale:.3e}, ratio {:.3e}", worst / scale);
-    assert!(
-        worst <= rel * scale,
-        "{what}: max |diff| {worst:e} at {at} (got {}, want {}) exceeds {rel:e} x {scale:e}",
-        got[at],
-        want[at]
-    );
 }
 
 fn open(dir: &str) -> VisionModel {

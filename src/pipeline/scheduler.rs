@@ -102,12 +102,7 @@ impl Query {
     pub fn from_clip(model: &MultimodalModel, clip: &Clip) -> Result<Self> {
         let start = Instant::now();
         let frames = load_clip(&clip.source, &model.preprocess()).with_context(|| format!("clip {:?}", clip.id))?;
-        Ok(Self {
-            id: Some(clip.id.clone()),
-            frames,
-            signals: clip.signals,
-            load_s: start.elapsed().as_secs_f64(),
-        })
+        Ok(Self { id: Some(clip.id.clone()), frames, signals: clip.signals, load_s: start.elapsed().as_secs_f64() })
     }
 }
 

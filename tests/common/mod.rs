@@ -1,5 +1,9 @@
-//! The GPU context shared by the tests of one test binary (also used by kernels-tests).
+//! What the tests of every test binary share (also included by kernels-tests): the GPU
+//! context, fixture paths, scratch directories and tolerance checks. Each binary uses a
+//! different part of it.
+#![allow(dead_code)]
 
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use ragdrive::gpu::GpuContext;
@@ -13,4 +17,57 @@ pub fn ctx() -> &'static GpuContext {
         eprintln!("tests on {}", ctx.describe());
         ctx
     })
+}
+
+/// A path under the repository's `fixtures/`, e.g. `fixture("llama/f16")`.
+pub fn fixture(rel: &str) -> PathBuf {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures")).join(rel)
+}
+
+/// A fresh, empty scratch directory for one test of this process.
+pub fn scratch(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ragdrive-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// Copies the directory tree `from` to `to`.
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.path().is_dir() {
+            copy_dir(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}
+
+pub fn max_abs(v: &[f32]) -> f32 {
+    v.iter().fold(0.0, |m, x| m.max(x.abs()))
+}
+
+/// Asserts max |got - want| <= rel x max |want| (a NaN anywhere fails), and prints the
+/// measured ratio (shown with `--nocapture`).
+pub fn assert_close(what: &str, got: &[f32], want: &[f32], rel: f32) {
+    assert_eq!(got.len(), want.len(), "{what}: length");
+    let scale = max_abs(want).max(1e-30);
+    let (mut worst, mut at) = (0.0f32, 0);
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        let d = (g - w).abs();
+        // Greater or unordered (NaN), as `!(d <= worst)`.
+        if !matches!(d.partial_cmp(&worst), Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)) {
+            worst = d;
+            at = i;
+        }
+    }
+    eprintln!("{what}: max |diff| {worst:.3e}, max |ref| {scale:.3e}, ratio {:.3e}", worst / scale);
+    assert!(
+        worst <= rel * scale,
+        "{what}: max |diff| {worst:e} at {at} (got {}, want {}) exceeds {rel:e} x max|want| {scale:e}",
+        got[at],
+        want[at]
+    );
 }
