@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 5's retrieval experiment: on synthetic clips (`data synth`, domain suburb), the
+# The retrieval experiment: on synthetic clips (`data synth`, domain suburb), the
 # fraction of each clip's top-k neighbours (leave-one-out over the memory) whose `kind`
 # equals its own, for
 #   - the untrained retriever (seeded initial weights: `retriever train --epochs 0`),

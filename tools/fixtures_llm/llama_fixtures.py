@@ -245,7 +245,7 @@ def generate_plain(spec: LlamaSpec) -> dict:
     return ref
 
 
-# --- Tensor-name layouts of REFERENCE.md §7, built from the f32-gqa weights ----------------
+# --- Tensor-name layouts of docs/checkpoints.md, built from the f32-gqa weights ----------------
 
 
 def _tiny_vision_config() -> CLIPVisionConfig:

@@ -140,7 +140,7 @@ def _behaviour_notes() -> list[str]:
         "Projector: linear_1 (32->64, bias) -> GELU (exact erf, ACT2FN['gelu']) -> linear_2 (64->64, bias).",
         "The LLM is LlamaForCausalLM math: RMSNorm in f32, SwiGLU, rotate-half RoPE theta 10000, no biases.",
         "video_pooled = the tower's pooler_output: post_layernorm(CLS of the LAST layer) per frame; VideoLlava does "
-        "not use it (a candidate for the retrieval video embedding, REFERENCE.md section 4).",
+        "not use it (a candidate for the retrieval video embedding, docs/retrieval.md).",
         "image_tower is stored (the architecture has it) but unused for video inputs.",
     ]
 
@@ -316,7 +316,7 @@ def generate_original(hf_ref: dict) -> None:
             "Upstream Video-LLaVA inference does not write '<video>': it prepends "
             "' '.join(['<image>'] * num_frames) + '\\n' and tokenizer_image_token replaces each '<image>' "
             "(IMAGE_TOKEN_INDEX -200) with ONE frame's rows, so the 8 frames are separated by the tokens of ' '. "
-            "RAG-Driver's prompt text uses '<video>' (REFERENCE.md section 2); this fixture follows that."),
+            "RAG-Driver's prompt text uses '<video>' (docs/prompt.md); this fixture follows that."),
         "reference_tensors": tensor_index({"piece0_ids": piece_ids[0], "piece1_ids": piece_ids[1]}),
         "checkpoint_tensors": checkpoint_tensor_names(out_dir),
         "video_tower_tensors": checkpoint_tensor_names(os.path.join(out_dir, "video_tower")),

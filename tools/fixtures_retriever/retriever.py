@@ -2,7 +2,7 @@
 
 RAG-Driver's `retrieval/train.py` builds `LayerNorm(1052)` and an `nn.Sequential` of
 Linear/GELU pairs (state-dict keys `layer_norm.*`, `layers.0`, `layers.2`, ...). This
-module computes the same function with the issue's key names: `norm.{weight,bias}` and
+module computes the same function with ragdrive's key names: `norm.{weight,bias}` and
 `layers.{i}.{weight,bias}` with i = 0, 1, 2, ... (RAG-Driver's `layers.{2i}`), and adds
 the final L2 normalisation that the cosine-similarity lookup implies.
 """

@@ -1,4 +1,4 @@
-//! The retriever (hybrid embedding, REFERENCE.md section 4): a clip's pooled video
+//! The retriever (hybrid embedding, docs/retrieval.md): a clip's pooled video
 //! embedding concatenated with its 28 control-signal values, through an MLP, to a unit
 //! vector compared by cosine similarity.
 //!
