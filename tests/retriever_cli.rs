@@ -11,10 +11,10 @@ use std::process::Command;
 
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::retriever::train::data::TrainingSet;
-use ragdrive::models::retriever::train::rng::SplitMix64;
 use ragdrive::models::retriever::RetrieverParams;
 use ragdrive::pipeline::probes::topk;
 use ragdrive::weights::{write_f32_tensors, WeightStore};
+use ragdrive_core::rng::SplitMix64;
 
 /// Runs `ragdrive ARGS...`; the error is its stderr.
 fn ragdrive(args: &[&str]) -> Result<(), String> {

@@ -1,11 +1,12 @@
 //! Flag groups shared by several commands, one per concern, each with one default; and the
 //! command line's names of the engine's enums, mapped onto them.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::video_features::{ClsPolicy, VideoTokenBudget};
+use ragdrive::pipeline::probes::ProbeModel;
 use ragdrive::pipeline::sources::MemorySources;
 use ragdrive::retrieval::RetrievalKey;
 
@@ -167,5 +168,15 @@ pub struct VideoBudgetArgs {
 impl VideoBudgetArgs {
     pub fn budget(&self) -> VideoTokenBudget {
         VideoTokenBudget { cls: self.video_cls.into(), pool: self.video_pool, frames: self.video_frames }
+    }
+}
+
+/// What the probes of a model directory share: the tower, weight and budget flags.
+pub fn probe_model(dir: &Path, tower: &VideoTowerArgs, weights: &WeightsArgs, budget: &VideoBudgetArgs) -> ProbeModel {
+    ProbeModel {
+        dir: dir.to_path_buf(),
+        video_tower: tower.video_tower.clone(),
+        weights: weights.format(),
+        budget: budget.budget(),
     }
 }

@@ -11,10 +11,10 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use ragdrive::gpu::GpuContext;
-use ragdrive::pipeline::probes::{mllm_logits, ProbeModel};
+use ragdrive::pipeline::probes::mllm_logits;
 use ragdrive::weights::write_f32_tensors;
 
-use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
+use super::args::{probe_model, VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::{prompt_input, PixelInput};
 use super::progress::Bars;
 
@@ -48,12 +48,7 @@ pub struct ProbeMllmArgs {
 
 pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let model = ProbeModel {
-        dir: args.model.clone(),
-        video_tower: args.tower.video_tower.clone(),
-        weights: args.weights.format(),
-        budget: args.budget.budget(),
-    };
+    let model = probe_model(&args.model, &args.tower, &args.weights, &args.budget);
     let prompt = prompt_input(args.prompt.as_deref(), args.ids.as_deref(), args.ids_file.as_deref())?;
     let out = mllm_logits(&ctx, &model, &prompt, &args.input.required()?, &Bars::loading())?;
     let (n, vocab) = (out.positions, out.vocab);

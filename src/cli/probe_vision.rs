@@ -15,10 +15,10 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use ragdrive::gpu::GpuContext;
-use ragdrive::pipeline::probes::{vision, ProbeModel};
+use ragdrive::pipeline::probes::vision;
 use ragdrive::weights::write_f32_tensors;
 
-use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
+use super::args::{probe_model, VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::PixelInput;
 
 #[derive(clap::Args, Debug, Clone)]
@@ -42,12 +42,7 @@ pub struct ProbeVisionArgs {
 
 pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let model = ProbeModel {
-        dir: args.model.clone(),
-        video_tower: args.tower.video_tower.clone(),
-        weights: args.weights.format(),
-        budget: args.budget.budget(),
-    };
+    let model = probe_model(&args.model, &args.tower, &args.weights, &args.budget);
     let probe = vision(&ctx, &model, &args.input.required()?)?;
     write_f32_tensors(&args.out, &probe.tensors())?;
     eprintln!(

@@ -5,6 +5,7 @@
 //! last logits row back and samples on the host with a seeded RNG.
 
 use anyhow::{bail, Result};
+use ragdrive_core::rng::SplitMix64;
 
 use super::model::{KvCache, Llama};
 use crate::gpu::{GpuBuffer, GpuContext, Recorder};
@@ -47,21 +48,8 @@ impl Default for Sampling {
     }
 }
 
-/// splitmix64, for reproducible sampling.
-struct Rng(u64);
-
-impl Rng {
-    fn next_f64(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
-
 /// Samples from logits with temperature and top-p (ties in probability broken by index).
-fn sample(logits: &[f32], temperature: f32, top_p: f32, rng: &mut Rng) -> u32 {
+fn sample(logits: &[f32], temperature: f32, top_p: f32, rng: &mut SplitMix64) -> u32 {
     let max = logits.iter().cloned().fold(f32::MIN, f32::max) as f64;
     let mut probs: Vec<(f64, usize)> =
         logits.iter().enumerate().map(|(i, &l)| (((l as f64 - max) / temperature as f64).exp(), i)).collect();
@@ -77,7 +65,7 @@ fn sample(logits: &[f32], temperature: f32, top_p: f32, rng: &mut Rng) -> u32 {
             break;
         }
     }
-    let mut u = rng.next_f64() * mass;
+    let mut u = rng.uniform() * mass;
     for p in &probs[..kept] {
         if u < p.0 {
             return p.1 as u32;
@@ -95,7 +83,7 @@ pub struct Session<'m> {
     ids: GpuBuffer,
     /// Hidden states of the last prefill/decode step (its last row gives the next logits).
     last: Option<(GpuBuffer, usize)>,
-    rng: Rng,
+    rng: SplitMix64,
     sampling: Sampling,
 }
 
@@ -110,7 +98,7 @@ impl<'m> Session<'m> {
             cache: model.new_cache(ctx, context)?,
             ids: ctx.zeros(context + 1)?,
             last: None,
-            rng: Rng(sampling.seed),
+            rng: SplitMix64::new(sampling.seed),
             sampling,
         })
     }

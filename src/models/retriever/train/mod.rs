@@ -7,7 +7,7 @@
 //! - [`train`]: the loop. Deterministic for a seed: the held-out split, the initial
 //!   weights (PyTorch's default `nn.Linear` init: weight and bias uniform in
 //!   +-1/sqrt(fan_in); LayerNorm 1 and 0), the anchor order and the positive/negative
-//!   picks all come from one [`rng::SplitMix64`]; the GPU kernels use no atomics.
+//!   picks all come from one [`SplitMix64`]; the GPU kernels use no atomics.
 //! - `epochs: 0` returns the initial weights unchanged: exactly the weights a run with
 //!   the same data, seed and options starts from (the untrained baseline).
 //! - Held-out loss: triplets mined inside the held-out part (its own TF-IDF fit), with a
@@ -15,7 +15,6 @@
 
 pub mod data;
 pub mod network;
-pub mod rng;
 pub mod triplets;
 
 use anyhow::{bail, Result};
@@ -27,7 +26,7 @@ use crate::kernels::train::adam::Adam;
 use crate::progress::Progress;
 use data::TrainingSet;
 use network::{Objective, TrainableRetriever};
-use rng::SplitMix64;
+use ragdrive_core::rng::SplitMix64;
 use triplets::{gather, mine_subset, sample_epoch, split, Candidates, Triplet};
 
 /// Everything a training run needs besides the data.

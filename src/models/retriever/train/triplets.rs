@@ -6,8 +6,8 @@ use ragdrive_memory::tfidf::{mine, MiningConfig, TfidfMatrix};
 
 use super::data::TrainingSet;
 use super::network::TripletBatch;
-use super::rng::SplitMix64;
 use crate::progress::Progress;
+use ragdrive_core::rng::SplitMix64;
 
 /// An anchor with the samples mined for it (indices into the training set).
 #[derive(Debug, Clone, PartialEq, Eq)]
