@@ -1,7 +1,6 @@
 //! ragdrive: a GPU-first inference engine on wgpu for RAG-Driver.
 
 pub mod gpu;
-pub mod io;
 pub mod kernels;
 pub mod models;
 pub mod pipeline;

@@ -159,5 +159,5 @@ pub fn write_f32_tensors(path: &Path, tensors: &[(&str, Vec<usize>, &[f32])]) ->
         })
         .collect::<Result<_>>()?;
     let bytes = safetensors::serialize(views, None).map_err(|e| anyhow!("serialising {}: {e:?}", path.display()))?;
-    crate::io::write_atomic(path, &bytes)
+    Ok(ragdrive_core::atomic::write_atomic(path, &bytes)?)
 }

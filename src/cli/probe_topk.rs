@@ -35,7 +35,7 @@ pub fn run(args: &ProbeTopkArgs, adapter: Option<&str>) -> Result<()> {
     let result = topk(&ctx, &args.db, &args.queries, args.k, args.storage.into())?;
     let json = serde_json::to_string(&result).context("serialising the top-k result")?;
     match &args.out {
-        Some(path) => ragdrive::io::write_atomic(path, format!("{json}\n").as_bytes()),
+        Some(path) => Ok(ragdrive_core::atomic::write_atomic(path, format!("{json}\n").as_bytes())?),
         None => {
             println!("{json}");
             Ok(())

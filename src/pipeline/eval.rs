@@ -25,8 +25,8 @@ use serde_json::{json, Value};
 
 use super::open::Pipeline;
 use super::scheduler::{Inference, Scheduler};
-use crate::io::write_atomic;
 use crate::progress::Progress;
+use ragdrive_core::atomic::write_atomic;
 
 pub const RESULTS_FILE: &str = "results.jsonl";
 pub const RUN_FILE: &str = "run.json";
@@ -161,7 +161,7 @@ impl<'a> EvalRun<'a> {
             text.push_str(line);
             text.push('\n');
         }
-        write_atomic(&self.out.join(RESULTS_FILE), text.as_bytes())
+        Ok(write_atomic(&self.out.join(RESULTS_FILE), text.as_bytes())?)
     }
 
     /// The finished results by clip id.

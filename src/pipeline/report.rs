@@ -16,7 +16,7 @@ use ragdrive_memory::Memory;
 
 use super::open::Pipeline;
 use super::scheduler::{Inference, Query};
-use crate::io::write_atomic;
+use ragdrive_core::atomic::write_atomic;
 
 /// `[T, S, S, 3]` RGB frames of one clip.
 pub struct Filmstrip<'a> {
@@ -208,5 +208,5 @@ pub fn write_report(path: &Path, title: &str, summary: &str, items: &[ReportItem
         }
     }
     html.push_str("</body></html>\n");
-    write_atomic(path, html.as_bytes())
+    Ok(write_atomic(path, html.as_bytes())?)
 }

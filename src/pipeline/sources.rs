@@ -111,7 +111,7 @@ impl Sources {
         };
         let mut text = serde_json::to_string_pretty(&stored)?;
         text.push('\n');
-        crate::io::write_atomic(&memory.join(SOURCES_FILE), text.as_bytes())
+        Ok(ragdrive_core::atomic::write_atomic(&memory.join(SOURCES_FILE), text.as_bytes())?)
     }
 }
 

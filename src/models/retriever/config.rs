@@ -102,6 +102,6 @@ impl RetrieverConfig {
     pub fn save(&self, dir: &Path) -> Result<()> {
         let mut text = serde_json::to_string_pretty(self).context("serialising the retriever config")?;
         text.push('\n');
-        crate::io::write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())
+        Ok(ragdrive_core::atomic::write_atomic(&dir.join(CONFIG_FILE), text.as_bytes())?)
     }
 }
