@@ -1,8 +1,13 @@
 //! The vocabulary every ragdrive crate shares, written once: the control signals of a
-//! clip, crash-safe file writes, the seeded generator, a top-k hit and frame sampling.
+//! clip and their physical bounds, the prompt's reserved markers, crash-safe file writes,
+//! the seeded generator, a top-k hit and frame sampling. With the `fuzz` feature, also the
+//! mutation-fuzzing harness the parser tests of the other crates use ([`fuzz`]).
 
 pub mod atomic;
+#[cfg(feature = "fuzz")]
+pub mod fuzz;
 pub mod progress;
+pub mod prompt_markers;
 pub mod rng;
 pub mod sampling;
 pub mod signals;
