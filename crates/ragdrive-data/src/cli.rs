@@ -1,7 +1,8 @@
 //! `ragdrive data ...` subcommands.
 
 use crate::bddx::{import_bddx, BddxPaths, Media};
-use crate::manifest::{read_manifest, write_manifest_atomic};
+use crate::manifest::{read_manifest_lines, write_manifest_atomic};
+use crate::sources::check_source;
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
@@ -11,7 +12,7 @@ use std::path::PathBuf;
 pub enum DataCommand {
     /// Turn BDD-X annotations and info files into a clip manifest.
     ImportBddx(ImportBddxArgs),
-    /// Validate a clip manifest and print what it holds.
+    /// Validate a clip manifest, check that its clips' files exist, and print what it holds.
     Check(CheckArgs),
 }
 
@@ -47,6 +48,10 @@ pub struct CheckArgs {
     /// Manifest to validate.
     #[arg(long)]
     pub manifest: PathBuf,
+    /// Also read every frame's header (format, size, completeness; no pixels are
+    /// decoded), check that a clip's frames share one size, and probe every video.
+    #[arg(long)]
+    pub deep: bool,
 }
 
 /// Runs one data subcommand.
@@ -93,10 +98,33 @@ pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
     Ok(())
 }
 
-/// `data check`: reads and validates a manifest.
+/// Problems of a manifest listed in one error, at most this many (then a count).
+const MAX_LISTED_PROBLEMS: usize = 20;
+
+/// `data check`: reads and validates a manifest and checks its clips' sources.
 pub fn run_check(args: &CheckArgs) -> Result<()> {
-    let clips = read_manifest(&args.manifest)?;
-    let labelled = clips.iter().filter(|c| c.action.is_some() && c.justification.is_some()).count();
-    println!("{}: {} clips, {labelled} with action and justification", args.manifest.display(), clips.len());
+    let clips = read_manifest_lines(&args.manifest)?;
+    let problems: Vec<String> = clips
+        .iter()
+        .filter_map(|l| {
+            let problem = check_source(&l.clip.source, args.deep).err()?;
+            Some(format!("{}:{}: clip {:?}: {problem:#}", args.manifest.display(), l.line, l.clip.id))
+        })
+        .collect();
+    if !problems.is_empty() {
+        let mut listed = problems.iter().take(MAX_LISTED_PROBLEMS).cloned().collect::<Vec<_>>().join("\n  ");
+        if problems.len() > MAX_LISTED_PROBLEMS {
+            listed.push_str(&format!("\n  ... and {} more", problems.len() - MAX_LISTED_PROBLEMS));
+        }
+        bail!(
+            "{} of the {} clips of {} cannot be read (fix the paths, or the files):\n  {listed}",
+            problems.len(),
+            clips.len(),
+            args.manifest.display()
+        );
+    }
+    let labelled = clips.iter().filter(|l| l.clip.action.is_some() && l.clip.justification.is_some()).count();
+    let checked = if args.deep { "every frame header read" } else { "every file found" };
+    println!("{}: {} clips, {labelled} with action and justification; {checked}", args.manifest.display(), clips.len());
     Ok(())
 }

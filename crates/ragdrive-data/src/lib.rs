@@ -1,12 +1,14 @@
 //! ragdrive-data: everything about clips that is not the model.
 //!
 //! - [`manifest`]: JSON Lines clip manifests (`Clip`, `ClipSource`, `read_manifest`,
-//!   `write_manifest_atomic`, `read_clip_file` for `--clip CLIP.json`); the clips' control
-//!   signals are `ragdrive_core::signals::Signals`.
+//!   `read_manifest_lines`, `write_manifest_atomic`, `read_clip_file` for `--clip
+//!   CLIP.json`); the clips' control signals are `ragdrive_core::signals::Signals`.
 //! - [`prompt`]: the RA-ICL conversation text, exactly as RAG-Driver builds it
 //!   (`Conversation::new(query, examples)`, `turn_prefix(turn)`, `full_text(answers)`,
-//!   `control_answer`), with Python float formatting from [`pyfmt`].
-//! - [`frames`]: picking T frames (`linspace`), decoding PNG/JPEG, short-side bilinear
+//!   `control_answer`), with Python float formatting from [`pyfmt`]; texts holding a
+//!   reserved marker are refused (`Conversation::try_new`).
+//! - [`frames`]: picking T frames (`linspace`), decoding PNG/JPEG (complete files within
+//!   the size limits only; `probe_frame` reads a header alone), short-side bilinear
 //!   scale + centre crop + normalisation like LanguageBind (`load_clip`,
 //!   `PreprocessConfig`, `PreprocessedClip::{normalised, frames_u8, from_u8}`).
 //! - [`video`]: MP4/MOV probing; decoding H.264 is not available (clear error saying how
@@ -16,8 +18,9 @@
 //!   - `data import-bddx --csv ANNOTATIONS.csv --info INFO_DIR --videos VIDEO_DIR --out MANIFEST.jsonl [--verbose]`
 //!     ([`cli::DataCommand::ImportBddx`]): writes the manifest atomically, prints clip
 //!     count and skip counts per reason; fails if no clip could be imported.
-//!   - `data check --manifest MANIFEST.jsonl` ([`cli::DataCommand::Check`]): validates a
-//!     manifest (errors name line and field) and prints its size.
+//!   - `data check --manifest MANIFEST.jsonl [--deep]` ([`cli::DataCommand::Check`]):
+//!     validates a manifest (errors name line and field), checks that every clip's files
+//!     exist ([`sources`]; `--deep` also reads every frame's header), and prints its size.
 //!
 //!   Entry point: [`cli::run`]`(&DataCommand)`.
 
@@ -30,4 +33,6 @@ pub mod manifest;
 pub mod paths;
 pub mod prompt;
 pub mod pyfmt;
+pub mod sources;
+mod textfile;
 pub mod video;

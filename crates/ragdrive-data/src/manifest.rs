@@ -1,4 +1,4 @@
-//! Clip manifests: JSON Lines, one clip object per line (issue 7).
+//! Clip manifests: JSON Lines, one clip object per line (docs/manifest.md).
 //!
 //! One clip object:
 //! ```json
@@ -11,20 +11,29 @@
 //!   (a list of image files in order, or one string naming a directory of frames).
 //! - Paths are relative to the directory of the manifest (or of the clip file); absolute
 //!   paths are kept as they are.
-//! - `signals`: each series exactly 8 finite numbers (see [`Signals`]).
-//! - `action`, `justification`: optional strings (queries have none; `null` = absent).
+//! - `signals`: each series exactly 8 numbers (see [`Signals`]), each within its physical
+//!   bound ([`SERIES_BOUNDS`]: |speed| <= 100 m/s, |curvature| <= 10 1/m,
+//!   |acceleration| <= 100 m/s^2, |course| <= 360 deg).
+//! - `action`, `justification`: optional strings (queries have none; `null` = absent),
+//!   free of the prompt's reserved markers ([`ragdrive_core::prompt_markers`]), since
+//!   they go into the prompts of the queries that retrieve the clip.
 //! - `kind`: optional string, the behaviour class of a clip where it is known (the synthetic
 //!   world writes it; retrieval evaluation uses it to count same-kind neighbours).
 //! - Any other field is an error (it is most likely a misspelling).
 //!
-//! Errors name the file, the line (for manifests) and the field.
+//! A UTF-8 byte order mark at the start of the file is skipped. Errors name the file, the
+//! line (for manifests) and the field, and the clip for values out of bounds or texts with
+//! markers.
 
 use crate::paths::{parent_dir, relative_to};
+use crate::textfile::read_text;
 use anyhow::{bail, Context, Result};
 use ragdrive_core::atomic::write_atomic;
-use ragdrive_core::signals::{Signals, SERIES_LEN, SERIES_NAMES};
+use ragdrive_core::prompt_markers::check_prompt_text;
+use ragdrive_core::signals::{BadSignal, Signals, SERIES_BOUNDS, SERIES_LEN, SERIES_NAMES};
 use serde::Serialize;
 use serde_json::{Map, Value};
+use std::fmt;
 use std::path::{Path, PathBuf};
 
 /// Where a clip's frames come from. Paths are resolved (joined onto the manifest's
@@ -53,10 +62,58 @@ pub struct Clip {
     pub kind: Option<String>,
 }
 
+/// Why a [`Clip`] built in code could not be written to a manifest (the parser refuses
+/// the same in a manifest's text).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ClipProblem {
+    /// A signal value is not finite or beyond its physical bound.
+    Signal(BadSignal),
+    /// An action or justification holds a reserved prompt marker.
+    Text { field: &'static str, problem: String },
+}
+
+impl fmt::Display for ClipProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ClipProblem::Signal(bad) => write!(f, "field `signals.{}[{}]`: {}", bad.series, bad.index, bad.detail),
+            ClipProblem::Text { field, problem } => write!(f, "field `{field}`: {problem}"),
+        }
+    }
+}
+
+impl std::error::Error for ClipProblem {}
+
+impl Clip {
+    /// Checks what the manifest parser checks of values rather than syntax: signals
+    /// within [`SERIES_BOUNDS`], texts without reserved prompt markers.
+    pub fn check(&self) -> std::result::Result<(), ClipProblem> {
+        self.signals.check_bounds().map_err(ClipProblem::Signal)?;
+        for (field, text) in [("action", &self.action), ("justification", &self.justification)] {
+            if let Some(problem) = text.as_deref().and_then(check_prompt_text) {
+                return Err(ClipProblem::Text { field, problem });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One clip of a manifest and the line it is on.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ManifestLine {
+    /// 1-based line number in the manifest file.
+    pub line: usize,
+    pub clip: Clip,
+}
+
 /// Reads a JSON Lines manifest. Blank lines are skipped; any invalid line is an error
 /// naming `path:line` and the field.
 pub fn read_manifest(path: &Path) -> Result<Vec<Clip>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read manifest {}", path.display()))?;
+    Ok(read_manifest_lines(path)?.into_iter().map(|l| l.clip).collect())
+}
+
+/// [`read_manifest`], keeping each clip's line number (for messages about the clip).
+pub fn read_manifest_lines(path: &Path) -> Result<Vec<ManifestLine>> {
+    let text = read_text(path, "manifest")?;
     let base = parent_dir(path);
     let mut clips = Vec::new();
     let mut seen_ids = std::collections::HashMap::new();
@@ -69,7 +126,7 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Clip>> {
         if let Some(first) = seen_ids.insert(clip.id.clone(), line_no) {
             bail!("{}:{line_no}: field `id`: duplicate id {:?} (first on line {first})", path.display(), clip.id);
         }
-        clips.push(clip);
+        clips.push(ManifestLine { line: line_no, clip });
     }
     Ok(clips)
 }
@@ -77,7 +134,7 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Clip>> {
 /// Reads a single clip file (`--clip CLIP.json`): the same object as one manifest line,
 /// possibly spread over several lines.
 pub fn read_clip_file(path: &Path) -> Result<Clip> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read clip file {}", path.display()))?;
+    let text = read_text(path, "clip file")?;
     parse_clip_json(&text, parent_dir(path)).with_context(|| format!("{}", path.display()))
 }
 
@@ -117,18 +174,27 @@ fn parse_clip_object(obj: &Map<String, Value>, base: &Path) -> Result<Clip> {
     };
     let source = parse_source(obj, base)?;
     let signals = match obj.get("signals") {
-        Some(Value::Object(s)) => parse_signals(s)?,
+        Some(Value::Object(s)) => parse_signals(s, &id)?,
         Some(other) => bail!("field `signals`: expected an object, got {}", type_name(other)),
         None => bail!("field `signals`: missing"),
     };
     Ok(Clip {
-        id,
         source,
         signals,
-        action: optional_string(obj, "action")?,
-        justification: optional_string(obj, "justification")?,
+        action: prompt_text(obj, "action", &id)?,
+        justification: prompt_text(obj, "justification", &id)?,
         kind: optional_string(obj, "kind")?,
+        id,
     })
+}
+
+/// An optional string that goes into prompts: it may not hold a reserved marker.
+fn prompt_text(obj: &Map<String, Value>, field: &str, id: &str) -> Result<Option<String>> {
+    let text = optional_string(obj, field)?;
+    if let Some(problem) = text.as_deref().and_then(check_prompt_text) {
+        bail!("field `{field}`: clip {id:?}: {problem}");
+    }
+    Ok(text)
 }
 
 fn parse_source(obj: &Map<String, Value>, base: &Path) -> Result<ClipSource> {
@@ -203,11 +269,12 @@ fn optional_string(obj: &Map<String, Value>, field: &str) -> Result<Option<Strin
     }
 }
 
-fn parse_signals(obj: &Map<String, Value>) -> Result<Signals> {
+fn parse_signals(obj: &Map<String, Value>, id: &str) -> Result<Signals> {
     if let Some(unknown) = obj.keys().find(|k| !SERIES_NAMES.contains(&k.as_str())) {
         bail!("field `signals.{unknown}`: unknown series (expected {SERIES_NAMES:?})");
     }
-    let series = |name: &str| -> Result<[f64; SERIES_LEN]> {
+    let series = |k: usize| -> Result<[f64; SERIES_LEN]> {
+        let name = SERIES_NAMES[k];
         let field = format!("signals.{name}");
         let Some(value) = obj.get(name) else {
             bail!("field `{field}`: missing");
@@ -224,15 +291,13 @@ fn parse_signals(obj: &Map<String, Value>) -> Result<Signals> {
                 Some(v) if v.is_finite() => v,
                 _ => bail!("field `{field}[{i}]`: expected a finite number, got {item}"),
             };
+            if let Some(problem) = SERIES_BOUNDS[k].check(out[i]) {
+                bail!("field `{field}[{i}]`: clip {id:?}: {problem}");
+            }
         }
         Ok(out)
     };
-    Ok(Signals {
-        speed: series("speed")?,
-        curvature: series("curvature")?,
-        acceleration: series("acceleration")?,
-        course: series("course")?,
-    })
+    Ok(Signals { speed: series(0)?, curvature: series(1)?, acceleration: series(2)?, course: series(3)? })
 }
 
 fn type_name(value: &Value) -> &'static str {
@@ -276,7 +341,10 @@ struct SignalsRecord<'a> {
 }
 
 impl<'a> ClipRecord<'a> {
+    /// The record of `clip`, which must pass [`Clip::check`], so that what is written
+    /// reads back.
     fn new(clip: &'a Clip, base: &Path) -> Result<Self> {
+        clip.check().with_context(|| format!("clip {:?}", clip.id))?;
         let rel = |p: &Path| -> Result<String> {
             relative_to(p, base)?
                 .to_str()

@@ -1,5 +1,5 @@
 //! RA-ICL conversation text, character for character as RAG-Driver builds it
-//! (REFERENCE.md §2; RAG-Driver `video_process/create_bddx_json.py`,
+//! (docs/prompt.md; RAG-Driver `video_process/create_bddx_json.py`,
 //! `retrieval/vpath_info_match.py` and `llava/conversation.py`, mode "driving").
 //!
 //! Conversation template: separator style TWO with `sep = " "`, `sep2 = "</s>"`, roles
@@ -16,6 +16,9 @@
 //!   (`format_conversation_as_qa`, which skips the control-signal turn).
 //!
 //! Videos appear as `<video>` markers in the order example 0, example 1, ..., query.
+//! The markers and special tokens that shape the prompt are
+//! [`ragdrive_core::prompt_markers`]; an example's action or justification holding one
+//! would change the prompt's structure, so [`Conversation::try_new`] refuses it.
 //!
 //! Numbers: each series is printed as Python's `str()` of the list of the first 7 values
 //! rounded with `round(x, 2)`; the control answer `Speed: {speed} Course: {course}` prints
@@ -29,12 +32,14 @@
 //! token stream; [`Conversation::full_text`] gives the training layout (one `</s>`).
 
 use crate::pyfmt::{py_float_repr, py_round2, py_rounded_list};
+use ragdrive_core::prompt_markers::{self, check_prompt_text};
 use ragdrive_core::signals::{Signals, OBSERVED_LEN};
+use std::fmt;
 
 /// System text of conversation mode "driving".
 pub const SYSTEM: &str = "A chat between a curious user and an artificial intelligence assistant designed for autonomous driving. The assistant gives helpful, detailed, and polite answers to the user's questions including driving action justification and control signal.";
 /// The video placeholder that the engine replaces by a video's projected features.
-pub const VIDEO_MARKER: &str = "<video>";
+pub const VIDEO_MARKER: &str = prompt_markers::VIDEO;
 /// The three questions, verbatim (including the original grammar).
 pub const QUESTIONS: [&str; 3] = [
     "What is the action of ego car?",
@@ -47,10 +52,10 @@ pub const NUM_TURNS: usize = QUESTIONS.len();
 const USER: &str = "USER";
 const ASSISTANT: &str = "ASSISTANT";
 const SEP: &str = " ";
-const SEP2: &str = "</s>";
+const SEP2: &str = prompt_markers::EOS;
 
 /// How the retrieved examples are introduced. The public RAG-Driver code has two
-/// versions; the default is the later one, which REFERENCE.md §2 documents.
+/// versions; the default is the later one, which docs/prompt.md documents.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum IclTemplate {
     /// `Here are also some historical driving experience and corresponding question
@@ -122,6 +127,25 @@ fn example_sample(example: &IclExample) -> String {
     )
 }
 
+/// An example text that cannot go into a prompt: it holds a reserved marker.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PromptTextError {
+    /// Position of the example among the retrieved ones.
+    pub example: usize,
+    /// `action` or `justification`.
+    pub field: &'static str,
+    /// What is wrong and the fix.
+    pub problem: String,
+}
+
+impl fmt::Display for PromptTextError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "retrieved example {}: field `{}` {}", self.example, self.field, self.problem)
+    }
+}
+
+impl std::error::Error for PromptTextError {}
+
 /// The three-turn RA-ICL conversation of one query.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Conversation {
@@ -131,12 +155,36 @@ pub struct Conversation {
 
 impl Conversation {
     /// Conversation for `query` with the retrieved `examples` (empty = no retrieval),
-    /// using the default [`IclTemplate`].
+    /// using the default [`IclTemplate`]; refuses an example text that holds a reserved
+    /// marker ([`ragdrive_core::prompt_markers`]).
+    pub fn try_new(query: &Signals, examples: &[IclExample]) -> Result<Self, PromptTextError> {
+        Self::try_with_template(query, examples, IclTemplate::default())
+    }
+
+    /// [`Conversation::try_new`] with an explicit [`IclTemplate`].
+    pub fn try_with_template(
+        query: &Signals,
+        examples: &[IclExample],
+        template: IclTemplate,
+    ) -> Result<Self, PromptTextError> {
+        for (example, e) in examples.iter().enumerate() {
+            for (field, text) in [("action", e.action), ("justification", e.justification)] {
+                if let Some(problem) = check_prompt_text(text) {
+                    return Err(PromptTextError { example, field, problem });
+                }
+            }
+        }
+        Ok(Self::with_template(query, examples, template))
+    }
+
+    /// [`Conversation::try_new`] without the check of the example texts, for callers
+    /// whose texts were checked where they were read (manifests and memory entries
+    /// refuse markers too).
     pub fn new(query: &Signals, examples: &[IclExample]) -> Self {
         Self::with_template(query, examples, IclTemplate::default())
     }
 
-    /// Conversation with an explicit [`IclTemplate`].
+    /// [`Conversation::new`] with an explicit [`IclTemplate`].
     pub fn with_template(query: &Signals, examples: &[IclExample], template: IclTemplate) -> Self {
         let context = clip_context(query);
         let first = if examples.is_empty() {
@@ -239,7 +287,7 @@ mod tests {
         }
     }
 
-    /// Written by hand from REFERENCE.md §2.
+    /// Written by hand from docs/prompt.md.
     #[test]
     fn no_retrieval_prompt_is_exact() {
         let conv = Conversation::new(&query(), &[]);
@@ -259,7 +307,7 @@ mod tests {
         assert_eq!(control_answer(&query()), "Speed: 1.5 Course: -0.0");
     }
 
-    /// Written by hand from REFERENCE.md §2.
+    /// Written by hand from docs/prompt.md.
     #[test]
     fn two_example_prompt_is_exact() {
         let ex = example_signals();
@@ -298,6 +346,24 @@ Experience 1:Human: {ex_ctx}\nWhat is the action of ego car?\nAssistant: The car
         }
         streamed.push_str("</s>");
         assert_eq!(streamed, conv.full_text(&answers));
+    }
+
+    #[test]
+    fn example_texts_with_reserved_markers_are_refused() {
+        let ex = example_signals();
+        let good = IclExample { signals: &ex, action: "The car stops", justification: "for a red light" };
+        let conv = Conversation::try_new(&query(), &[good]).unwrap();
+        assert_eq!(conv, Conversation::new(&query(), &[good]));
+        for marker in prompt_markers::FORBIDDEN {
+            let text = format!("it {marker} stops");
+            let bad = IclExample { justification: &text, ..good };
+            let err = Conversation::try_new(&query(), &[good, bad]).unwrap_err();
+            assert_eq!((err.example, err.field), (1, "justification"));
+            assert!(err.to_string().contains(marker), "{err}");
+            let bad = IclExample { action: &text, ..good };
+            let err = Conversation::try_with_template(&query(), &[bad], IclTemplate::Numbered).unwrap_err();
+            assert_eq!((err.example, err.field), (0, "action"));
+        }
     }
 
     #[test]

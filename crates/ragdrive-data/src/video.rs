@@ -126,11 +126,9 @@ fn boxes(data: &[u8]) -> impl Iterator<Item = ([u8; 4], &[u8])> {
             0 => (8, data.len() - pos),
             n => (8, n),
         };
-        if size < header || pos + size > data.len() {
-            return None;
-        }
-        let body = &data[pos + header..pos + size];
-        pos += size;
+        let end = pos.checked_add(size).filter(|&end| size >= header && end <= data.len())?;
+        let body = &data[pos + header..end];
+        pos = end;
         Some((kind, body))
     })
 }

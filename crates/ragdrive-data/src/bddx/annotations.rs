@@ -6,6 +6,7 @@
 //! non-empty. (ADAPT loops `range(maxItems - 1)`, i.e. k = 1..14 only; all 15 are read
 //! here.) Rows with an empty `Input.Video` are skipped.
 
+use crate::textfile::strip_bom;
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
@@ -45,7 +46,8 @@ pub struct CsvSkips {
 /// Reads the annotation CSV. A missing `Input.Video` column or an unreadable row is an
 /// error naming the line; incomplete segments are skipped and reported in [`CsvSkips`].
 pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read annotation CSV {}", path.display()))?;
+    let file = std::fs::read(path).with_context(|| format!("cannot read annotation CSV {}", path.display()))?;
+    let bytes = strip_bom(&file);
     // 1-based line where a record starting at `byte` begins: the reader may stop between
     // `\r` and `\n` of the previous terminator, so line breaks at `byte` are skipped.
     let line_of = |byte: u64| {
@@ -55,7 +57,7 @@ pub fn read_annotations(path: &Path) -> Result<(Vec<VideoAnnotation>, CsvSkips)>
         }
         1 + bytes[..start].iter().filter(|b| **b == b'\n').count() as u64
     };
-    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(bytes.as_slice());
+    let mut reader = csv::ReaderBuilder::new().flexible(true).from_reader(bytes);
     let headers = reader.headers().with_context(|| format!("{}: cannot read the header line", path.display()))?.clone();
     let column = |name: &str| headers.iter().position(|h| h.trim() == name);
     let video_col =

@@ -11,14 +11,16 @@
 //! Skipped, with a warning, and counted in [`ImportSummary`]: rows without a video,
 //! incomplete segments or bad times, videos whose info file is missing/malformed/too
 //! short (< 2 locations) or whose video file is not in the video directory, segments
-//! starting after the track ends, repeated rows of the same video. A segment that ends
-//! after the track ends holds the last recorded values (counted as a warning too).
+//! starting after the track ends, repeated rows of the same video, and clips that a
+//! manifest may not hold (signals beyond their physical bounds, texts with a reserved
+//! prompt marker; docs/manifest.md). A segment that ends after the track ends holds the
+//! last recorded values (counted as a warning too).
 
 use super::annotations::{read_annotations, Segment, VideoAnnotation};
 use super::numeric::{interp, linspace, wrap_degrees};
 use super::track::{read_track, Track};
 use crate::frames::listing::list_frame_dir;
-use crate::manifest::{Clip, ClipSource};
+use crate::manifest::{Clip, ClipProblem, ClipSource};
 use anyhow::Result;
 use ragdrive_core::signals::{Signals, SERIES_LEN};
 use std::collections::{BTreeMap, HashSet};
@@ -138,7 +140,10 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
                 ));
             }
             match clip_for_segment(video, segment, &track, &media) {
-                Some(clip) => clips.push(clip),
+                Some(clip) => match unusable(&clip) {
+                    None => clips.push(clip),
+                    Some((reason, problem)) => summary.skip(reason, format!("{}: {problem}", detail())),
+                },
                 None => summary.skip(
                     "segment outside the extracted frames",
                     format!("{}: {} - {} s", detail(), segment.start, segment.end),
@@ -148,6 +153,17 @@ pub fn import_bddx(paths: &BddxPaths) -> Result<(Vec<Clip>, ImportSummary)> {
     }
     summary.clips = clips.len();
     Ok((clips, summary))
+}
+
+/// Why a manifest could not hold `clip` (the reason counted in the summary and what is
+/// wrong), or `None`.
+fn unusable(clip: &Clip) -> Option<(&'static str, String)> {
+    let problem = clip.check().err()?;
+    let reason = match problem {
+        ClipProblem::Signal(_) => "signals out of bounds",
+        ClipProblem::Text { .. } => "text with a prompt marker",
+    };
+    Some((reason, problem.to_string()))
 }
 
 fn find_video(dir: &Path, video: &VideoAnnotation) -> Option<PathBuf> {

@@ -1,6 +1,6 @@
-//! BDD-X import (issue 7): annotation CSV + per-video info JSON -> manifest clips, the
-//! way RAG-Driver (on ADAPT's preprocessing) built its clips; see the submodules for
-//! each choice.
+//! BDD-X import (docs/data.md#bdd-x-import): annotation CSV + per-video info JSON ->
+//! manifest clips, the way RAG-Driver (on ADAPT's preprocessing) built its clips; see the
+//! submodules for each choice.
 
 pub mod annotations;
 pub mod import;

@@ -15,11 +15,21 @@
 //!   apart the turn is concentrated at the fixes, where the value exceeds the geometric
 //!   curvature (1.6x to 2.2x for 4 m hops); this is ADAPT's behaviour and is kept.
 //! - Course: the recorded heading unwrapped across 0/360 (`preprocess_course`).
+//!
+//! A track is refused when a location is not a place on Earth (latitude beyond +-90,
+//! longitude beyond +-180, non-finite values), when its path is longer than
+//! [`MAX_PATH_M`] (the 1 m resampling would otherwise allocate a point per metre of a
+//! glitched track), or when a derived value is not finite.
 
 use super::numeric::{gradient, interp};
+use crate::textfile::read_text;
 use anyhow::{bail, Context, Result};
 use serde::Deserialize;
 use std::path::Path;
+
+/// The longest path a track may have, in metres: a 40 s BDD-X clip at 100 m/s covers
+/// 4 km, so a longer track holds wrong locations.
+pub const MAX_PATH_M: f64 = 100_000.0;
 
 /// Per-sample series of one video's track, all of one length (>= 2).
 #[derive(Debug, Clone, PartialEq)]
@@ -51,7 +61,7 @@ struct Location {
 
 /// Reads and derives the track of one info JSON file.
 pub fn read_track(path: &Path) -> Result<Track> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read info file {}", path.display()))?;
+    let text = read_text(path, "info file")?;
     let info: InfoFile =
         serde_json::from_str(&text).with_context(|| format!("info file {} is malformed", path.display()))?;
     track_from_locations(&info).with_context(|| format!("info file {}", path.display()))
@@ -64,15 +74,19 @@ fn track_from_locations(info: &InfoFile) -> Result<Track> {
     }
     let t0 = info.start_time.unwrap_or(locations[0].timestamp);
     let time: Vec<f64> = locations.iter().map(|l| (l.timestamp - t0) / 1000.0).collect();
+    if let Some(i) = time.iter().position(|t| !t.is_finite()) {
+        bail!("locations[{i}]: timestamp {} (start {t0}) is not a finite time", locations[i].timestamp);
+    }
     if let Some(i) = (1..time.len()).find(|&i| time[i] <= time[i - 1]) {
         bail!("location timestamps are not increasing at locations[{i}]");
     }
-    if let Some((i, _)) = locations
-        .iter()
-        .enumerate()
-        .find(|(_, l)| ![l.latitude, l.longitude, l.course, l.speed].iter().all(|v| v.is_finite()))
-    {
-        bail!("locations[{i}] has a non-finite value");
+    for (i, l) in locations.iter().enumerate() {
+        if ![l.latitude, l.longitude, l.course, l.speed].iter().all(|v| v.is_finite()) {
+            bail!("locations[{i}] has a non-finite value");
+        }
+        if l.latitude.abs() > 90.0 || l.longitude.abs() > 180.0 {
+            bail!("locations[{i}]: latitude {} / longitude {} is not a place on Earth", l.latitude, l.longitude);
+        }
     }
     let speed: Vec<f64> = locations.iter().map(|l| l.speed).collect();
     let acceleration = gradient(&speed, Some(&time));
@@ -80,7 +94,12 @@ fn track_from_locations(info: &InfoFile) -> Result<Track> {
     let (lat0, lon0) = (locations[0].latitude, locations[0].longitude);
     let (xs, ys): (Vec<f64>, Vec<f64>) =
         locations.iter().map(|l| lla2flat(l.latitude, l.longitude, lat0, lon0)).unzip();
-    let curvature = path_curvature(&xs, &ys);
+    let curvature = path_curvature(&xs, &ys)?;
+    for (name, series) in [("acceleration", &acceleration), ("course", &course), ("curvature", &curvature)] {
+        if let Some(i) = series.iter().position(|v| !v.is_finite()) {
+            bail!("locations[{i}]: the derived {name} is not finite (timestamps too close or locations too far apart)");
+        }
+    }
     Ok(Track { time, speed, course, acceleration, curvature })
 }
 
@@ -124,20 +143,27 @@ fn lla2flat(lat: f64, lon: f64, lat0: f64, lon0: f64) -> (f64, f64) {
 
 /// Curvature at each track sample: `get_equally_spaced_points` (1 m steps along the path,
 /// each hop lengthened by 1 mm as in ADAPT), `compute_curvature` there, then linear
-/// interpolation back to the samples' path distances.
-fn path_curvature(xs: &[f64], ys: &[f64]) -> Vec<f64> {
+/// interpolation back to the samples' path distances. Refuses a path longer than
+/// [`MAX_PATH_M`] (or of no finite length).
+fn path_curvature(xs: &[f64], ys: &[f64]) -> Result<Vec<f64>> {
     let mut cumulative = vec![0.0];
     for i in 1..xs.len() {
         let hop = (xs[i] - xs[i - 1]).hypot(ys[i] - ys[i - 1]) + 0.001;
         cumulative.push(cumulative[i - 1] + hop);
     }
     let total = cumulative[cumulative.len() - 1];
+    if !total.is_finite() || total > MAX_PATH_M {
+        bail!(
+            "the GPS track is {total:.0} m long, more than the {MAX_PATH_M} m a clip's track can cover; \
+             its locations are wrong"
+        );
+    }
     let mut steps: Vec<f64> = (0..=total.floor() as usize).map(|d| d as f64).collect();
     steps.push(total);
     let px: Vec<f64> = steps.iter().map(|d| interp(*d, &cumulative, xs)).collect();
     let py: Vec<f64> = steps.iter().map(|d| interp(*d, &cumulative, ys)).collect();
     let raw = compute_curvature(&px, &py);
-    cumulative.iter().map(|d| interp(*d, &steps, &raw)).collect()
+    Ok(cumulative.iter().map(|d| interp(*d, &steps, &raw)).collect())
 }
 
 /// ADAPT's `compute_curvature`: `(x' y'' - x'' y') / |v|^3` with `np.gradient` over the
@@ -172,13 +198,13 @@ mod tests {
         // Radius 50 m sampled every 0.5 degrees (0.44 m chords), anticlockwise in (x, y).
         let (xs, ys): (Vec<f64>, Vec<f64>) =
             (0..200).map(|i| (i as f64 * 0.5).to_radians()).map(|a| (50.0 * a.cos(), 50.0 * a.sin())).unzip();
-        let k = path_curvature(&xs, &ys);
+        let k = path_curvature(&xs, &ys).unwrap();
         for v in &k[10..k.len() - 10] {
             assert!((v - 0.02).abs() < 1e-3, "{v}");
         }
         // Straight line: zero curvature.
         let line: Vec<f64> = (0..10).map(|i| i as f64 * 7.0).collect();
-        assert!(path_curvature(&line, &[0.0; 10]).iter().all(|v| v.abs() < 1e-9));
+        assert!(path_curvature(&line, &[0.0; 10]).unwrap().iter().all(|v| v.abs() < 1e-9));
     }
 
     #[test]
@@ -187,8 +213,22 @@ mod tests {
         // vertices, where the value is 1.6 to 2.2 times the geometric 0.02.
         let (xs, ys): (Vec<f64>, Vec<f64>) =
             (0..40).map(|i| (i as f64 * 5.0).to_radians()).map(|a| (50.0 * a.cos(), 50.0 * a.sin())).unzip();
-        let k = path_curvature(&xs, &ys);
+        let k = path_curvature(&xs, &ys).unwrap();
         assert!(k[3..37].iter().all(|v| (0.03..0.045).contains(v)), "{k:?}");
+    }
+
+    #[test]
+    fn a_track_with_impossible_locations_is_refused() {
+        let location =
+            |t: f64, lat: f64| Location { timestamp: t, latitude: lat, longitude: 10.0, course: 0.0, speed: 1.0 };
+        let track = |locations| track_from_locations(&InfoFile { start_time: None, locations });
+        let err = track(vec![location(0.0, 10.0), location(1000.0, 95.0)]).unwrap_err().to_string();
+        assert!(err.contains("locations[1]") && err.contains("not a place on Earth"), "{err}");
+        // Valid places, but a glitch that jumps across the planet and back.
+        let err = track(vec![location(0.0, 10.0), location(1000.0, -80.0), location(2000.0, 10.0)]).unwrap_err();
+        assert!(err.to_string().contains("m long, more than the 100000 m"), "{err}");
+        let err = track(vec![location(-1e308, 10.0), location(1e308, 10.0)]).unwrap_err().to_string();
+        assert!(err.contains("not a finite time"), "{err}");
     }
 
     #[test]
