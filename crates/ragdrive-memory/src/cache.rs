@@ -2,7 +2,7 @@
 //! so that an entry used as an in-context example is encoded once per model.
 //!
 //! Layout: `MEM/cache/<fnv64(fingerprint)>/<fnv64(id)>.video`, one file per entry (format
-//! in FORMAT.md). Each file also stores the id and fingerprint it belongs to, so a hash
+//! in docs/memory-format.md). Each file also stores the id and fingerprint it belongs to, so a hash
 //! collision or a stale file reads as a miss. A `put` under a new model fingerprint
 //! deletes the directories of every other fingerprint: the cache holds one model's
 //! encodings at a time. The cache is derived data: a missing, foreign or corrupt file is
@@ -130,7 +130,8 @@ fn decode(path: &Path, bytes: &[u8], id: &str, fingerprint: &str) -> Result<Opti
     if crc32(&bytes[..header_len]) != header_crc {
         return Err(MemoryError::corrupt(path, "header checksum mismatch"));
     }
-    let payload = r.take(rows as usize * width as usize * 4)?;
+    let values = (rows as usize).checked_mul(width as usize);
+    let payload = r.take(values.and_then(|n| n.checked_mul(4)).unwrap_or(usize::MAX))?;
     if !r.is_at_end() || crc32(payload) != payload_crc {
         return Err(MemoryError::corrupt(path, "payload checksum or length mismatch"));
     }

@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
@@ -42,6 +43,19 @@ pub struct AddArgs {
     /// Replace entries whose id is already in the memory (default: refuse).
     #[arg(long)]
     pub replace: bool,
+    /// If another writer holds the memory's lock, wait up to SECONDS for it (and add on
+    /// top of what it commits) instead of failing at once (`Memory::begin_append_waiting`).
+    #[arg(long, value_name = "SECONDS", value_parser = parse_wait)]
+    pub wait: Option<Duration>,
+}
+
+/// `--wait SECONDS`: a non-negative number of seconds, at most a day.
+fn parse_wait(text: &str) -> Result<Duration, String> {
+    const MAX_WAIT_S: f64 = 86_400.0;
+    match text.parse::<f64>() {
+        Ok(s) if (0.0..=MAX_WAIT_S).contains(&s) => Ok(Duration::from_secs_f64(s)),
+        _ => Err(format!("expected seconds between 0 and {MAX_WAIT_S}, got {text:?}")),
+    }
 }
 
 #[derive(Debug, Args)]
@@ -69,7 +83,8 @@ pub struct InfoArgs {
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Also checksum every entry's frames (reads the whole memory).
+    /// Also checksum every entry's frames and check every stored entry as `add` checks a
+    /// new one (reads the whole memory).
     #[arg(long)]
     pub verify: bool,
 }
@@ -93,7 +108,7 @@ struct InfoReport<'a> {
 pub fn run_info(args: &InfoArgs, progress: &dyn Progress) -> anyhow::Result<()> {
     let memory = Memory::open(&args.memory)?;
     if args.verify {
-        progress.start("verifying frames", memory.len() as u64);
+        progress.start("verifying entries", memory.len() as u64);
         let verified = memory.verify(progress);
         progress.finish();
         verified?;
@@ -140,7 +155,7 @@ fn print_info(r: &InfoReport) {
         human_bytes(r.cache_bytes)
     );
     if r.verified {
-        println!("frames verified   all checksums match");
+        println!("entries verified  all checksums match, all values finite, all texts usable");
     }
     if !r.action_kinds.is_empty() {
         println!("action kinds");

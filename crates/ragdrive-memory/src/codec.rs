@@ -1,4 +1,4 @@
-//! Little-endian encoding helpers shared by the on-disk file kinds (see FORMAT.md).
+//! Little-endian encoding helpers shared by the on-disk file kinds (docs/memory-format.md).
 
 use std::path::Path;
 
@@ -80,12 +80,13 @@ impl<'a> ByteReader<'a> {
         Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
     }
 
-    pub(crate) fn f32s_into(&mut self, out: &mut [f32]) -> Result<()> {
-        let bytes = self.take(out.len() * 4)?;
-        for (dst, src) in out.iter_mut().zip(bytes.chunks_exact(4)) {
-            *dst = f32::from_le_bytes(src.try_into().expect("4 bytes"));
-        }
-        Ok(())
+    /// `n` f32 values; the bytes are taken before anything is allocated, so a count read
+    /// from a damaged file cannot allocate more than the section holds.
+    pub(crate) fn f32_vec(&mut self, n: usize) -> Result<Vec<f32>> {
+        let len = n.checked_mul(4).ok_or_else(|| {
+            MemoryError::corrupt(self.path, format!("{} holds an impossible count of {n} values", self.what))
+        })?;
+        Ok(f32s_from_le(self.take(len)?))
     }
 
     pub(crate) fn f64s_into(&mut self, out: &mut [f64]) -> Result<()> {

@@ -1,7 +1,8 @@
 //! Embedding files: the `[rows, dim]` f32 hybrid embeddings of one segment, stored apart
 //! from the segment so that re-embedding after retriever training rewrites only these.
-//! Layout in FORMAT.md.
+//! Layout in docs/memory-format.md.
 
+use std::io::Read;
 use std::path::Path;
 
 use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
@@ -11,6 +12,12 @@ use ragdrive_core::atomic::AtomicFile;
 const MAGIC: &[u8; 8] = b"RDMEMEMB";
 /// magic, version u32, dim u32, rows u64, payload CRC32 u32, header CRC32 u32.
 const HEADER_LEN: usize = 8 + 4 + 4 + 8 + 4 + 4;
+
+/// The length of the embedding file of `rows` x `dim` values, `None` where no file can
+/// be that long.
+pub(crate) fn file_len(rows: u64, dim: u32) -> Option<u64> {
+    rows.checked_mul(dim as u64)?.checked_mul(4)?.checked_add(HEADER_LEN as u64)
+}
 
 /// Writes `values` (`rows * dim`, row-major) durably to `dest`; returns the file length.
 pub(crate) fn write(dest: &Path, dim: u32, values: &[f32]) -> Result<u64> {
@@ -30,11 +37,16 @@ pub(crate) fn write(dest: &Path, dim: u32, values: &[f32]) -> Result<u64> {
     Ok((HEADER_LEN + payload.len()) as u64)
 }
 
-/// Reads an embedding file, checking it against what the manifest records.
+/// Reads an embedding file, checking it against what the manifest records (which has
+/// checked that `expected_len` is [`file_len`] of `rows` x `dim`). The length is checked
+/// before the file is read, so a damaged manifest cannot make it read a huge file.
 pub(crate) fn read(path: &Path, expected_len: u64, rows: u64, dim: u32) -> Result<Vec<f32>> {
-    let bytes = std::fs::read(path).map_err(|e| MemoryError::io(path, e))?;
+    let file = std::fs::File::open(path).map_err(|e| MemoryError::io(path, e))?;
+    let len = file.metadata().map_err(|e| MemoryError::io(path, e))?.len();
+    let mut bytes = Vec::new();
+    // The magic is checked first, so that a foreign file is named as such whatever its length.
+    file.take(expected_len.min(len).max(8)).read_to_end(&mut bytes).map_err(|e| MemoryError::io(path, e))?;
     check_magic(path, &bytes, MAGIC, "embedding")?;
-    let len = bytes.len() as u64;
     if len < expected_len {
         return Err(MemoryError::truncated(path, format!("{len} bytes, the manifest records {expected_len}")));
     }
@@ -60,11 +72,8 @@ pub(crate) fn read(path: &Path, expected_len: u64, rows: u64, dim: u32) -> Resul
         ));
     }
     let payload = &bytes[HEADER_LEN..];
-    if payload.len() as u64 != rows * dim as u64 * 4 {
-        return Err(MemoryError::corrupt(
-            path,
-            format!("payload is {} bytes, {rows} x {dim} f32 need {}", payload.len(), rows * dim as u64 * 4),
-        ));
+    if Some(bytes.len() as u64) != file_len(rows, dim) {
+        return Err(MemoryError::corrupt(path, format!("payload is {} bytes, not {rows} x {dim} f32", payload.len())));
     }
     if crc32(payload) != payload_crc {
         return Err(MemoryError::corrupt(path, "payload checksum mismatch"));

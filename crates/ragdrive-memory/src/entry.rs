@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{MemoryError, Result};
 use crate::manifest::MemoryHeader;
+use ragdrive_core::prompt_markers::check_prompt_text;
 
 /// How far an embedding's L2 norm may be from 1 before `append` refuses it.
 pub const NORM_TOLERANCE: f64 = 1e-3;
@@ -31,7 +32,7 @@ impl FrameGeometry {
 }
 
 /// A clip's preprocessed frames: `data` is `[T, H, W, 3]` RGB u8, row-major, after the
-/// resize and centre crop and before mean/std normalisation (REFERENCE.md §5).
+/// resize and centre crop and before mean/std normalisation (docs/video-tower.md#preprocessing).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Frames {
     pub t: u32,
@@ -78,7 +79,10 @@ pub struct MemoryEntry {
 }
 
 impl MemoryEntry {
-    /// Checks that the entry fits `header` and holds only finite numbers.
+    /// Checks that the entry fits `header`, holds only finite numbers, and that its
+    /// action and justification, which go into the prompts of the queries that retrieve
+    /// it, hold none of the prompt's reserved markers ([`ragdrive_core::prompt_markers`]).
+    /// `Memory::verify` checks stored entries the same way.
     pub fn validate(&self, header: &MemoryHeader) -> Result<()> {
         let invalid =
             |field: &'static str, detail: String| MemoryError::InvalidEntry { id: self.id.clone(), field, detail };
@@ -95,6 +99,11 @@ impl MemoryEntry {
             .map_err(|d| invalid("retrieval_input", d))?;
         check_finite(&self.retrieval_input).map_err(|d| invalid("retrieval_input", d))?;
         check_finite(&self.signals.to_flat()).map_err(|d| invalid("signals", d))?;
+        for (field, text) in [("action", &self.action), ("justification", &self.justification)] {
+            if let Some(problem) = check_prompt_text(text) {
+                return Err(invalid(field, problem));
+            }
+        }
         if self.frames.geometry() != header.frames {
             return Err(invalid(
                 "frames",

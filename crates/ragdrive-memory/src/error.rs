@@ -55,6 +55,10 @@ pub enum MemoryError {
     #[error("{path} is locked by another process that is modifying this memory")]
     Locked { path: PathBuf },
 
+    /// A waiting writer gave up: another writer held the lock all along.
+    #[error("{path} stayed locked by another writer for {:.1} s; try again later or wait longer", waited.as_secs_f64())]
+    LockWaitTimedOut { path: PathBuf, waited: std::time::Duration },
+
     /// Another writer committed since this handle was opened; writing now would lose
     /// that commit.
     #[error("{path} changed on disk since it was opened (generation {opened}, now {current}); reopen it")]

@@ -1,12 +1,14 @@
 //! The MANIFEST file: the single commit point of a memory. It names the segment and
 //! embedding files that make up the current state; replacing it (atomically) is what
-//! makes an append or a re-embedding visible. Layout in FORMAT.md.
+//! makes an append or a re-embedding visible. Layout in docs/memory-format.md.
 
+use std::io::Read;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::codec::{check_magic, check_version, crc32, ByteReader, ByteWriter};
+use crate::embfile;
 use crate::entry::FrameGeometry;
 use crate::error::{MemoryError, Result};
 use ragdrive_core::atomic::write_atomic;
@@ -17,6 +19,11 @@ const MAGIC: &[u8; 8] = b"RDMEMMAN";
 const PREAMBLE_LEN: usize = 8 + 4 + 8 + 4;
 /// A manifest is small (a few hundred bytes per segment); anything larger is not ours.
 const MAX_BODY_LEN: u64 = 256 << 20;
+/// The widest embedding or retriever input a memory may have (values per row); real ones
+/// are a few thousand.
+pub(crate) const MAX_DIM: u32 = 1 << 20;
+/// The most bytes one entry's frames may take (e.g. 8 x 224 x 224 x 3 is 1.2 MB).
+pub(crate) const MAX_FRAME_BYTES: u64 = 1 << 30;
 
 /// Properties shared by every entry of a memory, fixed at creation (the embedding part
 /// changes only through `Memory::replace_embeddings`).
@@ -37,15 +44,17 @@ pub struct MemoryHeader {
 
 impl MemoryHeader {
     pub(crate) fn validate(&self) -> std::result::Result<(), String> {
-        if self.embedding_dim == 0 {
-            return Err("embedding_dim must be positive".into());
-        }
-        if self.retrieval_input_dim == 0 {
-            return Err("retrieval_input_dim must be positive".into());
+        for (name, dim) in [("embedding_dim", self.embedding_dim), ("retrieval_input_dim", self.retrieval_input_dim)] {
+            if dim == 0 || dim > MAX_DIM {
+                return Err(format!("{name} must be between 1 and {MAX_DIM}, not {dim}"));
+            }
         }
         let g = self.frames;
         if g.t == 0 || g.h == 0 || g.w == 0 {
             return Err(format!("frame geometry {g:?} has a zero dimension"));
+        }
+        if g.byte_len() > MAX_FRAME_BYTES {
+            return Err(format!("frame geometry {g:?} takes more than {MAX_FRAME_BYTES} bytes per entry"));
         }
         Ok(())
     }
@@ -88,7 +97,13 @@ impl Manifest {
 
     pub(crate) fn read(dir: &Path) -> Result<Manifest> {
         let path = dir.join(MANIFEST_NAME);
-        let bytes = std::fs::read(&path).map_err(|e| MemoryError::io(&path, e))?;
+        let file = std::fs::File::open(&path).map_err(|e| MemoryError::io(&path, e))?;
+        // A larger file is refused below; reading one byte more than the largest valid
+        // manifest is enough to see that, and never reads a huge file.
+        let mut bytes = Vec::new();
+        file.take(PREAMBLE_LEN as u64 + MAX_BODY_LEN + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| MemoryError::io(&path, e))?;
         check_magic(&path, &bytes, MAGIC, "manifest")?;
         if bytes.len() < PREAMBLE_LEN {
             return Err(MemoryError::truncated(
@@ -149,6 +164,12 @@ impl Manifest {
                     None => return Err(format!("segment file name {name:?} is not one a writer makes")),
                 }
             }
+            if Some(seg.embeddings_len) != embfile::file_len(seg.rows, self.header.embedding_dim) {
+                return Err(format!(
+                    "segment {}: embeddings_len {} does not fit {} rows of {} values",
+                    seg.data_file, seg.embeddings_len, seg.rows, self.header.embedding_dim
+                ));
+            }
             let ascending = seg.dead_rows.windows(2).all(|w| w[0] < w[1]);
             if !ascending || seg.dead_rows.last().is_some_and(|&r| r >= seg.rows) {
                 return Err(format!(
@@ -159,13 +180,8 @@ impl Manifest {
         }
         Ok(())
     }
-
-    pub(crate) fn live_rows(&self) -> u64 {
-        self.segments.iter().map(|s| s.rows - s.dead_rows.len() as u64).sum()
-    }
 }
 
-/// File names written by this crate: ASCII letters, digits, '-', '.', not starting with '.'.
 /// The commit number in a segment file name: `N` of `seg-N.data`, `G` of `seg-N.emb-G`
 /// (`suffix` is `.data` for data files, empty for embedding files).
 fn file_generation(name: &str, suffix: &str) -> Option<u64> {
@@ -177,6 +193,7 @@ fn file_generation(name: &str, suffix: &str) -> Option<u64> {
     digits.parse().ok()
 }
 
+/// File names written by this crate: ASCII letters, digits, '-', '.', not starting with '.'.
 fn is_plain_file_name(name: &str) -> bool {
     !name.is_empty()
         && !name.starts_with('.')

@@ -1,6 +1,6 @@
 //! Segment data files: immutable, one per committed append. Frames come first (streamed
 //! as entries arrive), then a metadata section with one row per entry, then a fixed
-//! footer locating and checksumming the metadata. Layout in FORMAT.md.
+//! footer locating and checksumming the metadata. Layout in docs/memory-format.md.
 
 use std::fs::File;
 use std::os::unix::fs::FileExt;
@@ -20,6 +20,9 @@ const END_MAGIC: &[u8; 8] = b"RDSEGEND";
 const PREAMBLE_LEN: u64 = 16;
 /// rows u64, meta offset u64, meta length u64, meta CRC32 u32, footer CRC32 u32, end magic.
 const FOOTER_LEN: u64 = 8 + 8 + 8 + 4 + 4 + 8;
+/// The smallest metadata row: four empty strings, the signals, the retrieval input count,
+/// the frame geometry and the frames location (retrieval input values come on top).
+const MIN_ROW_LEN: u64 = 4 * 4 + FLAT_LEN as u64 * 8 + 4 + 3 * 4 + 8 + 8 + 4;
 
 /// Where an entry's frames lie inside its segment data file.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -177,6 +180,13 @@ impl SegmentFile {
     }
 
     fn parse_meta(&self, meta: &[u8], rows: u64, frames_end: u64, header: &MemoryHeader) -> Result<Vec<SegmentRow>> {
+        let fit = meta.len() as u64 / (MIN_ROW_LEN + 4 * header.retrieval_input_dim as u64);
+        if rows > fit {
+            return Err(MemoryError::corrupt(
+                &self.path,
+                format!("the footer counts {rows} rows, its {}-byte metadata holds at most {fit}", meta.len()),
+            ));
+        }
         let mut r = ByteReader::new(meta, &self.path, "segment metadata");
         let mut out = Vec::with_capacity(rows as usize);
         for row in 0..rows {
@@ -197,8 +207,7 @@ impl SegmentFile {
                     ),
                 ));
             }
-            let mut retrieval_input = vec![0f32; input_dim as usize];
-            r.f32s_into(&mut retrieval_input)?;
+            let retrieval_input = r.f32_vec(input_dim as usize)?;
             let geometry = [r.u32()?, r.u32()?, r.u32()?];
             let g = header.frames;
             if geometry != [g.t, g.h, g.w] {

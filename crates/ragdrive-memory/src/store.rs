@@ -7,6 +7,7 @@
 use std::collections::{HashMap, HashSet};
 use std::fs;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use ragdrive_core::progress::Progress;
 
@@ -103,7 +104,14 @@ impl Memory {
     /// checksums, every embedding file. Frames are checksummed when read (see
     /// [`Memory::verify`] for a full check).
     pub fn open(dir: impl AsRef<Path>) -> Result<Memory> {
-        let dir = dir.as_ref().to_path_buf();
+        Ok(Memory::open_with(dir.as_ref(), EmbeddingFiles::Required)?.0)
+    }
+
+    /// Opens a memory the way [`Memory::open`] does; with [`EmbeddingFiles::Replaceable`],
+    /// an embedding file that cannot be read leaves zeros for its rows and its error in
+    /// the returned list instead of failing (see [`crate::ReembedMemory`]).
+    pub(crate) fn open_with(dir: &Path, embeddings: EmbeddingFiles) -> Result<(Memory, Vec<MemoryError>)> {
+        let dir = dir.to_path_buf();
         let not_a_memory = |reason: &str| MemoryError::NotAMemory { path: dir.clone(), reason: reason.to_string() };
         if !dir.exists() {
             return Err(not_a_memory("it does not exist"));
@@ -119,7 +127,7 @@ impl Memory {
         // and loading it again succeeds.
         let mut manifest = Manifest::read(&dir)?;
         loop {
-            match Memory::load(&dir, &manifest) {
+            match Memory::load(&dir, &manifest, embeddings) {
                 Err(MemoryError::Io { path, source }) if source.kind() == std::io::ErrorKind::NotFound => {
                     let current = Manifest::read(&dir)?;
                     if current.generation == manifest.generation {
@@ -132,32 +140,50 @@ impl Memory {
         }
     }
 
-    /// Loads the state `manifest` describes.
-    fn load(dir: &Path, manifest: &Manifest) -> Result<Memory> {
-        let header = &manifest.header;
-        let live = manifest.live_rows() as usize;
+    /// Loads the state `manifest` describes. Tables grow as segments are read, so a
+    /// damaged manifest's row counts cannot make this allocate before the files agree.
+    fn load(dir: &Path, manifest: &Manifest, embeddings: EmbeddingFiles) -> Result<(Memory, Vec<MemoryError>)> {
         let mut memory = Memory {
-            records: Vec::with_capacity(live),
-            slots: Vec::with_capacity(live),
-            embeddings: Vec::with_capacity(live * header.embedding_dim as usize),
-            retrieval_inputs: Vec::with_capacity(live * header.retrieval_input_dim as usize),
-            by_id: HashMap::with_capacity(live),
+            records: Vec::new(),
+            slots: Vec::new(),
+            embeddings: Vec::new(),
+            retrieval_inputs: Vec::new(),
+            by_id: HashMap::new(),
             segments: Vec::with_capacity(manifest.segments.len()),
             dir: dir.to_path_buf(),
             manifest: manifest.clone(),
         };
+        let mut damaged = Vec::new();
         for (index, seg) in manifest.segments.iter().enumerate() {
-            memory.load_segment(index, seg)?;
+            memory.load_segment(index, seg, embeddings, &mut damaged)?;
         }
-        Ok(memory)
+        Ok((memory, damaged))
     }
 
-    fn load_segment(&mut self, index: usize, seg: &SegmentRef) -> Result<()> {
+    fn load_segment(
+        &mut self,
+        index: usize,
+        seg: &SegmentRef,
+        policy: EmbeddingFiles,
+        damaged: &mut Vec<MemoryError>,
+    ) -> Result<()> {
         let header = &self.manifest.header;
         let dim = header.embedding_dim as usize;
         let (file, rows) = SegmentFile::open(self.dir.join(&seg.data_file), seg.data_len, seg.rows, header)?;
         let emb_path = self.dir.join(&seg.embeddings_file);
-        let embeddings = embfile::read(&emb_path, seg.embeddings_len, seg.rows, header.embedding_dim)?;
+        let embeddings = match (embfile::read(&emb_path, seg.embeddings_len, seg.rows, header.embedding_dim), policy) {
+            (Ok(values), _) => values,
+            (Err(e), EmbeddingFiles::Replaceable) => {
+                damaged.push(e);
+                vec![0f32; rows.len() * dim]
+            }
+            (Err(e), EmbeddingFiles::Required) => return Err(with_reembed_hint(e)),
+        };
+        let live = rows.len() - seg.dead_rows.len();
+        self.records.reserve(live);
+        self.slots.reserve(live);
+        self.embeddings.reserve(live * dim);
+        self.retrieval_inputs.reserve(live * header.retrieval_input_dim as usize);
         let mut dead = seg.dead_rows.iter().peekable();
         for (row, decoded) in rows.into_iter().enumerate() {
             let row = row as u64;
@@ -270,13 +296,30 @@ impl Memory {
         (0..self.len()).map(|i| self.entry(i))
     }
 
-    /// Checksums every entry's frames (everything else was checked by `open`).
+    /// Checks every entry as `append` checks a new one ([`MemoryEntry::validate`]: finite
+    /// signals, retrieval inputs and unit-norm embeddings, texts without reserved prompt
+    /// markers), after checksumming its frames (the structure was checked by `open`). The
+    /// error names the file, the entry and the field, and how to repair it.
     pub fn verify(&self, progress: &dyn Progress) -> Result<()> {
         for i in 0..self.len() {
-            self.frames(i)?;
+            self.entry(i)?.validate(self.header()).map_err(|e| self.stored_entry_error(i, e))?;
             progress.advance(1, "");
         }
         Ok(())
+    }
+
+    /// A validation error of stored entry `i`, as corruption of the file that holds the
+    /// field: embeddings are derived data and are rebuilt; the rest comes from a clip.
+    fn stored_entry_error(&self, i: usize, error: MemoryError) -> MemoryError {
+        let MemoryError::InvalidEntry { id, field, detail } = error else {
+            return error;
+        };
+        let segment = &self.manifest.segments[self.slots[i].segment];
+        let (file, fix) = match field {
+            "embedding" => (&segment.embeddings_file, "rebuild the embeddings with `ragdrive memory reembed`"),
+            _ => (&segment.data_file, "add the clip again with `ragdrive memory add --replace`"),
+        };
+        MemoryError::corrupt(self.dir.join(file), format!("stored entry {id:?}: field `{field}`: {detail}; {fix}"))
     }
 
     pub fn disk_usage(&self) -> Result<DiskUsage> {
@@ -299,9 +342,26 @@ impl Memory {
     }
 
     /// Starts an atomic append: push entries, then commit. Dropping the appender without
-    /// committing leaves the memory as it was.
+    /// committing leaves the memory as it was. Fails at once with
+    /// [`MemoryError::Locked`] while another writer holds the lock.
     pub fn begin_append(&mut self, policy: DuplicatePolicy) -> Result<Appender<'_>> {
         let lock = self.lock_for_write()?;
+        self.begin_append_locked(policy, lock)
+    }
+
+    /// [`Memory::begin_append`] that waits up to `timeout` for another writer to release
+    /// the lock (then [`MemoryError::LockWaitTimedOut`]). If that writer committed, this
+    /// handle is first reloaded to the state it left, so the append goes on top of it.
+    pub fn begin_append_waiting(&mut self, policy: DuplicatePolicy, timeout: Duration) -> Result<Appender<'_>> {
+        let lock = WriteLock::acquire_waiting(&self.dir, timeout)?;
+        if Manifest::read(&self.dir)?.generation != self.manifest.generation {
+            *self = Memory::open(&self.dir)?;
+        }
+        self.check_current_and_collect()?;
+        self.begin_append_locked(policy, lock)
+    }
+
+    fn begin_append_locked(&mut self, policy: DuplicatePolicy, lock: WriteLock) -> Result<Appender<'_>> {
         let generation = self.manifest.generation + 1;
         let data_file = format!("seg-{generation:08}.data");
         if self.manifest.segments.iter().any(|s| s.data_file == data_file) {
@@ -389,6 +449,13 @@ impl Memory {
     /// crashed writers.
     fn lock_for_write(&self) -> Result<WriteLock> {
         let lock = WriteLock::acquire(&self.dir)?;
+        self.check_current_and_collect()?;
+        Ok(lock)
+    }
+
+    /// Under the writer lock: fails with [`MemoryError::Stale`] if another writer
+    /// committed since this handle was opened, else removes leftovers of crashed writers.
+    fn check_current_and_collect(&self) -> Result<()> {
         let current = Manifest::read(&self.dir)?;
         if current.generation != self.manifest.generation {
             return Err(MemoryError::Stale {
@@ -397,8 +464,7 @@ impl Memory {
                 current: current.generation,
             });
         }
-        self.collect_garbage()?;
-        Ok(lock)
+        self.collect_garbage()
     }
 
     /// Makes `manifest` the current state, reloads, and deletes files it no longer uses.
@@ -427,6 +493,26 @@ impl Memory {
 }
 
 const SEGMENT_PREFIX: &str = "seg-";
+
+/// What opening does with an embedding file that cannot be read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum EmbeddingFiles {
+    /// The open fails (every normal open).
+    Required,
+    /// Its rows read as zeros and the error is reported, for rebuilding the files.
+    Replaceable,
+}
+
+/// `error` of an embedding file, with the way to rebuild the file where the error
+/// carries a detail.
+fn with_reembed_hint(error: MemoryError) -> MemoryError {
+    const HINT: &str = "embeddings are derived data: `ragdrive memory reembed` rebuilds them";
+    match error {
+        MemoryError::Corrupt { path, detail } => MemoryError::Corrupt { path, detail: format!("{detail}; {HINT}") },
+        MemoryError::Truncated { path, detail } => MemoryError::Truncated { path, detail: format!("{detail}; {HINT}") },
+        other => other,
+    }
+}
 
 /// `seg-00000003.data` at generation 7 -> `seg-00000003.emb-00000007`.
 fn embeddings_file_name(data_file: &str, generation: u64) -> String {

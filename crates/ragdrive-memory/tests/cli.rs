@@ -44,6 +44,14 @@ fn subcommands_parse() {
         panic!("add expected")
     };
     assert!(a.replace);
+    assert_eq!(a.wait, None);
+    let MemoryCommand::Add(a) = parse(&["add", "--memory", "M", "--data", "d.jsonl", "--wait", "2.5"]).unwrap() else {
+        panic!("add expected")
+    };
+    assert_eq!(a.wait, Some(std::time::Duration::from_millis(2500)));
+    for bad in ["-1", "soon", "NaN", "1e9"] {
+        assert!(parse(&["add", "--memory", "M", "--data", "d", "--wait", bad]).is_err(), "--wait {bad}");
+    }
     assert!(matches!(
         parse(&["build", "--model", "m", "--retriever", "r", "--data", "d", "--out", "o"]).unwrap(),
         MemoryCommand::Build(_)

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests: scratch directories and synthetic entries.
 #![allow(dead_code)] // each test binary uses a different subset
 
+pub mod layout;
+
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 
