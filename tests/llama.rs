@@ -49,31 +49,31 @@ fn check_fixture(name: &str, format: WeightFormat, rel_tol: f32) {
 
 #[test]
 fn f32_gqa_sharded_matches_transformers() {
-    check_fixture("llama/f32-gqa", WeightFormat::F32, 1e-4);
+    check_fixture("f32-gqa", WeightFormat::F32, 1e-4);
 }
 
 #[test]
 fn bf16_tied_head_dim_matches_transformers() {
-    check_fixture("llama/bf16-tied", WeightFormat::F32, 1e-4);
+    check_fixture("bf16-tied", WeightFormat::F32, 1e-4);
 }
 
 #[test]
 fn f16_matches_transformers() {
-    check_fixture("llama/f16", WeightFormat::F32, 1e-4);
+    check_fixture("f16", WeightFormat::F32, 1e-4);
 }
 
 #[test]
 fn hf_port_and_transformers5_names() {
-    check_fixture("llama/hf-port-names", WeightFormat::F32, 1e-4);
-    check_fixture("llama/hf-tf5-names", WeightFormat::F32, 1e-4);
+    check_fixture("hf-port-names", WeightFormat::F32, 1e-4);
+    check_fixture("hf-tf5-names", WeightFormat::F32, 1e-4);
 }
 
 /// f16 weights on the GPU: the weights are rounded to f16, so logits differ from the f32
 /// reference by the rounding; stated tolerance 1e-2 x max|logit|.
 #[test]
 fn f16_weights_on_gpu_within_stated_tolerance() {
-    check_fixture("llama/f32-gqa", WeightFormat::F16, 1e-2);
-    check_fixture("llama/f16", WeightFormat::F16, 1e-4); // f16 checkpoint: f16 storage is exact
+    check_fixture("f32-gqa", WeightFormat::F16, 1e-2);
+    check_fixture("f16", WeightFormat::F16, 1e-4); // f16 checkpoint: f16 storage is exact
 }
 
 /// Prefill of a prefix then token-by-token decode gives the full-sequence logits at

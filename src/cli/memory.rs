@@ -124,6 +124,7 @@ pub fn run_add(cmd: &AddCmd, adapter: Option<&str>) -> Result<()> {
         replace: args.replace,
         sources: cmd.sources.sources(),
         clips_per_forward: cmd.per_forward.clips_per_forward,
+        wait: args.wait,
     };
     let before = memory.len();
     let summary = memory_ops::add(&ctx, &mut memory, &options, &Bars::new(0))?;

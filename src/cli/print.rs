@@ -70,10 +70,14 @@ pub fn print_inference(inf: &Inference, truth: &GroundTruth) {
 /// What `memory reembed` (or `retriever train --reembed`) did, on stderr.
 pub fn print_reembedded(memory: &Path, retriever: &Path, done: &Reembedded) {
     eprintln!(
-        "re-embedded {} entries of {} with {} ({}-value embeddings)",
+        "re-embedded {} entries of {} with {} ({}-value embeddings){}",
         done.entries,
         memory.display(),
         retriever.display(),
-        done.embedding_dim
+        done.embedding_dim,
+        match done.rebuilt {
+            0 => String::new(),
+            n => format!("; rebuilt {n} damaged or missing embedding file(s)"),
+        }
     );
 }

@@ -18,6 +18,7 @@
 //!   (retrained) retriever, atomically.
 
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use anyhow::{bail, Context, Result};
 use ragdrive_data::frames::PreprocessConfig;
@@ -73,7 +74,8 @@ pub fn build(ctx: &GpuContext, options: &BuildOptions, progress: &dyn Progress) 
     let existed = options.out.exists();
     let result = (|| -> Result<AppendSummary> {
         let mut memory = Memory::create(&options.out, header)?;
-        let summary = append_clips(ctx, &mut memory, &encoder, &retriever, &m, DuplicatePolicy::Refuse, progress)?;
+        let summary =
+            append_clips(ctx, &mut memory, &encoder, &retriever, &m, (DuplicatePolicy::Refuse, None), progress)?;
         Sources {
             model: absolute(&options.model),
             video_tower: encoder.video_tower.as_deref().map(absolute),
@@ -110,6 +112,8 @@ pub struct AddOptions {
     pub replace: bool,
     pub sources: MemorySources,
     pub clips_per_forward: Option<usize>,
+    /// Wait up to this long for another writer's lock instead of failing at once.
+    pub wait: Option<Duration>,
 }
 
 /// Adds the clips of a manifest to `memory`, encoded as its entries were; sources.json then
@@ -137,7 +141,7 @@ pub fn add(
     let encoder = options.sources.encoder(ctx, memory, options.clips_per_forward)?;
     let retriever_dir = options.sources.retriever_dir(memory.dir())?;
     let retriever = options.sources.retriever(ctx, memory)?;
-    let summary = append_clips(ctx, memory, &encoder, &retriever, &m, policy, progress)?;
+    let summary = append_clips(ctx, memory, &encoder, &retriever, &m, (policy, options.wait), progress)?;
     Sources {
         model: absolute(&encoder.model_dir),
         video_tower: encoder.video_tower.as_deref().map(absolute),
@@ -203,6 +207,8 @@ pub fn search(ctx: &GpuContext, memory: &Memory, options: &SearchOptions) -> Res
 pub struct Reembedded {
     pub entries: usize,
     pub embedding_dim: usize,
+    /// Embedding files that were damaged or missing and are now rebuilt.
+    pub rebuilt: usize,
 }
 
 /// Re-embeds every entry of the memory in `memory_dir` with the retriever in
@@ -213,7 +219,8 @@ pub fn reembed(
     retriever_dir: &Path,
     progress: &dyn Progress,
 ) -> Result<Reembedded> {
-    let mut memory = Memory::open(memory_dir)?;
+    // Embeddings are derived data: a damaged or missing embedding file is rebuilt here.
+    let memory = Memory::open_for_reembed(memory_dir)?;
     let retriever = Retriever::load(ctx, retriever_dir)
         .with_context(|| format!("loading retriever {}", retriever_dir.display()))?;
     let width = memory.header().retrieval_input_dim as usize;
@@ -240,12 +247,13 @@ pub fn reembed(
     progress.finish();
     let rows = rows?;
     let fp = retriever_fingerprint(retriever_dir)?;
+    let rebuilt = memory.damaged_embedding_files().len();
     memory.replace_embeddings(d as u32, &rows, &fp, &ragdrive_core::progress::Silent)?;
     if let Some(mut sources) = Sources::read(memory_dir)? {
         sources.retriever = absolute(retriever_dir);
         sources.write(memory_dir)?;
     }
-    Ok(Reembedded { entries: n, embedding_dim: d })
+    Ok(Reembedded { entries: n, embedding_dim: d, rebuilt })
 }
 
 fn check_widths(encoder: &ClipEncoder, retriever: &Retriever, retriever_dir: &Path) -> Result<()> {
@@ -290,12 +298,15 @@ fn append_clips(
     encoder: &ClipEncoder,
     retriever: &Retriever,
     m: &ManifestClips,
-    policy: DuplicatePolicy,
+    (policy, wait): (DuplicatePolicy, Option<Duration>),
     progress: &dyn Progress,
 ) -> Result<AppendSummary> {
     progress.start("encoding clips", m.clips.len() as u64);
     let result = (|| {
-        let mut appender = memory.begin_append(policy)?;
+        let mut appender = match wait {
+            Some(timeout) => memory.begin_append_waiting(policy, timeout)?,
+            None => memory.begin_append(policy)?,
+        };
         for (b, batch) in m.clips.chunks(encoder.per_forward).enumerate() {
             let first = b * encoder.per_forward;
             let refs: Vec<&Clip> = batch.iter().collect();

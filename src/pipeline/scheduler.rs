@@ -269,7 +269,15 @@ impl<'a> Scheduler<'a> {
             .iter()
             .map(|e| IclExample { signals: &e.signals, action: &e.action, justification: &e.justification })
             .collect();
-        let conversation = Conversation::new(&query.signals, &icl);
+        let conversation = Conversation::try_new(&query.signals, &icl).map_err(|e| {
+            anyhow::anyhow!(
+                "memory {}: entry {:?}, field `{}` {}",
+                self.retrieval.as_ref().map_or(String::new(), |r| r.memory.dir().display().to_string()),
+                examples[e.example].id,
+                e.field,
+                e.problem
+            )
+        })?;
         let parts = model.text_parts(&conversation.turn_prefix(0), true)?;
         let rows = model.rows_per_video();
         let positions = positions(&parts, rows);

@@ -4,7 +4,7 @@
 //!   `read_manifest_lines`, `write_manifest_atomic`, `read_clip_file` for `--clip
 //!   CLIP.json`); the clips' control signals are `ragdrive_core::signals::Signals`.
 //! - [`prompt`]: the RA-ICL conversation text, exactly as RAG-Driver builds it
-//!   (`Conversation::new(query, examples)`, `turn_prefix(turn)`, `full_text(answers)`,
+//!   (`Conversation::try_new(query, examples)`, `turn_prefix(turn)`, `full_text(answers)`,
 //!   `control_answer`), with Python float formatting from [`pyfmt`]; texts holding a
 //!   reserved marker are refused (`Conversation::try_new`).
 //! - [`frames`]: picking T frames (`linspace`), decoding PNG/JPEG (complete files within

@@ -177,15 +177,8 @@ impl Conversation {
         Ok(Self::with_template(query, examples, template))
     }
 
-    /// [`Conversation::try_new`] without the check of the example texts, for callers
-    /// whose texts were checked where they were read (manifests and memory entries
-    /// refuse markers too).
-    pub fn new(query: &Signals, examples: &[IclExample]) -> Self {
-        Self::with_template(query, examples, IclTemplate::default())
-    }
-
-    /// [`Conversation::new`] with an explicit [`IclTemplate`].
-    pub fn with_template(query: &Signals, examples: &[IclExample], template: IclTemplate) -> Self {
+    /// The conversation text itself; callers go through the checks above.
+    fn with_template(query: &Signals, examples: &[IclExample], template: IclTemplate) -> Self {
         let context = clip_context(query);
         let first = if examples.is_empty() {
             format!("{context}\n{}", QUESTIONS[0])
@@ -290,7 +283,7 @@ mod tests {
     /// Written by hand from docs/prompt.md.
     #[test]
     fn no_retrieval_prompt_is_exact() {
-        let conv = Conversation::new(&query(), &[]);
+        let conv = Conversation::try_new(&query(), &[]).unwrap();
         let expected_turn0 = "A chat between a curious user and an artificial intelligence assistant designed for autonomous driving. The assistant gives helpful, detailed, and polite answers to the user's questions including driving action justification and control signal. USER: The current video records driving scenario: <video>\n Control Signal until current Frame Sequence is: Speed: [6.44, 4.79, 3.18, 2.02, 1.03, 1.16, 1.42]\n Curvature: [-0.03, -0.01, 0.01, 0.02, 0.03, 0.03, 0.03]\n Acceleration: [-2.86, -2.79, -2.66, -1.77, -0.87, 0.11, 1.0]\n Course: [0.0, 0.14, 0.1, 0.0, -0.02, -0.05, -0.11]\nWhat is the action of ego car? ASSISTANT:";
         assert_eq!(conv.turn_prefix(0), expected_turn0);
         assert_eq!(conv.turn_prefix(1), "</s>USER: Why does the ego car doing this? ASSISTANT:");
@@ -323,7 +316,7 @@ mod tests {
                 justification: "because traffic is moving forward.",
             },
         ];
-        let conv = Conversation::new(&query(), &examples);
+        let conv = Conversation::try_new(&query(), &examples).unwrap();
         let ex_ctx = "The current video records driving scenario: <video>\n Control Signal until current Frame Sequence is: Speed: [8.72, 8.84, 8.96, 9.08, 9.2, 9.32, 9.44]\n Curvature: [-0.02, -0.02, -0.02, -0.01, -0.01, -0.01, -0.0]\n Acceleration: [1.03, 1.02, 1.01, 0.99, 0.98, 0.97, 0.95]\n Course: [0.0, 0.06, 0.06, 0.06, 0.06, 0.06, 0.06]";
         let q_ctx = "The current video records driving scenario: <video>\n Control Signal until current Frame Sequence is: Speed: [6.44, 4.79, 3.18, 2.02, 1.03, 1.16, 1.42]\n Curvature: [-0.03, -0.01, 0.01, 0.02, 0.03, 0.03, 0.03]\n Acceleration: [-2.86, -2.79, -2.66, -1.77, -0.87, 0.11, 1.0]\n Course: [0.0, 0.14, 0.1, 0.0, -0.02, -0.05, -0.11]";
         let expected_first = format!(
@@ -353,7 +346,7 @@ Experience 1:Human: {ex_ctx}\nWhat is the action of ego car?\nAssistant: The car
         let ex = example_signals();
         let good = IclExample { signals: &ex, action: "The car stops", justification: "for a red light" };
         let conv = Conversation::try_new(&query(), &[good]).unwrap();
-        assert_eq!(conv, Conversation::new(&query(), &[good]));
+        assert_eq!(conv, Conversation::try_new(&query(), &[good]).unwrap());
         for marker in prompt_markers::FORBIDDEN {
             let text = format!("it {marker} stops");
             let bad = IclExample { justification: &text, ..good };
