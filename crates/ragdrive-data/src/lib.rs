@@ -24,8 +24,6 @@
 //!
 //!   Entry point: [`cli::run`]`(&DataCommand)`.
 
-/// The control signals of a clip (one type for every crate).
-pub use ragdrive_core::signals;
 pub mod bddx;
 pub mod cli;
 pub mod frames;
