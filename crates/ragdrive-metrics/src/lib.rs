@@ -2,7 +2,7 @@
 //! (pycocoevalcap 1.2, which RAG-Driver and ADAPT report) computes them, and
 //! RAG-Driver's control-signal metrics.
 //!
-//! # CLI (wired by the lead into the `ragdrive` binary)
+//! # CLI (the `ragdrive score` subcommand)
 //! [`cli::ScoreArgs`] + [`cli::run`] implement
 //! `ragdrive score --pred PRED.json --ref REF.json [--kind caption|signal] [--meteor-jar PATH] [--json]`:
 //! * `--pred`, `--ref`: JSON lists of `{"image_id": str|int, "caption": str}`;

@@ -1,5 +1,5 @@
 //! Control signals of a clip, sampled at the frames from the ego simulation, following
-//! the conventions of RAG-Driver's processed BDD-X (REFERENCE.md section 3):
+//! the conventions of RAG-Driver's processed BDD-X (docs/signals.md):
 //! - `speed`: m/s at each frame;
 //! - `acceleration`: the gradient of speed (m/s^2), as `numpy.gradient(speed, dt)`:
 //!   central differences inside, one-sided differences at both ends;

@@ -1,5 +1,5 @@
 //! A BDD-X/BDD100K info JSON: the vehicle's GPS track, and the per-sample signals derived
-//! from it the way ADAPT's BDD-X preprocessing (Jinkyu Kim's `prep_cap.py` and `utils.py`,
+//! from it the way ADAPT's BDD-X preprocessing (`prep_cap.py` and `utils.py`,
 //! which RAG-Driver's data builds on) derives them.
 //!
 //! Info JSON: `{"startTime": ms, "locations": [{"timestamp": ms, "latitude": deg,

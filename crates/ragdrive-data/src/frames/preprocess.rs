@@ -20,9 +20,9 @@ use anyhow::{bail, Result};
 use ragdrive_core::sampling::linspace_indices;
 use std::path::PathBuf;
 
-/// CLIP (OpenAI) normalisation mean, REFERENCE.md §5.
+/// CLIP (OpenAI) normalisation mean (docs/video-tower.md, Preprocessing).
 pub const CLIP_MEAN: [f32; 3] = [0.48145466, 0.4578275, 0.40821073];
-/// CLIP (OpenAI) normalisation std, REFERENCE.md §5 (digits as the reference spells them).
+/// CLIP (OpenAI) normalisation std (docs/video-tower.md; digits as OpenAI CLIP spells them).
 #[allow(clippy::excessive_precision)]
 pub const CLIP_STD: [f32; 3] = [0.26862954, 0.26130258, 0.27577711];
 

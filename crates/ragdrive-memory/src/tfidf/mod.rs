@@ -1,4 +1,4 @@
-//! TF-IDF mining of triplets for retriever training (REFERENCE.md §4).
+//! TF-IDF mining of triplets for retriever training (docs/retrieval.md, Triplet mining).
 //!
 //! RAG-Driver (`retrieval/matching.py`) vectorises `action + " " + justification` of
 //! every training sample with scikit-learn's `TfidfVectorizer()` defaults, takes the
