@@ -74,6 +74,18 @@ pub struct PreprocessedClip {
 }
 
 impl PreprocessedClip {
+    /// A clip of `config`'s geometry and normalisation with both copies of its frames.
+    fn with(config: &PreprocessConfig, frames_u8: Vec<u8>, frames_f32: Vec<f32>) -> Self {
+        PreprocessedClip {
+            num_frames: config.num_frames,
+            size: config.size,
+            mean: config.mean,
+            std: config.std,
+            frames_u8,
+            frames_f32,
+        }
+    }
+
     /// A clip from stored bytes (`[T, S, S, 3]`, e.g. from the memory database); its
     /// float values are the bytes themselves.
     pub fn from_u8(frames_u8: Vec<u8>, config: &PreprocessConfig) -> Result<Self> {
@@ -89,14 +101,7 @@ impl PreprocessedClip {
             );
         }
         let frames_f32 = frames_u8.iter().map(|v| *v as f32).collect();
-        Ok(PreprocessedClip {
-            num_frames: config.num_frames,
-            size: config.size,
-            mean: config.mean,
-            std: config.std,
-            frames_u8,
-            frames_f32,
-        })
+        Ok(PreprocessedClip::with(config, frames_u8, frames_f32))
     }
 
     pub fn num_frames(&self) -> usize {
@@ -149,14 +154,7 @@ pub fn preprocess_frames(frames: &[RgbFrame], config: &PreprocessConfig) -> Resu
         frames_f32.extend(scale_and_crop(&frame.rgb, height, width, &geometry));
     }
     let frames_u8 = frames_f32.iter().map(|v| v.round().clamp(0.0, 255.0) as u8).collect();
-    Ok(PreprocessedClip {
-        num_frames: config.num_frames,
-        size: config.size,
-        mean: config.mean,
-        std: config.std,
-        frames_u8,
-        frames_f32,
-    })
+    Ok(PreprocessedClip::with(config, frames_u8, frames_f32))
 }
 
 /// Loads and preprocesses a clip: lists its frames, picks T of them with
