@@ -21,6 +21,7 @@ use ragdrive::pipeline::open::{Pipeline, PipelineOptions};
 use ragdrive::pipeline::report::{write_clips_report, GroundTruth};
 use ragdrive::pipeline::sources::MemorySources;
 use ragdrive::pipeline::Options;
+use ragdrive_core::outln;
 use ragdrive_data::manifest::{read_manifest, Clip};
 use serde::Deserialize;
 
@@ -118,17 +119,17 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
     print_opened(&ctx, &pipeline);
     let scheduler = pipeline.scheduler(&ctx)?;
     let memory_len = pipeline.memory.as_ref().map_or(0, |m| m.len());
-    println!("ragdrive demo: {} (memory of {memory_len} explained clips, k = {})", assets.display(), args.k);
+    outln!("ragdrive demo: {} (memory of {memory_len} explained clips, k = {})", assets.display(), args.k);
     let mut all_clips = Vec::new();
     let mut all_results = Vec::new();
     let mut summaries = String::new();
     for domain in &config.domains {
         let manifest = assets.join(&domain.manifest);
         let clips: Vec<Clip> = read_manifest(&manifest)?.into_iter().take(args.clips.unwrap_or(usize::MAX)).collect();
-        println!("\n=== {}: {} ({} clips)", domain.name, domain.description, clips.len());
+        outln!("\n=== {}: {} ({} clips)", domain.name, domain.description, clips.len());
         let mut results = Vec::new();
         for clip in &clips {
-            println!("\n--- {}", clip.id);
+            outln!("\n--- {}", clip.id);
             let inference = scheduler.infer_clip(clip).with_context(|| format!("clip {:?}", clip.id))?;
             print_inference(&inference, &GroundTruth::of_clip(clip, true));
             results.push(inference);
@@ -138,7 +139,7 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
         all_clips.extend(clips);
         all_results.extend(results);
     }
-    println!("\n=== summary\n{summaries}");
+    outln!("\n=== summary\n{summaries}");
     let clip_refs: Vec<&Clip> = all_clips.iter().collect();
     write_clips_report(
         &args.report,
@@ -148,6 +149,6 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
         &clip_refs,
         &by_id(&all_results),
     )?;
-    println!("wrote {} ({} clips) in {:.1} s", args.report.display(), all_clips.len(), start.elapsed().as_secs_f64());
+    outln!("wrote {} ({} clips) in {:.1} s", args.report.display(), all_clips.len(), start.elapsed().as_secs_f64());
     Ok(())
 }

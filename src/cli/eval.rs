@@ -10,6 +10,7 @@ use ragdrive::pipeline::eval::EvalRun;
 use ragdrive::pipeline::manifest::ManifestClips;
 use ragdrive::pipeline::open::Pipeline;
 use ragdrive::pipeline::report::write_clips_report;
+use ragdrive_core::{errln, outln};
 
 use super::pipeline_args::PipelineArgs;
 use super::print::print_opened;
@@ -45,16 +46,16 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
     let mut run = EvalRun::open(&ctx, &pipeline, clips, &args.data, &args.out)?;
     let (done, total) = (run.done(), run.clips().len());
     if done > 0 {
-        eprintln!("{}: resuming, {done} of {total} clips already done", args.out.display());
+        errln!("{}: resuming, {done} of {total} clips already done", args.out.display());
     }
     run.run(&Bars::new(0))?;
     for (name, scores) in run.score(args.meteor_jar.as_deref())? {
-        println!("{name}\n{}", scores.render_table());
+        outln!("{name}\n{}", scores.render_table());
     }
     if let Some(path) = &args.report {
         write_clips_report(path, "ragdrive eval", &ctx.describe(), &pipeline, run.clips(), &run.results())?;
-        eprintln!("wrote {}", path.display());
+        errln!("wrote {}", path.display());
     }
-    eprintln!("wrote predictions, references and metrics.json to {}", args.out.display());
+    errln!("wrote predictions, references and metrics.json to {}", args.out.display());
     Ok(())
 }

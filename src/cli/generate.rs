@@ -7,6 +7,7 @@ use clap::Args;
 use ragdrive::gpu::GpuContext;
 use ragdrive::models::llama::Sampling;
 use ragdrive::pipeline::generate::{generate, GenerateOptions};
+use ragdrive_core::{errln, outln};
 use serde::Serialize;
 
 use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
@@ -78,17 +79,17 @@ pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
         context: args.context,
     };
     let out = generate(&ctx, &options, &Bars::loading())?;
-    eprintln!("{}; weights {:?}", ctx.describe(), out.weights);
+    errln!("{}; weights {:?}", ctx.describe(), out.weights);
     if args.json {
         let text = out.text.unwrap_or_default();
         let json = Output { ids: out.ids, text, prompt_tokens: out.prompt_positions, tokens_per_s: out.tokens_per_s };
-        println!("{}", serde_json::to_string(&json)?);
+        outln!("{}", serde_json::to_string(&json)?);
     } else {
         match &out.text {
-            Some(text) => println!("{text}"),
-            None => println!("{}", out.ids.iter().map(u32::to_string).collect::<Vec<_>>().join(",")),
+            Some(text) => outln!("{text}"),
+            None => outln!("{}", out.ids.iter().map(u32::to_string).collect::<Vec<_>>().join(",")),
         }
-        eprintln!(
+        errln!(
             "{} prompt positions, {} generated, {:.1} tokens/s",
             out.prompt_positions,
             out.ids.len(),

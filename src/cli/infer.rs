@@ -10,6 +10,7 @@ use ragdrive::pipeline::open::Pipeline;
 use ragdrive::pipeline::query_source::QueryClip;
 use ragdrive::pipeline::report::{example_frames, write_report, GroundTruth, ReportItem};
 use ragdrive::pipeline::Query;
+use ragdrive_core::{errln, outln};
 
 use super::inputs::QueryArgs;
 use super::pipeline_args::PipelineArgs;
@@ -40,7 +41,7 @@ pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
     let inference = scheduler.infer(&q)?;
     let truth = GroundTruth::of_clip(&query.clip, query.target_known);
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&inference)?);
+        outln!("{}", serde_json::to_string_pretty(&inference)?);
     } else {
         print_inference(&inference, &truth);
     }
@@ -48,7 +49,7 @@ pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
         let examples = example_frames(pipeline.memory.as_ref(), &inference)?;
         let item = ReportItem::new(format!("query {}", query.clip.id), &q, &examples, &inference, truth);
         write_report(path, "ragdrive infer", &ctx.describe(), &[item])?;
-        eprintln!("wrote {}", path.display());
+        errln!("wrote {}", path.display());
     }
     Ok(())
 }

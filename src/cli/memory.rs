@@ -10,6 +10,7 @@ use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::encoder::EncoderOptions;
 use ragdrive::pipeline::memory_ops::{self, AddOptions, BuildOptions, SearchOptions, SearchQuery};
 use ragdrive::pipeline::neighbours::{neighbours, EntryKinds};
+use ragdrive_core::{errln, outln};
 use ragdrive_memory::cli::{print_search_hits, AddArgs, BuildArgs, SearchArgs};
 use ragdrive_memory::Memory;
 
@@ -100,7 +101,7 @@ pub fn run_build(cmd: &BuildCmd, adapter: Option<&str>) -> Result<()> {
     };
     let built = memory_ops::build(&ctx, &options, &Bars::new(0))?;
     let p = &built.preprocess;
-    eprintln!(
+    errln!(
         "built {} with {} entries ({} clips per tower forward, {} x {}x{} frames, embeddings {}, tower weights {:?}) on {}",
         args.out.display(),
         built.entries,
@@ -128,7 +129,7 @@ pub fn run_add(cmd: &AddCmd, adapter: Option<&str>) -> Result<()> {
     };
     let before = memory.len();
     let summary = memory_ops::add(&ctx, &mut memory, &options, &Bars::new(0))?;
-    eprintln!(
+    errln!(
         "{}: {} added, {} replaced ({} -> {} entries)",
         args.memory.display(),
         summary.added,
@@ -172,16 +173,19 @@ pub fn run_neighbours(args: &NeighboursArgs, adapter: Option<&str>) -> Result<()
     let ctx = GpuContext::new(adapter)?;
     let report = neighbours(&ctx, &memory, args.key.key(), args.k, &kinds)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        println!(
+        outln!(
             "{} key, top-{} neighbours (leave-one-out) of {} entries, kinds from {}",
-            report.key, report.k, report.entries, report.kinds_from
+            report.key,
+            report.k,
+            report.entries,
+            report.kinds_from
         );
-        println!("same-kind fraction  {:.4} ({}/{})", report.fraction, report.same_kind, report.neighbours);
-        println!("  {:<14} {:>7} {:>9}", "kind", "queries", "same-kind");
+        outln!("same-kind fraction  {:.4} ({}/{})", report.fraction, report.same_kind, report.neighbours);
+        outln!("  {:<14} {:>7} {:>9}", "kind", "queries", "same-kind");
         for (kind, s) in &report.per_kind {
-            println!("  {kind:<14} {:>7} {:>9.4}", s.queries, s.fraction);
+            outln!("  {kind:<14} {:>7} {:>9.4}", s.queries, s.fraction);
         }
     }
     Ok(())

@@ -7,6 +7,7 @@ use clap::Args;
 use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::probes::lm_logits;
 use ragdrive::weights::write_f32_tensors;
+use ragdrive_core::errln;
 
 use super::args::WeightsArgs;
 use super::inputs::prompt_ids;
@@ -34,6 +35,6 @@ pub fn run(args: &ProbeLmArgs, adapter: Option<&str>) -> Result<()> {
     let ids = prompt_ids(args.ids.as_deref(), args.ids_file.as_deref())?;
     let out = lm_logits(&ctx, &args.model, args.weights.format(), &ids, &Bars::loading())?;
     write_f32_tensors(&args.out, &[("logits", vec![out.positions, out.vocab], &out.logits)])?;
-    eprintln!("wrote logits [{}, {}] to {}", out.positions, out.vocab, args.out.display());
+    errln!("wrote logits [{}, {}] to {}", out.positions, out.vocab, args.out.display());
     Ok(())
 }

@@ -13,6 +13,7 @@ use clap::Args;
 use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::probes::mllm_logits;
 use ragdrive::weights::write_f32_tensors;
+use ragdrive_core::errln;
 
 use super::args::{probe_model, VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::{prompt_input, PixelInput};
@@ -53,10 +54,6 @@ pub fn run(args: &ProbeMllmArgs, adapter: Option<&str>) -> Result<()> {
     let out = mllm_logits(&ctx, &model, &prompt, &args.input.required()?, &Bars::loading())?;
     let (n, vocab) = (out.positions, out.vocab);
     write_f32_tensors(&args.out, &[("logits", vec![n, vocab], &out.logits)])?;
-    eprintln!(
-        "{n} positions ({} video rows); wrote logits [{n}, {vocab}] to {}",
-        out.rows_per_video,
-        args.out.display()
-    );
+    errln!("{n} positions ({} video rows); wrote logits [{n}, {vocab}] to {}", out.rows_per_video, args.out.display());
     Ok(())
 }

@@ -7,6 +7,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::probes::topk;
+use ragdrive_core::outln;
 
 use super::args::WeightsArg;
 
@@ -37,7 +38,7 @@ pub fn run(args: &ProbeTopkArgs, adapter: Option<&str>) -> Result<()> {
     match &args.out {
         Some(path) => Ok(ragdrive_core::atomic::write_atomic(path, format!("{json}\n").as_bytes())?),
         None => {
-            println!("{json}");
+            outln!("{json}");
             Ok(())
         }
     }

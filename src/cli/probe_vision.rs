@@ -17,6 +17,7 @@ use anyhow::Result;
 use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::probes::vision;
 use ragdrive::weights::write_f32_tensors;
+use ragdrive_core::errln;
 
 use super::args::{probe_model, VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::PixelInput;
@@ -45,7 +46,7 @@ pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let model = probe_model(&args.model, &args.tower, &args.weights, &args.budget);
     let probe = vision(&ctx, &model, &args.input.required()?)?;
     write_f32_tensors(&args.out, &probe.tensors())?;
-    eprintln!(
+    errln!(
         "{:?} tower: {} frames x {} tokens x {}{}; wrote {}",
         probe.layout,
         probe.frames,

@@ -4,6 +4,7 @@ use std::sync::Mutex;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use ragdrive::progress::Progress;
+use ragdrive_core::errln;
 
 /// Draws one bar per job on stderr; jobs of fewer than `min_steps` steps draw nothing.
 pub struct Bars {
@@ -61,7 +62,7 @@ impl Progress for Bars {
     /// Printed above the job's bar, when it is drawn.
     fn note(&self, line: &str) {
         if let Some(bar) = self.bar.lock().expect("progress lock").as_ref().filter(|b| !b.is_hidden()) {
-            bar.suspend(|| eprintln!("{line}"));
+            bar.suspend(|| errln!("{line}"));
         }
     }
 }

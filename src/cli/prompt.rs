@@ -9,6 +9,7 @@ use ragdrive::models::multimodal::Part;
 use ragdrive::pipeline::open::Pipeline;
 use ragdrive::pipeline::query_source::QueryClip;
 use ragdrive::pipeline::{Query, Timings};
+use ragdrive_core::outln;
 use serde::Serialize;
 
 use super::inputs::QueryArgs;
@@ -73,23 +74,25 @@ pub fn run(args: &PromptArgs, adapter: Option<&str>) -> Result<()> {
         context: prepared.stats.context,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!("{}", report.text);
-    println!("----");
+    outln!("{}", report.text);
+    outln!("----");
     for (id, score) in &report.examples {
-        println!("retrieved {id} (similarity {score:.4})");
+        outln!("retrieved {id} (similarity {score:.4})");
     }
     for (n, p) in report.parts.iter().enumerate() {
         match &p.video {
-            Some(v) => println!("part {n}: video {v}, {} rows", p.positions),
-            None => println!("part {n}: text, {} tokens", p.positions),
+            Some(v) => outln!("part {n}: video {v}, {} rows", p.positions),
+            None => outln!("part {n}: text, {} tokens", p.positions),
         }
     }
-    println!(
+    outln!(
         "total: {} positions ({} text tokens) of a context of {}",
-        report.positions, report.text_tokens, report.context
+        report.positions,
+        report.text_tokens,
+        report.context
     );
     Ok(())
 }

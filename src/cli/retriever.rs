@@ -14,6 +14,7 @@ use ragdrive::models::retriever::Retriever;
 use ragdrive::pipeline::encoder::{training_set_from_manifest, EncoderOptions};
 use ragdrive::pipeline::memory_ops::reembed;
 use ragdrive::weights::write_f32_tensors;
+use ragdrive_core::errln;
 
 use super::args::{ClipsPerForwardArgs, VideoTowerArgs, WeightsArgs};
 use super::print::print_reembedded;
@@ -146,7 +147,7 @@ fn run_embed(args: &EmbedArgs, adapter: Option<&str>) -> Result<()> {
     }
     let embedding = retriever.embed(&ctx, &input, n).with_context(|| format!("embedding {}", args.input.display()))?;
     write_f32_tensors(&args.out, &[("embedding", vec![n, retriever.config.output_dim()], &embedding)])?;
-    eprintln!("embedded {n} rows -> {} [{n}, {}]", args.out.display(), retriever.config.output_dim());
+    errln!("embedded {n} rows -> {} [{n}, {}]", args.out.display(), retriever.config.output_dim());
     Ok(())
 }
 
@@ -177,11 +178,11 @@ fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
         seed: args.seed,
         ..TrainOptions::default()
     };
-    eprintln!("training on {} samples of {} values on {}", set.len(), set.input_dim, ctx.describe());
+    errln!("training on {} samples of {} values on {}", set.len(), set.input_dim, ctx.describe());
     let outcome = train(&ctx, &set, &options, &Bars::shown_if(!args.quiet))?;
     outcome.params.save(&args.out)?;
     match outcome.epochs.last() {
-        Some(last) => eprintln!(
+        Some(last) => errln!(
             "{} train anchors, {} held-out anchors; final train loss {:.5}{}; saved {}",
             outcome.train_anchors,
             outcome.held_out_anchors,
@@ -190,7 +191,7 @@ fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
             args.out.display()
         ),
         None => {
-            eprintln!("--epochs 0: saved the untrained initial weights (seed {}) to {}", args.seed, args.out.display())
+            errln!("--epochs 0: saved the untrained initial weights (seed {}) to {}", args.seed, args.out.display())
         }
     }
     if let Some(memory) = &args.memory {
@@ -198,7 +199,7 @@ fn run_train(args: &TrainArgs, adapter: Option<&str>) -> Result<()> {
             let done = reembed(&ctx, memory, &args.out, &bars)?;
             print_reembedded(memory, &args.out, &done);
         } else {
-            eprintln!(
+            errln!(
                 "the embeddings of {} still come from its old retriever; to search with this one: ragdrive memory reembed --memory {} --retriever {}",
                 memory.display(),
                 memory.display(),

@@ -1,11 +1,13 @@
 //! The vocabulary every ragdrive crate shares, written once: the control signals of a
 //! clip and their physical bounds, the prompt's reserved markers, crash-safe file writes,
-//! the seeded generator, a top-k hit and frame sampling. With the `fuzz` feature, also the
-//! mutation-fuzzing harness the parser tests of the other crates use ([`fuzz`]).
+//! the seeded generator, a top-k hit, frame sampling, and command-line printing that never
+//! panics ([`out`](mod@out)). With the `fuzz` feature, also the mutation-fuzzing harness
+//! the parser tests of the other crates use ([`fuzz`]).
 
 pub mod atomic;
 #[cfg(feature = "fuzz")]
 pub mod fuzz;
+pub mod out;
 pub mod progress;
 pub mod prompt_markers;
 pub mod rng;

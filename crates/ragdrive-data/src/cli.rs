@@ -5,6 +5,7 @@ use crate::manifest::{read_manifest_lines, write_manifest_atomic};
 use crate::sources::check_source;
 use anyhow::{bail, Result};
 use clap::{Args, Subcommand};
+use ragdrive_core::{errln, outln};
 use std::path::PathBuf;
 
 /// Data subcommands.
@@ -74,26 +75,26 @@ pub fn run_import_bddx(args: &ImportBddxArgs) -> Result<()> {
     let (clips, summary) = import_bddx(&paths)?;
     if clips.is_empty() {
         for warning in summary.warnings.iter().take(20) {
-            eprintln!("warning: {warning}");
+            errln!("warning: {warning}");
         }
         bail!("no clips imported from {} ({} rows); nothing written", args.csv.display(), summary.rows);
     }
     write_manifest_atomic(&args.out, &clips)?;
     if args.verbose {
         for warning in &summary.warnings {
-            eprintln!("warning: {warning}");
+            errln!("warning: {warning}");
         }
     }
-    println!("{} clips from {} CSV rows written to {}", summary.clips, summary.rows, args.out.display());
+    outln!("{} clips from {} CSV rows written to {}", summary.clips, summary.rows, args.out.display());
     for (reason, count) in &summary.skipped {
-        println!("  skipped {count}: {reason}");
+        outln!("  skipped {count}: {reason}");
     }
     let clamped = summary.warnings.len() - summary.skipped.values().sum::<usize>();
     if clamped > 0 {
-        println!("  {clamped} segments extend past their track (last values held)");
+        outln!("  {clamped} segments extend past their track (last values held)");
     }
     if !args.verbose && !summary.warnings.is_empty() {
-        println!("  (--verbose lists each one)");
+        outln!("  (--verbose lists each one)");
     }
     Ok(())
 }
@@ -125,6 +126,6 @@ pub fn run_check(args: &CheckArgs) -> Result<()> {
     }
     let labelled = clips.iter().filter(|l| l.clip.action.is_some() && l.clip.justification.is_some()).count();
     let checked = if args.deep { "every frame header read" } else { "every file found" };
-    println!("{}: {} clips, {labelled} with action and justification; {checked}", args.manifest.display(), clips.len());
+    outln!("{}: {} clips, {labelled} with action and justification; {checked}", args.manifest.display(), clips.len());
     Ok(())
 }

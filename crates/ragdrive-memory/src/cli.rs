@@ -8,6 +8,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Args;
+use ragdrive_core::outln;
 use ragdrive_core::progress::Progress;
 use serde::Serialize;
 
@@ -130,7 +131,7 @@ pub fn run_info(args: &InfoArgs, progress: &dyn Progress) -> anyhow::Result<()> 
         verified: args.verify,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_info(&report);
     }
@@ -139,15 +140,15 @@ pub fn run_info(args: &InfoArgs, progress: &dyn Progress) -> anyhow::Result<()> 
 
 fn print_info(r: &InfoReport) {
     let h = r.header;
-    println!("memory            {}", r.path);
-    println!("format version    {} (generation {})", r.format_version, r.generation);
-    println!("entries           {} in {} segment(s)", r.entries, r.segments);
-    println!("embedding dim     {}", h.embedding_dim);
-    println!("retrieval input   {}", h.retrieval_input_dim);
-    println!("frames            {} x {} x {} RGB", h.frames.t, h.frames.h, h.frames.w);
-    println!("retriever         {}", h.retriever_fingerprint);
-    println!("model             {}", h.model_fingerprint);
-    println!(
+    outln!("memory            {}", r.path);
+    outln!("format version    {} (generation {})", r.format_version, r.generation);
+    outln!("entries           {} in {} segment(s)", r.entries, r.segments);
+    outln!("embedding dim     {}", h.embedding_dim);
+    outln!("retrieval input   {}", h.retrieval_input_dim);
+    outln!("frames            {} x {} x {} RGB", h.frames.t, h.frames.h, h.frames.w);
+    outln!("retriever         {}", h.retriever_fingerprint);
+    outln!("model             {}", h.model_fingerprint);
+    outln!(
         "disk              segments {}, embeddings {}, manifest {}, video cache {}",
         human_bytes(r.disk.segment_bytes),
         human_bytes(r.disk.embedding_bytes),
@@ -155,12 +156,12 @@ fn print_info(r: &InfoReport) {
         human_bytes(r.cache_bytes)
     );
     if r.verified {
-        println!("entries verified  all checksums match, all values finite, all texts usable");
+        outln!("entries verified  all checksums match, all values finite, all texts usable");
     }
     if !r.action_kinds.is_empty() {
-        println!("action kinds");
+        outln!("action kinds");
         for (kind, count) in &r.action_kinds {
-            println!("  {kind:<14}  {count}");
+            outln!("  {kind:<14}  {count}");
         }
     }
 }
@@ -195,12 +196,12 @@ pub fn print_search_hits(memory: &Memory, hits: &[Hit], json: bool) -> anyhow::R
         })
         .collect();
     if json {
-        println!("{}", serde_json::to_string_pretty(&reports).context("serialising hits")?);
+        outln!("{}", serde_json::to_string_pretty(&reports).context("serialising hits")?);
     } else {
         for h in &reports {
-            println!("{}. {} (score {:.4})", h.rank, h.id, h.score);
-            println!("   action:        {}", h.action);
-            println!("   justification: {}", h.justification);
+            outln!("{}. {} (score {:.4})", h.rank, h.id, h.score);
+            outln!("   action:        {}", h.action);
+            outln!("   justification: {}", h.justification);
         }
     }
     Ok(())

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, ValueEnum};
+use ragdrive_core::{out, outln};
 
 use crate::{score_files, Kind};
 
@@ -44,9 +45,9 @@ pub fn run(args: &ScoreArgs) -> Result<()> {
     };
     let scores = score_files(&args.pred, &args.reference, kind, args.meteor_jar.as_deref())?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&scores)?);
+        outln!("{}", serde_json::to_string_pretty(&scores)?);
     } else {
-        print!("{}", scores.render_table());
+        out!("{}", scores.render_table());
     }
     Ok(())
 }

@@ -4,6 +4,7 @@ use crate::domain::Domain;
 use crate::{synth, SynthOptions, DEFAULT_SIZE};
 use anyhow::Result;
 use clap::Args;
+use ragdrive_core::outln;
 use std::path::PathBuf;
 
 /// Render procedural driving clips (8 frames, control signals, action and
@@ -36,7 +37,7 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         size: args.size,
     })?;
     let kinds: Vec<String> = summary.kinds.iter().map(|(k, n)| format!("{k} {n}")).collect();
-    println!(
+    outln!(
         "wrote {} clips ({} frames, {}x{} px, domain {}) to {}",
         summary.clips,
         summary.frames,
@@ -45,6 +46,6 @@ pub fn run(args: &SynthArgs) -> Result<()> {
         args.domain.name(),
         summary.manifest.display()
     );
-    println!("kinds: {}", kinds.join(", "));
+    outln!("kinds: {}", kinds.join(", "));
     Ok(())
 }
