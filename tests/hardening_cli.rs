@@ -10,7 +10,7 @@ mod common;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitStatus, Stdio};
+use std::process::{Command, ExitStatus, Output, Stdio};
 use std::sync::OnceLock;
 
 use common::{copy_dir, fixture, scratch};
@@ -30,6 +30,10 @@ fn bin() -> Command {
     // lavapipe complains on stderr without it; harmless either way.
     c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
     c
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("run ragdrive")
 }
 
 /// Runs with stdout a pipe whose read end is closed before the command can write to it
@@ -173,4 +177,23 @@ fn eval_with_its_output_closed_writes_its_files_and_exits_0() {
     assert_eq!(status.code(), Some(0), "eval with stdout and stderr closed");
     let metrics: Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(metrics["control_signal"]["n"], 1);
+}
+
+#[test]
+fn generate_streams_and_stops_at_a_full_context_with_what_it_has() {
+    let model = fixture("llama/f32-gqa");
+    let args =
+        ["generate", "--model", s(&model), "--ids", "1,5,9", "--context", "16", "--max-new-tokens", "1000000000"];
+    let out = run(&args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("stopped at the context of 16 positions; --context N raises it"), "{stderr}");
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(!text.trim().is_empty(), "nothing printed");
+    // The streamed text is the whole continuation, as `--json` gives it at the end.
+    let json = run(&[&args[..], &["--json"]].concat());
+    assert!(json.status.success(), "{}", String::from_utf8_lossy(&json.stderr));
+    let json: Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(json["ids"].as_array().unwrap().len(), 16 - 3, "every free position is used");
+    assert_eq!(text, format!("{}\n", json["text"].as_str().unwrap()));
 }

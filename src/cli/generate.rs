@@ -6,8 +6,8 @@ use anyhow::Result;
 use clap::Args;
 use ragdrive::gpu::GpuContext;
 use ragdrive::models::llama::Sampling;
-use ragdrive::pipeline::generate::{generate, GenerateOptions};
-use ragdrive_core::{errln, outln};
+use ragdrive::pipeline::generate::{generate, GenerateOptions, Streamed};
+use ragdrive_core::{errln, out, outln};
 use serde::Serialize;
 
 use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
@@ -31,6 +31,7 @@ pub struct GenerateArgs {
     /// safetensors file with an int64 tensor `ids`.
     #[arg(long)]
     pub ids_file: Option<PathBuf>,
+    /// Most tokens to generate (the continuation also stops at the end of the context).
     #[arg(long, default_value_t = 64)]
     pub max_new_tokens: usize,
     /// 0 is greedy.
@@ -45,7 +46,7 @@ pub struct GenerateArgs {
     pub context: Option<usize>,
     #[command(flatten)]
     pub weights: WeightsArgs,
-    /// Print one JSON object instead of streaming text.
+    /// Print one JSON object at the end instead of streaming the text as it decodes.
     #[arg(long)]
     pub json: bool,
     /// One video for a Video-LLaVA model.
@@ -78,23 +79,40 @@ pub fn run(args: &GenerateArgs, adapter: Option<&str>) -> Result<()> {
         sampling: Sampling { temperature: args.temperature, top_p: args.top_p, seed: args.seed },
         context: args.context,
     };
-    let out = generate(&ctx, &options, &Bars::loading())?;
-    errln!("{}; weights {:?}", ctx.describe(), out.weights);
+    // Streamed text, or the ids comma-separated for a model without a tokenizer.
+    let mut first = true;
+    let mut stream = |piece: Streamed| {
+        match piece {
+            Streamed::Text(text) => out!("{text}"),
+            Streamed::Id(id) => out!("{}{id}", if first { "" } else { "," }),
+        }
+        first = false;
+        out::flush_stdout();
+    };
+    let mut silent = |_: Streamed| {};
+    let on_stream: &mut dyn FnMut(Streamed) = if args.json { &mut silent } else { &mut stream };
+    let generated = generate(&ctx, &options, &Bars::loading(), on_stream)?;
+    errln!("{}; weights {:?}", ctx.describe(), generated.weights);
     if args.json {
-        let text = out.text.unwrap_or_default();
-        let json = Output { ids: out.ids, text, prompt_tokens: out.prompt_positions, tokens_per_s: out.tokens_per_s };
+        let text = generated.text.unwrap_or_default();
+        let json = Output {
+            ids: generated.ids,
+            text,
+            prompt_tokens: generated.prompt_positions,
+            tokens_per_s: generated.tokens_per_s,
+        };
         outln!("{}", serde_json::to_string(&json)?);
     } else {
-        match &out.text {
-            Some(text) => outln!("{text}"),
-            None => outln!("{}", out.ids.iter().map(u32::to_string).collect::<Vec<_>>().join(",")),
-        }
+        outln!();
         errln!(
             "{} prompt positions, {} generated, {:.1} tokens/s",
-            out.prompt_positions,
-            out.ids.len(),
-            out.tokens_per_s
+            generated.prompt_positions,
+            generated.ids.len(),
+            generated.tokens_per_s
         );
+    }
+    if let Some(context) = generated.context_full {
+        errln!("stopped at the context of {context} positions; --context N raises it");
     }
     Ok(())
 }
