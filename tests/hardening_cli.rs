@@ -57,6 +57,15 @@ fn run_with_both_closed(args: &[&str]) -> ExitStatus {
     child.wait().unwrap()
 }
 
+/// Requires a command-line (usage) error that names `flag`; returns stderr.
+fn refused(args: &[&str], flag: &str) -> String {
+    let out = run(args);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "ragdrive {args:?} should be a usage error:\n{stderr}");
+    assert!(stderr.contains(flag) && stderr.contains("invalid value"), "ragdrive {args:?}:\n{stderr}");
+    stderr
+}
+
 /// A copy of the bundled memory whose sources.json names the bundled model and retriever
 /// by absolute path, so that it works from anywhere.
 fn memory_copy(tag: &str) -> PathBuf {
@@ -196,4 +205,27 @@ fn generate_streams_and_stops_at_a_full_context_with_what_it_has() {
     let json: Value = serde_json::from_slice(&json.stdout).unwrap();
     assert_eq!(json["ids"].as_array().unwrap().len(), 16 - 3, "every free position is used");
     assert_eq!(text, format!("{}\n", json["text"].as_str().unwrap()));
+}
+
+#[test]
+fn nonsense_lengths_and_sampling_flags_are_refused_up_front() {
+    // The paths do not exist: the flags must be refused before anything is read.
+    let memory = ["--memory", "/nonexistent/memory"];
+    let clip = ["--clip", "/nonexistent/clip.json"];
+    let zero = ["--max-new-tokens", "0"];
+    refused(&[&["infer"][..], &memory, &clip, &zero].concat(), "--max-new-tokens");
+    refused(&[&["prompt"][..], &memory, &clip, &zero].concat(), "--max-new-tokens");
+    refused(
+        &[&["eval"][..], &memory, &["--data", "/nonexistent/d.jsonl", "--out", "/nonexistent/out"], &zero].concat(),
+        "--max-new-tokens",
+    );
+    refused(&[&["demo", "--assets", "/nonexistent/assets"][..], &zero].concat(), "--max-new-tokens");
+    let generate = ["generate", "--model", "/nonexistent/model", "--ids", "1,2"];
+    refused(&[&generate[..], &zero].concat(), "--max-new-tokens");
+    for t in ["NaN", "inf", "-inf", "-0.5"] {
+        refused(&[&generate[..], &[&format!("--temperature={t}")[..]]].concat(), "--temperature");
+    }
+    for p in ["0", "1.5", "-0.1", "NaN", "inf"] {
+        refused(&[&generate[..], &[&format!("--top-p={p}")[..]]].concat(), "--top-p");
+    }
 }

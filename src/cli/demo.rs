@@ -27,6 +27,7 @@ use serde::Deserialize;
 
 use super::print::{print_inference, print_opened};
 use super::progress::Bars;
+use super::values::at_least_one;
 
 #[derive(Args, Debug)]
 pub struct DemoArgs {
@@ -43,7 +44,7 @@ pub struct DemoArgs {
     #[arg(long, default_value_t = 2)]
     pub k: usize,
     /// Most tokens per answer.
-    #[arg(long, default_value_t = 40)]
+    #[arg(long, default_value_t = 40, value_parser = at_least_one)]
     pub max_new_tokens: usize,
 }
 

@@ -13,6 +13,7 @@ use serde::Serialize;
 use super::args::{VideoBudgetArgs, VideoTowerArgs, WeightsArgs};
 use super::inputs::{prompt_input, PixelInput};
 use super::progress::Bars;
+use super::values::{at_least_one, temperature, top_p};
 
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
@@ -32,12 +33,12 @@ pub struct GenerateArgs {
     #[arg(long)]
     pub ids_file: Option<PathBuf>,
     /// Most tokens to generate (the continuation also stops at the end of the context).
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = at_least_one)]
     pub max_new_tokens: usize,
     /// 0 is greedy.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, value_parser = temperature)]
     pub temperature: f32,
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = top_p)]
     pub top_p: f32,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

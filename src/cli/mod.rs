@@ -20,3 +20,4 @@ pub mod probe_vision;
 pub mod progress;
 pub mod prompt;
 pub mod retriever;
+pub mod values;

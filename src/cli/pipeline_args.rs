@@ -8,6 +8,7 @@ use ragdrive::pipeline::open::PipelineOptions;
 use ragdrive::pipeline::{Options, TurnMode};
 
 use super::args::{KeyArgs, MemorySourcesArgs, VideoBudgetArgs, WeightsArgs};
+use super::values::at_least_one;
 
 /// How turns 2 and 3 run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -43,7 +44,7 @@ pub struct PipelineArgs {
     #[command(flatten)]
     pub key: KeyArgs,
     /// Most tokens per answer.
-    #[arg(long, default_value_t = 64)]
+    #[arg(long, default_value_t = 64, value_parser = at_least_one)]
     pub max_new_tokens: usize,
     /// KV-cache positions [default: the model's max_position_embeddings].
     #[arg(long)]
