@@ -229,3 +229,26 @@ fn nonsense_lengths_and_sampling_flags_are_refused_up_front() {
         refused(&[&generate[..], &[&format!("--top-p={p}")[..]]].concat(), "--top-p");
     }
 }
+
+#[test]
+fn a_missing_directory_in_sources_json_is_named_with_the_flag_that_overrides_it() {
+    let st = setup();
+    let memory = memory_copy("hardening-sources");
+    let sources = memory.join("sources.json");
+    let missing = memory.parent().unwrap().join("no-such-dir");
+    let prompt = ["prompt", "--memory", s(&memory), "--clip", s(&st.clip)];
+    for (model, retriever, flag) in
+        [(missing.clone(), assets("retriever"), "--model DIR"), (assets("model"), missing.clone(), "--retriever DIR")]
+    {
+        write_sources(&memory, &model, &retriever);
+        let out = run(&prompt);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success());
+        assert!(
+            stderr.contains(s(&sources)) && stderr.contains(s(&missing)) && stderr.contains(flag),
+            "want {} and {} and {flag}:\n{stderr}",
+            sources.display(),
+            missing.display()
+        );
+    }
+}

@@ -147,7 +147,13 @@ impl MemorySources {
         let sources = Sources::read(memory_dir)?.with_context(|| {
             format!("{} has no {SOURCES_FILE} naming its model; pass --model DIR", memory_dir.display())
         })?;
-        Ok((sources.model, self.video_tower.clone().or(sources.video_tower)))
+        let model = named_dir(memory_dir, sources.model, "model", "--model")?;
+        let video_tower = match (&self.video_tower, sources.video_tower) {
+            (Some(dir), _) => Some(dir.clone()),
+            (None, Some(dir)) => Some(named_dir(memory_dir, dir, "video tower", "--video-tower")?),
+            (None, None) => None,
+        };
+        Ok((model, video_tower))
     }
 
     /// The retriever directory for the memory in `memory_dir`.
@@ -155,11 +161,10 @@ impl MemorySources {
         if let Some(dir) = &self.retriever {
             return Ok(dir.clone());
         }
-        Ok(Sources::read(memory_dir)?
-            .with_context(|| {
-                format!("{} has no {SOURCES_FILE} naming its retriever; pass --retriever DIR", memory_dir.display())
-            })?
-            .retriever)
+        let sources = Sources::read(memory_dir)?.with_context(|| {
+            format!("{} has no {SOURCES_FILE} naming its retriever; pass --retriever DIR", memory_dir.display())
+        })?;
+        named_dir(memory_dir, sources.retriever, "retriever", "--retriever")
     }
 
     /// The clip encoder of `memory`: its model's tower in the format the memory's keys were
@@ -189,6 +194,19 @@ impl MemorySources {
         }
         Retriever::load(ctx, &dir).with_context(|| format!("loading retriever {}", dir.display()))
     }
+}
+
+/// `dir`, the `what` directory the sources.json of `memory_dir` names, if it exists;
+/// else an error naming both and the flag that overrides it.
+fn named_dir(memory_dir: &Path, dir: PathBuf, what: &str, flag: &str) -> Result<PathBuf> {
+    if !dir.is_dir() {
+        bail!(
+            "{} names the {what} directory {}, which does not exist; pass {flag} DIR to use another",
+            memory_dir.join(SOURCES_FILE).display(),
+            dir.display()
+        );
+    }
+    Ok(dir)
 }
 
 /// Fails unless a model with `fingerprint` that preprocesses clips to `frames` is the one
