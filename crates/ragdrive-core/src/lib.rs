@@ -2,7 +2,7 @@
 //! clip and their physical bounds, the prompt's reserved markers, crash-safe file writes,
 //! the seeded generator, a top-k hit, frame sampling, and command-line printing that never
 //! panics ([`out`](mod@out)). With the `fuzz` feature, also the mutation-fuzzing harness
-//! the parser tests of the other crates use ([`fuzz`]).
+//! the parser tests of the other crates use (the `fuzz` module).
 
 pub mod atomic;
 #[cfg(feature = "fuzz")]
