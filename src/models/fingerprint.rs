@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
+use ragdrive_core::fnv::Fnv1a64;
 
 /// Fingerprint of a retriever directory (`retriever.json`, `retriever.safetensors`). A
 /// model directory's is `ModelDir::fingerprint`, over the files it opened.
@@ -24,13 +25,13 @@ const WINDOWS: u64 = 64;
 /// The fingerprint of `files` (in the given order; see the module doc).
 pub fn files_fingerprint(files: &[PathBuf]) -> Result<String> {
     use std::io::{Read, Seek, SeekFrom};
-    let mut h = Fnv64::new();
+    let mut h = Fnv1a64::new();
     for path in files {
         let mut file = std::fs::File::open(path).with_context(|| format!("fingerprinting {}", path.display()))?;
         let len = file.metadata().with_context(|| format!("fingerprinting {}", path.display()))?.len();
         h.update(path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default().as_bytes());
         h.update(&len.to_le_bytes());
-        let mut read_at = |offset: u64, count: u64, h: &mut Fnv64| -> Result<()> {
+        let mut read_at = |offset: u64, count: u64, h: &mut Fnv1a64| -> Result<()> {
             let mut buf = vec![0u8; count as usize];
             file.seek(SeekFrom::Start(offset))?;
             file.read_exact(&mut buf).with_context(|| format!("reading {}", path.display()))?;
@@ -48,20 +49,5 @@ pub fn files_fingerprint(files: &[PathBuf]) -> Result<String> {
             read_at(span, WINDOW_BYTES, &mut h)?;
         }
     }
-    Ok(format!("v1-{:016x}", h.0))
-}
-
-struct Fnv64(u64);
-
-impl Fnv64 {
-    fn new() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-
-    fn update(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 ^= b as u64;
-            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01b3);
-        }
-    }
+    Ok(format!("v1-{:016x}", h.finish()))
 }

@@ -1,7 +1,9 @@
 //! The vocabulary every ragdrive crate shares, written once: the control signals of a
-//! clip, crash-safe file writes, the seeded generator, a top-k hit and frame sampling.
+//! clip, crash-safe file writes, a stable hash, the seeded generator, a top-k hit and frame
+//! sampling.
 
 pub mod atomic;
+pub mod fnv;
 pub mod progress;
 pub mod rng;
 pub mod sampling;

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use crate::codec::{check_magic, check_version, crc32, f32s_from_le, f32s_to_le, ByteReader, ByteWriter};
 use crate::error::{MemoryError, Result};
 use ragdrive_core::atomic::write_atomic;
+use ragdrive_core::fnv::fnv1a64;
 
 const MAGIC: &[u8; 8] = b"RDMEMVID";
 const CACHE_DIR: &str = "cache";
@@ -142,10 +143,5 @@ fn decode(path: &Path, bytes: &[u8], id: &str, fingerprint: &str) -> Result<Opti
 
 /// 64-bit FNV-1a of `s` as 16 hex digits: a stable, file-system-safe name.
 fn hash_name(s: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    format!("{:016x}", fnv1a64(s.as_bytes()))
 }
