@@ -18,7 +18,7 @@ use clap::Args;
 use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::eval::{by_id, quick_scores, QuickScores};
 use ragdrive::pipeline::open::{Pipeline, PipelineOptions};
-use ragdrive::pipeline::report::{write_clips_report, GroundTruth};
+use ragdrive::pipeline::report::{write_clips_report, GroundTruth, ReportFrames};
 use ragdrive::pipeline::sources::MemorySources;
 use ragdrive::pipeline::Options;
 use ragdrive_data::manifest::{read_manifest, Clip};
@@ -144,7 +144,7 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
         &args.report,
         "ragdrive demo: RA-ICL on the bundled tiny RAG-Driver",
         &format!("{} | {}", ctx.describe(), summaries.replace('\n', " ")),
-        &pipeline,
+        &ReportFrames::of(&pipeline),
         &clip_refs,
         &by_id(&all_results),
     )?;

@@ -9,7 +9,7 @@ use ragdrive::gpu::GpuContext;
 use ragdrive::pipeline::eval::EvalRun;
 use ragdrive::pipeline::manifest::ManifestClips;
 use ragdrive::pipeline::open::Pipeline;
-use ragdrive::pipeline::report::write_clips_report;
+use ragdrive::pipeline::report::{write_clips_report, ReportFrames};
 
 use super::pipeline_args::PipelineArgs;
 use super::print::print_opened;
@@ -52,7 +52,14 @@ pub fn run(args: &EvalArgs, adapter: Option<&str>) -> Result<()> {
         println!("{name}\n{}", scores.render_table());
     }
     if let Some(path) = &args.report {
-        write_clips_report(path, "ragdrive eval", &ctx.describe(), &pipeline, run.clips(), &run.results())?;
+        write_clips_report(
+            path,
+            "ragdrive eval",
+            &ctx.describe(),
+            &ReportFrames::of(&pipeline),
+            run.clips(),
+            &run.results(),
+        )?;
         eprintln!("wrote {}", path.display());
     }
     eprintln!("wrote predictions, references and metrics.json to {}", args.out.display());

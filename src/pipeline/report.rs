@@ -10,6 +10,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use base64::Engine as _;
 
+use ragdrive_data::frames::PreprocessConfig;
 use ragdrive_data::manifest::Clip;
 use ragdrive_data::prompt::control_answer;
 use ragdrive_memory::Memory;
@@ -83,28 +84,43 @@ pub fn example_frames(memory: Option<&Memory>, inference: &Inference) -> Result<
     inference.examples.iter().map(|e| Ok(memory.frames(e.index)?.data)).collect()
 }
 
+/// Where a report's frames come from: each clip's own files, prepared as the model's tower
+/// prepares them, and its examples' frames as the memory stores them.
+pub struct ReportFrames<'a> {
+    pub preprocess: PreprocessConfig,
+    /// `None` without retrieval (no examples).
+    pub memory: Option<&'a Memory>,
+}
+
+impl<'a> ReportFrames<'a> {
+    /// The frames of the queries and examples `pipeline` runs.
+    pub fn of(pipeline: &'a Pipeline) -> Self {
+        Self { preprocess: pipeline.model.preprocess(), memory: pipeline.memory.as_ref() }
+    }
+}
+
 /// The page of every clip of a test set with its result in `results` (frames reloaded
 /// from the clips' sources and the memory).
 pub fn write_clips_report(
     path: &Path,
     title: &str,
     summary: &str,
-    pipeline: &Pipeline,
+    frames: &ReportFrames,
     clips: &[&Clip],
     results: &HashMap<&str, &Inference>,
 ) -> Result<()> {
     let result = |clip: &Clip| {
         results.get(clip.id.as_str()).copied().with_context(|| format!("clip {:?} has no result", clip.id))
     };
-    let mut frames = Vec::new();
+    let mut loaded = Vec::new();
     for clip in clips {
-        let query = Query::from_clip(&pipeline.model, clip)?;
-        let examples = example_frames(pipeline.memory.as_ref(), result(clip)?)?;
-        frames.push((query, examples));
+        let query = Query::load(clip, &frames.preprocess)?;
+        let examples = example_frames(frames.memory, result(clip)?)?;
+        loaded.push((query, examples));
     }
     let items = clips
         .iter()
-        .zip(&frames)
+        .zip(&loaded)
         .map(|(clip, (query, examples))| {
             Ok(ReportItem::new(clip.id.clone(), query, examples, result(clip)?, GroundTruth::of_clip(clip, true)))
         })

@@ -27,7 +27,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use ragdrive_core::signals::Signals;
-use ragdrive_data::frames::{load_clip, PreprocessedClip};
+use ragdrive_data::frames::{load_clip, PreprocessConfig, PreprocessedClip};
 use ragdrive_data::manifest::Clip;
 use ragdrive_data::prompt::{Conversation, IclExample, QUESTIONS};
 use ragdrive_memory::{Memory, VideoCache};
@@ -100,8 +100,14 @@ pub struct Query {
 impl Query {
     /// Loads a manifest clip's frames with the model's preprocessing.
     pub fn from_clip(model: &MultimodalModel, clip: &Clip) -> Result<Self> {
+        Self::load(clip, &model.preprocess())
+    }
+
+    /// Loads a manifest clip's frames with `preprocess` (a model's, see
+    /// [`MultimodalModel::preprocess`]).
+    pub fn load(clip: &Clip, preprocess: &PreprocessConfig) -> Result<Self> {
         let start = Instant::now();
-        let frames = load_clip(&clip.source, &model.preprocess()).with_context(|| format!("clip {:?}", clip.id))?;
+        let frames = load_clip(&clip.source, preprocess).with_context(|| format!("clip {:?}", clip.id))?;
         Ok(Self { id: Some(clip.id.clone()), frames, signals: clip.signals, load_s: start.elapsed().as_secs_f64() })
     }
 }
