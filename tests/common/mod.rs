@@ -1,9 +1,10 @@
 //! What the tests of every test binary share (also included by kernels-tests): the GPU
-//! context, fixture paths, scratch directories and tolerance checks. Each binary uses a
-//! different part of it.
+//! context, fixture paths, scratch directories, running the `ragdrive` binary and tolerance
+//! checks. Each binary uses a different part of it.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 use std::sync::OnceLock;
 
 use ragdrive::gpu::GpuContext;
@@ -43,6 +44,30 @@ pub fn copy_dir(from: &Path, to: &Path) {
             std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
         }
     }
+}
+
+/// Runs the `ragdrive` binary of this build with `args`, capturing its output.
+pub fn ragdrive(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ragdrive"))
+        .args(args)
+        // Mesa's lavapipe complains on stderr without it; harmless either way.
+        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
+        .output()
+        .expect("running ragdrive")
+}
+
+/// Runs `ragdrive` and requires success; returns stdout.
+pub fn ragdrive_ok(args: &[&str]) -> String {
+    let out = ragdrive(args);
+    assert!(out.status.success(), "ragdrive {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Runs `ragdrive` and requires failure; returns stderr.
+pub fn ragdrive_fails(args: &[&str]) -> String {
+    let out = ragdrive(args);
+    assert!(!out.status.success(), "ragdrive {args:?} should have failed");
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 pub fn max_abs(v: &[f32]) -> f32 {
