@@ -1,10 +1,11 @@
 //! The vocabulary every ragdrive crate shares, written once: the control signals of a
-//! clip and their physical bounds, the prompt's reserved markers, crash-safe file writes,
-//! the seeded generator, a top-k hit, frame sampling, and command-line printing that never
-//! panics ([`out`](mod@out)). With the `fuzz` feature, also the mutation-fuzzing harness
+//! clip and their physical bounds, the prompt's reserved markers, crash-safe file writes, a
+//! stable hash (FNV-1a), the seeded generator, a top-k hit, frame sampling, progress reports,
+//! and command-line printing that never panics ([`out`](mod@out)). With the `fuzz` feature, also the mutation-fuzzing harness
 //! the parser tests of the other crates use (the `fuzz` module).
 
 pub mod atomic;
+pub mod fnv;
 #[cfg(feature = "fuzz")]
 pub mod fuzz;
 pub mod out;
