@@ -1,7 +1,8 @@
 //! Reading JSON config files into serde structs, with errors that name the file and the
 //! field (`model/config.json: text_config.hidden_act: ...`), both for a value of the wrong
 //! type (serde, with the field's path) and for an unsupported setting (the structs'
-//! validation, through [`Place::field`]).
+//! validation, through [`Place::field`]). A file may start with a UTF-8 byte order mark
+//! (editors on Windows write one); every config value read here must be a JSON object.
 
 use std::fmt::Display;
 use std::path::{Path, PathBuf};
@@ -44,6 +45,17 @@ impl Place {
         }
     }
 
+    /// The finite, positive number `value` of `field` of this object, `default` when absent,
+    /// that must stay finite and positive in f32 (where the engine uses it).
+    pub fn positive_f32(&self, field: &str, value: Option<f64>, default: f64) -> Result<f64> {
+        let v = value.unwrap_or(default);
+        let single = v as f32;
+        if !(v.is_finite() && v > 0.0 && single.is_finite() && single > 0.0) {
+            bail!("{}: must be a finite positive number (in f32), found {v}", self.field(field));
+        }
+        Ok(v)
+    }
+
     fn join(&self, key: impl Display) -> String {
         if self.path.is_empty() {
             key.to_string()
@@ -63,15 +75,31 @@ impl Display for Place {
     }
 }
 
-/// Reads and parses a JSON file.
+/// Reads and parses a JSON file (a leading byte order mark is skipped).
 pub fn read_json(path: &Path) -> Result<Value> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
+    serde_json::from_str(text).with_context(|| format!("parsing {}", path.display()))
 }
 
-/// Deserializes the object `value` found at `place`; a field of the wrong type (or a
-/// missing required one) is an error naming it.
+/// The JSON kind of `value`, for errors.
+fn kind(value: &Value) -> &'static str {
+    match value {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// Deserializes the object `value` found at `place`; a value that is not an object, a field
+/// of the wrong type or a missing required one is an error naming it.
 pub fn parse<T: DeserializeOwned>(value: &Value, place: &Place) -> Result<T> {
+    if !value.is_object() {
+        bail!("{place}: must be a JSON object, found {}", kind(value));
+    }
     serde_path_to_error::deserialize(value).map_err(|e| {
         let at = match e.path().to_string().as_str() {
             "." => place.to_string(),

@@ -18,6 +18,14 @@ use crate::kernels::Activation;
 use crate::models::config_file::Place;
 use crate::models::model_dir::ConfigJson;
 
+/// The largest size field accepted (16 Mi): far beyond any tower, and small enough that the
+/// products of two sizes cannot overflow.
+const MAX_SIZE: usize = 1 << 24;
+
+/// The largest `image_size` accepted: a frame's patch grid and its pixels stay countable.
+/// The checkpoint's position embedding then says whether the size is the tower's.
+const MAX_IMAGE_SIZE: usize = 1 << 16;
+
 /// Which tokens the *config* asks for as features. Video-LLaVA applies this to images only:
 /// for videos both the HF port and the original keep CLS whatever the config says
 /// (`fixtures/video_llava/*/reference.json`, "behaviour"); `video_features::ClsPolicy`
@@ -73,13 +81,25 @@ impl VisionConfigJson {
     /// The tower settings of the object at `place`, with Video-LLaVA's default feature
     /// selection (layer -2, CLS kept).
     pub fn validate(&self, place: &Place) -> Result<VisionConfig> {
-        let size = |value, default, field| place.positive(field, value, Some(default));
+        let size = |value, default, field| {
+            let v = place.positive(field, value, Some(default))?;
+            if v > MAX_SIZE {
+                bail!("{}: {v} is beyond any video tower (at most {MAX_SIZE})", place.field(field));
+            }
+            Ok(v)
+        };
         let hidden_size = size(self.hidden_size, 768, "hidden_size")?;
         let num_heads = size(self.num_attention_heads, 12, "num_attention_heads")?;
         if !hidden_size.is_multiple_of(num_heads) {
             bail!("{}: {hidden_size} is not a multiple of num_attention_heads {num_heads}", place.field("hidden_size"));
         }
         let image_size = size(self.image_size, 224, "image_size")?;
+        if image_size > MAX_IMAGE_SIZE {
+            bail!(
+                "{}: {image_size} pixels is beyond any video tower (at most {MAX_IMAGE_SIZE})",
+                place.field("image_size")
+            );
+        }
         let patch_size = size(self.patch_size, 32, "patch_size")?;
         if !image_size.is_multiple_of(patch_size) {
             bail!("{}: {image_size} is not a multiple of patch_size {patch_size}", place.field("image_size"));
@@ -94,10 +114,7 @@ impl VisionConfigJson {
         if let Some(r) = self.lora_r.filter(|&r| r != 0) {
             bail!("{}: {r}: LoRA adapters are not supported; merge them into the weights first", place.field("lora_r"));
         }
-        let eps = self.layer_norm_eps.unwrap_or(1e-5);
-        if eps.is_nan() || eps <= 0.0 {
-            bail!("{}: must be positive, found {eps}", place.field("layer_norm_eps"));
-        }
+        let eps = place.positive_f32("layer_norm_eps", self.layer_norm_eps, 1e-5)?;
         Ok(VisionConfig {
             hidden_size,
             intermediate_size: size(self.intermediate_size, 3072, "intermediate_size")?,
