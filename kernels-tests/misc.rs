@@ -1,7 +1,7 @@
 //! RoPE, patch embedding (im2col + matmul = Conv2d) and greedy argmax.
 
 use ragdrive::gpu::{Recorder, WeightFormat};
-use ragdrive::kernels::argmax::argmax;
+use ragdrive::kernels::argmax::{argmax, NON_FINITE};
 use ragdrive::kernels::im2col::{im2col, PatchGeometry};
 use ragdrive::kernels::matmul::linear;
 use ragdrive::kernels::rope::{rope, rope_angles, RopeTable};
@@ -118,4 +118,33 @@ fn argmax_first_index_on_ties() {
         rec.submit().unwrap();
         assert_eq!(ctx.read::<u32>(&out, 2, 1).unwrap()[0] as usize, top - 1, "argmax width {width}");
     }
+}
+
+/// A NaN or an infinity anywhere in the row (also past the first 256 values, and a NaN
+/// before the true maximum) gives NON_FINITE instead of an index; values outside the row
+/// do not count.
+#[test]
+fn argmax_flags_non_finite_rows() {
+    let ctx = ctx();
+    let mut rng = Rng::new(33);
+    let width = 1000;
+    for (at, bad) in [(0, f32::NAN), (999, f32::NAN), (300, f32::INFINITY), (17, f32::NEG_INFINITY)] {
+        let mut x = rng.vec(width + 2, 1.0);
+        x[1 + at] = bad;
+        x[1 + 500] = 5.0;
+        let xb = ctx.upload(&x).unwrap();
+        let out = ctx.zeros(1).unwrap();
+        let mut rec = Recorder::new(ctx);
+        argmax(&mut rec, &xb, 1, width, &out, 0).unwrap();
+        rec.submit().unwrap();
+        assert_eq!(ctx.read::<u32>(&out, 0, 1).unwrap()[0], NON_FINITE, "{bad} at {at}");
+    }
+    let mut x = rng.vec(width + 2, 1.0);
+    (x[0], x[width + 1], x[1 + 42]) = (f32::NAN, f32::INFINITY, 5.0);
+    let xb = ctx.upload(&x).unwrap();
+    let out = ctx.zeros(1).unwrap();
+    let mut rec = Recorder::new(ctx);
+    argmax(&mut rec, &xb, 1, width, &out, 0).unwrap();
+    rec.submit().unwrap();
+    assert_eq!(ctx.read::<u32>(&out, 0, 1).unwrap()[0], 42, "non-finite values outside the row");
 }

@@ -1,4 +1,5 @@
-//! Greedy token choice on the GPU: only the chosen id comes back to the host.
+//! Greedy token choice on the GPU: only the chosen id comes back to the host, and it also
+//! says whether the row held a NaN or an infinity ([`NON_FINITE`]).
 
 use anyhow::{bail, Result};
 
@@ -16,6 +17,10 @@ kernel_params! {
     }
 }
 
+/// What [`argmax`] writes for a row holding any NaN or infinity (`NON_FINITE` in
+/// argmax.wgsl): larger than any vocabulary index.
+pub const NON_FINITE: u32 = u32::MAX;
+
 /// One workgroup of 256 invocations reduces the whole row.
 pub const ARGMAX: Kernel = Kernel {
     name: "argmax",
@@ -26,7 +31,8 @@ pub const ARGMAX: Kernel = Kernel {
     variants: Variant::ONLY,
 };
 
-/// out[slot] = argmax(x[offset .. offset + width]) (first index on ties, as torch.argmax).
+/// out[slot] = argmax(x[offset .. offset + width]) (first index on ties, as torch.argmax),
+/// or [`NON_FINITE`] when a value of the row is NaN or infinite.
 pub fn argmax(
     rec: &mut Recorder,
     x: &GpuBuffer,

@@ -9,7 +9,7 @@ use ragdrive_core::rng::SplitMix64;
 
 use super::model::{KvCache, Llama};
 use crate::gpu::{GpuBuffer, GpuContext, Recorder};
-use crate::kernels::argmax::argmax;
+use crate::kernels::argmax::{argmax, NON_FINITE};
 
 /// One part of a prompt.
 pub enum Segment<'a> {
@@ -75,6 +75,14 @@ fn sample(logits: &[f32], temperature: f32, top_p: f32, rng: &mut SplitMix64) ->
     probs[kept - 1].1 as u32
 }
 
+/// The error of a step whose logits hold a NaN or an infinity, choosing the token at `pos`.
+fn non_finite_logits(pos: usize) -> String {
+    format!(
+        "the logits for the token at position {pos} are not finite (NaN or infinity): the weights or the config \
+         (rope_theta, rms_norm_eps) are broken"
+    )
+}
+
 pub struct Session<'m> {
     pub ctx: &'m GpuContext,
     pub model: &'m Llama,
@@ -89,8 +97,12 @@ pub struct Session<'m> {
 
 impl<'m> Session<'m> {
     pub fn new(ctx: &'m GpuContext, model: &'m Llama, context: usize, sampling: Sampling) -> Result<Self> {
-        if sampling.temperature < 0.0 || !(0.0..=1.0).contains(&sampling.top_p) || sampling.top_p == 0.0 {
-            bail!("temperature must be >= 0 and top-p in (0, 1]");
+        let Sampling { temperature, top_p, .. } = sampling;
+        if !(temperature.is_finite() && temperature >= 0.0) {
+            bail!("temperature {temperature}: must be a finite number >= 0 (0 is greedy)");
+        }
+        if !(top_p > 0.0 && top_p <= 1.0) {
+            bail!("top-p {top_p}: must be a number in (0, 1]");
         }
         Ok(Self {
             ctx,
@@ -202,13 +214,23 @@ impl<'m> Session<'m> {
         let token = if self.sampling.temperature == 0.0 {
             // Greedy: choose, embed and run the token in one submit; the id never has to
             // come back before the next step, it is read once the step has run.
+            // A non-finite row is flagged in the id itself; its step runs on an embedding the
+            // gather leaves unwritten, and is undone below.
             argmax(&mut rec, &logits, 0, v, &self.ids, pos)?;
             self.record_feed(&mut rec, pos, &x1)?;
             rec.submit()?;
-            self.ctx.read::<u32>(&self.ids, pos, 1)?[0]
+            let t = self.ctx.read::<u32>(&self.ids, pos, 1)?[0];
+            if t == NON_FINITE {
+                self.cache.truncate(pos);
+                bail!(non_finite_logits(pos));
+            }
+            t
         } else {
             rec.submit()?;
             let row = self.ctx.read::<f32>(&logits, 0, v)?;
+            if row.iter().any(|l| !l.is_finite()) {
+                bail!(non_finite_logits(pos));
+            }
             let t = sample(&row, self.sampling.temperature, self.sampling.top_p, &mut self.rng);
             self.ctx.write(&self.ids, pos, &[t])?;
             let mut rec = Recorder::new(self.ctx);
