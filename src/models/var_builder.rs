@@ -5,7 +5,9 @@
 
 use std::fmt::Display;
 
-use anyhow::{Context, Result};
+use std::collections::BTreeMap;
+
+use anyhow::{bail, Context, Result};
 
 use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
 use crate::kernels::Matrix;
@@ -57,6 +59,34 @@ impl<'a> VarBuilder<'a> {
 
     pub fn contains(&self, name: impl Display) -> bool {
         self.store.contains(&self.name(name))
+    }
+
+    /// Fails when the checkpoint holds numbered scopes `{scope}.{i}.*` with `i >= count`
+    /// (layers a model of `count` layers would leave unread), listing them; `field` is the
+    /// config field that says `count`.
+    pub fn check_no_layers_beyond(&self, scope: &str, count: usize, field: &str) -> Result<()> {
+        let prefix = format!("{}.", self.name(scope));
+        // index -> tensors under it
+        let mut extra = BTreeMap::<usize, usize>::new();
+        for name in self.store.names() {
+            let index = name.strip_prefix(&prefix).and_then(|rest| rest.split('.').next()?.parse::<usize>().ok());
+            if let Some(i) = index.filter(|&i| i >= count) {
+                *extra.entry(i).or_default() += 1;
+            }
+        }
+        if extra.is_empty() {
+            return Ok(());
+        }
+        const SHOWN: usize = 4;
+        let mut listed: Vec<String> =
+            extra.iter().take(SHOWN).map(|(i, n)| format!("`{prefix}{i}.*` ({n} tensors)")).collect();
+        if extra.len() > SHOWN {
+            listed.push(format!("... {} more", extra.len() - SHOWN));
+        }
+        bail!(
+            "the checkpoint has {} beyond {field} = {count}, which would go unused: the config does not describe these weights",
+            listed.join(", ")
+        )
     }
 
     /// Reads `name` as f32 values on the host, checking its shape.

@@ -42,13 +42,15 @@ pub struct Llama {
     norm: GpuBuffer,
     /// None when the head is tied to the embedding table.
     lm_head: Option<Matrix>,
-    rope: RopeTable,
 }
 
-/// Keys and values of every layer for positions 0..len, capacity `context` positions.
+/// Keys and values of every layer for positions 0..len, capacity `context` positions, with
+/// the RoPE table of those positions (sized by the context used, not by
+/// max_position_embeddings).
 pub struct KvCache {
     k: Vec<GpuBuffer>,
     v: Vec<GpuBuffer>,
+    rope: RopeTable,
     pub len: usize,
     pub context: usize,
 }
@@ -109,8 +111,9 @@ impl Llama {
         let names = TensorNames::detect(vb)?;
         let body = vb.pp(names.body);
         let (h, i, v) = (cfg.hidden_size, cfg.intermediate_size, cfg.vocab_size);
+        body.check_no_layers_beyond("layers", cfg.num_layers, "num_hidden_layers")?;
         let embed = body.matrix("embed_tokens.weight", &[v, h])?;
-        let mut layers = Vec::with_capacity(cfg.num_layers);
+        let mut layers = Vec::new();
         for l in 0..cfg.num_layers {
             let layer = body.pp(format!("layers.{l}"));
             let (attn, mlp) = (layer.pp("self_attn"), layer.pp("mlp"));
@@ -134,23 +137,39 @@ impl Llama {
         } else {
             bail!("tensor `{}` is missing and `tie_word_embeddings` is false", names.lm_head);
         };
-        let rope = RopeTable::new(vb.ctx(), cfg.head_dim, cfg.rope_theta, cfg.max_position_embeddings)?;
-        Ok(Self { cfg, embed, layers, norm, lm_head, rope })
+        Ok(Self { cfg, embed, layers, norm, lm_head })
     }
 
-    /// An empty cache for up to `context` positions (at most max_position_embeddings).
+    /// An empty cache for up to `context` positions (at most max_position_embeddings). Each
+    /// layer's keys and values are one buffer each, which must fit one binding.
     pub fn new_cache(&self, ctx: &GpuContext, context: usize) -> Result<KvCache> {
-        if context == 0 || context > self.cfg.max_position_embeddings {
-            bail!("context {context} must be 1..={} (max_position_embeddings)", self.cfg.max_position_embeddings);
+        let cfg = &self.cfg;
+        if context == 0 || context > cfg.max_position_embeddings {
+            bail!("context {context} must be 1..={} (max_position_embeddings)", cfg.max_position_embeddings);
         }
-        let n = context * self.cfg.kv_width();
+        let row_bytes = cfg.kv_width() as u64 * 4;
+        let limit = ctx.max_binding_bytes();
+        let per_layer = context as u128 * row_bytes as u128;
+        if per_layer > limit as u128 {
+            let total = per_layer * 2 * cfg.num_layers as u128;
+            bail!(
+                "the KV cache of {context} positions needs {per_layer} bytes per layer for the keys and as many for \
+                 the values ({:.1} GiB over {} layers), more than this adapter's binding limit of {limit} bytes; \
+                 pass --context N with N at most {}",
+                total as f64 / (1u64 << 30) as f64,
+                cfg.num_layers,
+                limit / row_bytes
+            );
+        }
+        let n = per_layer as usize / 4;
         let mut k = Vec::new();
         let mut v = Vec::new();
-        for _ in 0..self.cfg.num_layers {
+        for _ in 0..cfg.num_layers {
             k.push(ctx.zeros(n)?);
             v.push(ctx.zeros(n)?);
         }
-        Ok(KvCache { k, v, len: 0, context })
+        let rope = RopeTable::new(ctx, cfg.head_dim, cfg.rope_theta, context)?;
+        Ok(KvCache { k, v, rope, len: 0, context })
     }
 
     /// Bytes of weights on the GPU (for bandwidth estimates).
@@ -223,8 +242,8 @@ impl Llama {
             linear(rec, hn, &layer.q, None, Rows::dense(&s.q, n, qw))?;
             linear(rec, hn, &layer.k, None, new_kv(kc))?;
             linear(rec, hn, &layer.v, None, new_kv(vc))?;
-            rope(rec, &self.rope, Rows::dense(&s.q, n, qw), cfg.num_heads, pos0)?;
-            rope(rec, &self.rope, new_kv(kc), cfg.num_kv_heads, pos0)?;
+            rope(rec, &cache.rope, Rows::dense(&s.q, n, qw), cfg.num_heads, pos0)?;
+            rope(rec, &cache.rope, new_kv(kc), cfg.num_kv_heads, pos0)?;
             let kv = |buf| Strided { buf, offset: 0, seq_stride: kvw, batch_stride: 0 };
             attention(
                 rec,

@@ -400,18 +400,15 @@ impl VisionTower {
     pub fn load(vb: &VarBuilder, cfg: VisionConfig) -> Result<Self> {
         cfg.feature_index()?;
         let (d, eps) = (cfg.hidden_size, cfg.layer_norm_eps);
-        let encoder_layer = |i: usize| vb.pp(format!("encoder.layers.{i}"));
-        let layers = (0..cfg.num_layers).map(|i| EncoderLayer::load(&encoder_layer(i), &cfg)).collect::<Result<_>>()?;
-        let extra = encoder_layer(cfg.num_layers);
-        if extra.contains("layer_norm1.weight") {
-            bail!(
-                "the checkpoint has `{}`: more layers than num_hidden_layers = {}",
-                extra.name("layer_norm1.weight"),
-                cfg.num_layers
-            );
-        }
+        vb.check_no_layers_beyond("encoder.layers", cfg.num_layers, "num_hidden_layers")?;
+        // The embeddings first: their shapes check the geometry (image and patch size) against
+        // the checkpoint before any per-token buffer (the temporal embedding) is made.
+        let embeddings = Embeddings::load(&vb.pp("embeddings"), &cfg)?;
+        let layers = (0..cfg.num_layers)
+            .map(|i| EncoderLayer::load(&vb.pp(format!("encoder.layers.{i}")), &cfg))
+            .collect::<Result<_>>()?;
         Ok(Self {
-            embeddings: Embeddings::load(&vb.pp("embeddings"), &cfg)?,
+            embeddings,
             pre_layrnorm: vb.pp("pre_layrnorm").layer_norm(d, eps)?,
             layers,
             post_layernorm: vb.pp("post_layernorm").layer_norm(d, eps)?,
