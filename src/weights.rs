@@ -1,6 +1,8 @@
 //! Reading checkpoints: safetensors files (single or sharded with
 //! `model.safetensors.index.json`), memory-mapped so that peak host memory stays near one
-//! tensor, with every header validated and every tensor shape checked by name.
+//! tensor, with every header validated (`header`) and every tensor shape checked by name.
+
+mod header;
 
 use std::collections::HashMap;
 use std::fs::File;
@@ -9,14 +11,14 @@ use std::path::{Path, PathBuf};
 use anyhow::{anyhow, bail, Context, Result};
 use half::{bf16, f16};
 use memmap2::Mmap;
-use safetensors::{tensor::Metadata, Dtype, SafeTensors};
+use safetensors::Dtype;
+
+use header::{Header, TensorEntry};
 
 struct Shard {
     path: PathBuf,
     map: Mmap,
-    /// Byte offset of the data section (8 + header length).
-    data_start: usize,
-    metadata: Metadata,
+    header: Header,
 }
 
 /// All tensors of one checkpoint, by name.
@@ -34,14 +36,49 @@ struct ShardIndex {
     weight_map: HashMap<String, String>,
 }
 
+impl ShardIndex {
+    /// The shard file names, sorted, each once: plain file names in the index's directory.
+    fn shard_files(&self, path: &Path) -> Result<Vec<&str>> {
+        let mut files: Vec<&str> = self.weight_map.values().map(String::as_str).collect();
+        files.sort();
+        files.dedup();
+        if files.is_empty() {
+            bail!("{}: weight_map is empty: no shard to read", path.display());
+        }
+        if let Some(bad) = files.iter().find(|f| Path::new(f).file_name() != Some(std::ffi::OsStr::new(f))) {
+            bail!("{}: weight_map names the shard `{bad}`, which is not a file name in this directory", path.display());
+        }
+        Ok(files)
+    }
+
+    /// Every tensor the index lists is in the shard it names.
+    fn check(&self, path: &Path, store: &WeightStore) -> Result<()> {
+        let mut entries: Vec<(&String, &String)> = self.weight_map.iter().collect();
+        entries.sort();
+        for (name, file) in entries {
+            let found = store.index.get(name.as_str()).map(|&i| &store.shards[i].path);
+            if found.and_then(|p| p.file_name()) != Some(std::ffi::OsStr::new(file)) {
+                bail!(
+                    "{}: weight_map puts `{name}` in {file}, but {}: the index does not match the shards",
+                    path.display(),
+                    match found {
+                        Some(p) => format!("it is in {}", p.display()),
+                        None => "no shard holds it".to_string(),
+                    }
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
 fn open_shard(path: &Path) -> Result<Shard> {
     let file = File::open(path).with_context(|| format!("opening {}", path.display()))?;
     // SAFETY: the map is read-only; a checkpoint modified while loaded is the user's error
     // and at worst yields wrong values, which the shape and header checks cannot prevent.
     let map = unsafe { Mmap::map(&file) }.with_context(|| format!("mapping {}", path.display()))?;
-    let (n, metadata) = SafeTensors::read_metadata(&map)
-        .map_err(|e| anyhow!("{}: not a valid safetensors file ({e:?})", path.display()))?;
-    Ok(Shard { path: path.to_path_buf(), map, data_start: 8 + n, metadata })
+    let header = Header::read(path, &map)?;
+    Ok(Shard { path: path.to_path_buf(), map, header })
 }
 
 impl WeightStore {
@@ -49,14 +86,15 @@ impl WeightStore {
     /// (shards), else `model.safetensors`, else every `*.safetensors` file in the directory.
     pub fn open_dir(dir: &Path) -> Result<Self> {
         let index_path = dir.join("model.safetensors.index.json");
-        let indexed = index_path.exists();
-        let files: Vec<PathBuf> = if indexed {
+        if index_path.exists() {
             let index: ShardIndex = crate::models::config_file::read(&index_path)?;
-            let mut files: Vec<String> = index.weight_map.into_values().collect();
-            files.sort();
-            files.dedup();
-            files.into_iter().map(|f| dir.join(f)).collect()
-        } else if dir.join("model.safetensors").exists() {
+            let files = index.shard_files(&index_path)?;
+            let mut store = Self::open_files(&files.iter().map(|f| dir.join(f)).collect::<Vec<_>>())?;
+            index.check(&index_path, &store)?;
+            store.files.insert(0, index_path);
+            return Ok(store);
+        }
+        let files: Vec<PathBuf> = if dir.join("model.safetensors").exists() {
             vec![dir.join("model.safetensors")]
         } else {
             let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -70,11 +108,7 @@ impl WeightStore {
         if files.is_empty() {
             bail!("{}: no safetensors weights found (expected model.safetensors or an index)", dir.display());
         }
-        let mut store = Self::open_files(&files)?;
-        if indexed {
-            store.files.insert(0, index_path);
-        }
-        Ok(store)
+        Self::open_files(&files)
     }
 
     pub fn open_files(files: &[PathBuf]) -> Result<Self> {
@@ -82,7 +116,7 @@ impl WeightStore {
         let mut index = HashMap::new();
         for path in files {
             let shard = open_shard(path)?;
-            for name in shard.metadata.tensors().keys() {
+            for name in shard.header.tensors.keys() {
                 if index.insert(name.clone(), shards.len()).is_some() {
                     bail!("tensor `{name}` appears in more than one shard ({})", path.display());
                 }
@@ -107,17 +141,17 @@ impl WeightStore {
 
     pub fn shape(&self, name: &str) -> Option<Vec<usize>> {
         let shard = &self.shards[*self.index.get(name)?];
-        shard.metadata.info(name).map(|i| i.shape.clone())
+        shard.header.tensors.get(name).map(|t| t.shape.clone())
     }
 
     /// The stored metadata and bytes of a tensor, with the file it lives in.
-    fn raw(&self, name: &str) -> Result<(&safetensors::tensor::TensorInfo, &[u8], &Path)> {
+    fn raw(&self, name: &str) -> Result<(&TensorEntry, &[u8], &Path)> {
         let shard_index =
             *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
         let shard = &self.shards[shard_index];
-        let info = shard.metadata.info(name).expect("indexed tensor has info");
-        let (start, end) = info.data_offsets;
-        Ok((info, &shard.map[shard.data_start + start..shard.data_start + end], &shard.path))
+        let info = &shard.header.tensors[name];
+        let data = shard.header.data_start;
+        Ok((info, &shard.map[data + info.start..data + info.end], &shard.path))
     }
 
     /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.
