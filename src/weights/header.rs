@@ -56,11 +56,11 @@ impl Header {
         };
         let n = u64::from_le_bytes(*len_bytes);
         let after = file.len() as u64 - 8;
-        if n > after || n > MAX_HEADER_BYTES {
-            bail!(
-                "{at}: not a safetensors file (or truncated): the header length field says {n} bytes, but {after} \
-                 follow it (and a header is at most {MAX_HEADER_BYTES})"
-            );
+        if n > MAX_HEADER_BYTES {
+            bail!("{at}: not a safetensors file: the header length field says {n} bytes, more than the {MAX_HEADER_BYTES} a header may have");
+        }
+        if n > after {
+            bail!("{at}: not a safetensors file, or truncated: the header length field says {n} bytes, but only {after} follow it");
         }
         let data_start = 8 + n as usize;
         let text = std::str::from_utf8(&file[8..data_start])
@@ -84,8 +84,11 @@ impl Header {
             let Some(bytes) = byte_len(entry.dtype, &entry.shape) else {
                 bail!("{what}: the shape's size is not a whole number of bytes that fits in memory");
             };
-            if start > end || end - start != bytes {
-                bail!("{what}: the shape needs {bytes} bytes but the byte range holds {}", end.saturating_sub(start));
+            if start > end {
+                bail!("{what}: the byte range ends before it starts");
+            }
+            if end - start != bytes {
+                bail!("{what}: the shape needs {bytes} bytes but the byte range holds {}", end - start);
             }
             if end > data_len {
                 bail!("{what}: the byte range ends past the data section of {data_len} bytes (truncated file?)");
