@@ -309,3 +309,18 @@ fn a_shard_index_that_does_not_match_the_shards_is_refused() {
         assert!(err.contains("model.safetensors.index.json") && err.contains(needle), "{name}: {err}");
     }
 }
+
+/// A syntax error inside `decoder` makes the tokenizers library panic (an `expect` in its
+/// decoder deserialisation; found by tests/fuzz_model_files.rs): loading reports it as an
+/// error naming the file.
+#[test]
+fn a_tokenizer_json_the_library_panics_on_is_an_error() {
+    let dir = copy_fixture("llama/f32-gqa", "tokenizer");
+    let path = dir.join("tokenizer.json");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let decoder = text.find("\"decoder\"").expect("a decoder");
+    let fuse = decoder + text[decoder..].find("\"Fuse\"").expect("a Fuse step");
+    std::fs::write(&path, format!("{}\"Fuse\",,{}", &text[..fuse], &text[fuse + 6..])).unwrap();
+    let err = format!("{:#}", open_lm(&dir).err().expect("refused"));
+    assert!(err.contains("tokenizer.json"), "{err}");
+}

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use anyhow::{anyhow, Result};
+use anyhow::{anyhow, bail, Result};
 use serde::Deserialize;
 
 use super::config::TokenIds;
@@ -31,6 +31,15 @@ fn eos_ids(dir: &Path, config_eos: &[u32]) -> Result<Vec<u32>> {
         }
     }
     Ok(config_eos.to_vec())
+}
+
+/// Reads a `tokenizer.json` (HF `tokenizers` format). The library panics on some malformed
+/// files (an `expect` in its decoder deserialisation); such a panic becomes an error here.
+fn read_tokenizer(path: &Path) -> Result<tokenizers::Tokenizer> {
+    match std::panic::catch_unwind(|| tokenizers::Tokenizer::from_file(path)) {
+        Ok(result) => result.map_err(|e| anyhow!("{}: {e}", path.display())),
+        Err(_) => bail!("{}: not a valid tokenizer file (the tokenizers library panicked on it)", path.display()),
+    }
 }
 
 /// A loaded language model with what generation needs beside the weights.
@@ -60,11 +69,7 @@ impl LanguageModel {
         progress.finish();
         let model = model?;
         let tok_path = dir.path.join("tokenizer.json");
-        let tokenizer = if tok_path.exists() {
-            Some(tokenizers::Tokenizer::from_file(&tok_path).map_err(|e| anyhow!("{}: {e}", tok_path.display()))?)
-        } else {
-            None
-        };
+        let tokenizer = if tok_path.exists() { Some(read_tokenizer(&tok_path)?) } else { None };
         Ok(Self { eos_ids: eos_ids(&dir.path, &model.cfg.eos_token_ids)?, model, tokenizer })
     }
 
