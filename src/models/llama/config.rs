@@ -15,7 +15,7 @@ const MAX_SIZE: usize = 1 << 24;
 
 /// Appended to a missing shape field's error.
 const SHAPE_FIELD_HINT: &str = " (shape fields have no default: a config written by transformers 4 as a \
-     difference from LlamaConfig's defaults, as HF ports write `text_config`, needs them added; LlamaConfig's \
+     difference from LlamaConfig's defaults, as HF ports write `text_config`, needs them added; the defaults \
      are vocab_size 32000, hidden_size 4096, intermediate_size 11008, num_hidden_layers 32, num_attention_heads 32)";
 
 /// The language-model fields of a config object, as written.
