@@ -31,7 +31,7 @@ fn max_diff(a: &[f32], b: &[f32]) -> f32 {
 }
 
 fn check_fixture(name: &str, format: WeightFormat, rel_tol: f32) {
-    let dir = fixture(name);
+    let dir = fixture(&format!("llama/{name}"));
     let r = reference(&dir);
     let lm = LanguageModel::open(ctx(), &dir, format, &Silent).unwrap();
     let mut s = Session::new(ctx(), &lm.model, 128, Sampling::default()).unwrap();
