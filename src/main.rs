@@ -10,6 +10,7 @@ mod cli;
 
 use cli::{
     adapters, demo, eval, generate, infer, memory, probe_lm, probe_mllm, probe_topk, probe_vision, prompt, retriever,
+    tokenize,
 };
 
 #[derive(Parser)]
@@ -50,6 +51,8 @@ enum Command {
     /// The hybrid-embedding retriever: embed inputs, train on mined triplets.
     #[command(subcommand)]
     Retriever(retriever::RetrieverCommand),
+    /// Print the ids a model directory's tokenizer gives a text.
+    Tokenize(tokenize::TokenizeArgs),
 }
 
 #[derive(Subcommand)]
@@ -112,6 +115,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Probe(Probe::Mllm(a)) => probe_mllm::run(a, adapter),
         Command::Probe(Probe::Topk(a)) => probe_topk::run(a, adapter),
         Command::Retriever(c) => retriever::run(c, adapter),
+        Command::Tokenize(a) => tokenize::run(a),
         Command::Score(a) => ragdrive_metrics::cli::run(a),
         Command::Data(Data::Synth(a)) => ragdrive_synth::cli::run(a),
         Command::Data(Data::Import(c)) => ragdrive_data::cli::run(c),

@@ -20,4 +20,5 @@ pub mod probe_vision;
 pub mod progress;
 pub mod prompt;
 pub mod retriever;
+pub mod tokenize;
 pub mod values;

@@ -7,6 +7,7 @@ pub mod model_dir;
 pub mod multimodal;
 pub mod projector;
 pub mod retriever;
+pub mod tokenizer;
 pub mod var_builder;
 pub mod video_features;
 pub mod vision;

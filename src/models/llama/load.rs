@@ -1,10 +1,10 @@
 //! The language model of a model directory with what generation needs beside the weights:
-//! the tokenizer (`tokenizer.json`, optional) and the stop ids (`generation_config.json`,
-//! optional).
+//! the tokenizer (`tokenizer.json` or `tokenizer.model`, optional) and the stop ids
+//! (`generation_config.json`, optional).
 
 use std::path::Path;
 
-use anyhow::{anyhow, bail, Result};
+use anyhow::{anyhow, Result};
 use serde::Deserialize;
 
 use super::config::TokenIds;
@@ -12,6 +12,7 @@ use super::model::Llama;
 use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::config_file;
 use crate::models::model_dir::ModelDir;
+use crate::models::tokenizer;
 use crate::progress::Progress;
 
 /// The part of `generation_config.json` read here.
@@ -31,15 +32,6 @@ fn eos_ids(dir: &Path, config_eos: &[u32]) -> Result<Vec<u32>> {
         }
     }
     Ok(config_eos.to_vec())
-}
-
-/// Reads a `tokenizer.json` (HF `tokenizers` format). The library panics on some malformed
-/// files (an `expect` in its decoder deserialisation); such a panic becomes an error here.
-fn read_tokenizer(path: &Path) -> Result<tokenizers::Tokenizer> {
-    match std::panic::catch_unwind(|| tokenizers::Tokenizer::from_file(path)) {
-        Ok(result) => result.map_err(|e| anyhow!("{}: {e}", path.display())),
-        Err(_) => bail!("{}: not a valid tokenizer file (the tokenizers library panicked on it)", path.display()),
-    }
 }
 
 /// A loaded language model with what generation needs beside the weights.
@@ -68,15 +60,14 @@ impl LanguageModel {
         let model = Llama::load(&dir.vars(ctx, format).with_progress(progress), cfg);
         progress.finish();
         let model = model?;
-        let tok_path = dir.path.join("tokenizer.json");
-        let tokenizer = if tok_path.exists() { Some(read_tokenizer(&tok_path)?) } else { None };
+        let tokenizer = tokenizer::load_dir(&dir.path)?;
         Ok(Self { eos_ids: eos_ids(&dir.path, &model.cfg.eos_token_ids)?, model, tokenizer })
     }
 
     pub fn tokenizer(&self) -> Result<&tokenizers::Tokenizer> {
-        self.tokenizer
-            .as_ref()
-            .ok_or_else(|| anyhow!("the model directory has no tokenizer.json; pass --ids instead of --prompt"))
+        self.tokenizer.as_ref().ok_or_else(|| {
+            anyhow!("the model directory has no tokenizer.json or tokenizer.model; pass --ids instead of --prompt")
+        })
     }
 
     /// Tokenizes text; `bos` controls whether the tokenizer's special tokens (BOS) are added.
