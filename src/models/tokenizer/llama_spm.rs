@@ -6,6 +6,8 @@
 //! strips one: the slow tokenizer's decode, see [`build`]), the control and user-defined pieces as
 //! added tokens, `<unk>` `<s>` `</s>` (ids 0, 1, 2) as special tokens and BOS / EOS added per
 //! `tokenizer_config.json` (`add_bos_token`, default true; `add_eos_token`, default false).
+//! Like the converter, it applies neither the normalizer's rule nor
+//! `remove_extra_whitespaces` (LLaMA's are `identity` and off), see docs/checkpoints.md.
 
 use std::collections::HashMap;
 

@@ -54,7 +54,6 @@ pub struct SpmModel {
     pub model_type: ModelType,
     pub byte_fallback: bool,
     pub add_dummy_prefix: bool,
-    pub remove_extra_whitespaces: bool,
 }
 
 /// One field of a message: its number and its value by wire type.
@@ -176,14 +175,12 @@ fn trainer_spec(message: &[u8], model: &mut SpmModel) -> Result<()> {
     Ok(())
 }
 
-/// `NormalizerSpec` fields 3 (`add_dummy_prefix`) and 4 (`remove_extra_whitespaces`).
+/// `NormalizerSpec` field 3 (`add_dummy_prefix`).
 fn normalizer_spec(message: &[u8], model: &mut SpmModel) -> Result<()> {
     let mut fields = Fields::new(message);
     while let Some((number, value)) = fields.next_field()? {
-        match number {
-            3 => model.add_dummy_prefix = varint(value, "normalizer_spec.add_dummy_prefix")? != 0,
-            4 => model.remove_extra_whitespaces = varint(value, "normalizer_spec.remove_extra_whitespaces")? != 0,
-            _ => {}
+        if number == 3 {
+            model.add_dummy_prefix = varint(value, "normalizer_spec.add_dummy_prefix")? != 0;
         }
     }
     Ok(())
@@ -197,7 +194,6 @@ impl SpmModel {
             model_type: ModelType::Unigram,
             byte_fallback: false,
             add_dummy_prefix: true,
-            remove_extra_whitespaces: true,
         };
         let mut fields = Fields::new(data);
         while let Some((number, value)) = fields.next_field()? {
