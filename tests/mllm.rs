@@ -53,7 +53,7 @@ fn run(model: &MultimodalModel, parts: &[Part]) -> (Vec<f32>, Vec<u32>) {
 
 #[test]
 fn hf_port_ids_with_a_video_run_match_transformers() {
-    let model = open("hf");
+    let mut model = open("hf");
     let r = reference();
     let parts = model.id_parts(&ints(&r, "ids")).unwrap();
     assert_eq!(parts.len(), 3, "text, video, text");
@@ -113,11 +113,26 @@ fn probe_mllm_writes_the_reference_logits() {
 }
 
 #[test]
-fn a_video_run_of_the_wrong_length_is_an_error() {
-    // The default budget (drop CLS, pool 2) gives 8 rows, the ids hold a run of 40.
+fn the_hf_processors_video_run_is_accepted_under_the_default_budget() {
+    // The ids hold a run of 40 = 8 frames x (4 patches + 1): the HF processor's layout, used
+    // for that run whatever the budget (the default gives 8 rows per video).
     let ids = fixture("video_llava/hf").join("ids_file.safetensors");
-    let err = probe(&["--ids-file", ids.to_str().unwrap()]).unwrap_err();
-    assert!(err.contains("run of 40 video tokens") && err.contains("8 rows"), "{err}");
+    let out = probe(&["--ids-file", ids.to_str().unwrap()]).unwrap();
+    let got = WeightStore::open_files(&[out]).unwrap().f32("logits", &[78, 402]).unwrap();
+    let diff = rel_diff(&got, &reference().f32("logits", &[78, 402]).unwrap());
+    assert!(diff <= 1e-4, "{diff}");
+}
+
+#[test]
+fn a_video_run_matching_neither_layout_is_an_error() {
+    // One video token fewer than the HF layout's 40; the default budget gives 8 rows.
+    let mut ids = ints(&reference(), "ids");
+    let video_id = 401;
+    let at = ids.iter().position(|&t| t == video_id).expect("a video run");
+    ids.remove(at);
+    let list: Vec<String> = ids.iter().map(u32::to_string).collect();
+    let err = probe(&["--ids", &list.join(",")]).unwrap_err();
+    assert!(err.contains("run of 39 video tokens") && err.contains("8 rows") && err.contains("40"), "{err}");
 }
 
 #[test]

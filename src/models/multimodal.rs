@@ -5,7 +5,8 @@
 //!   marker, each piece tokenized separately, only the first with BOS, and each marker
 //!   replaced by one video's rows ([`MultimodalModel::text_parts`]);
 //! - at runs of `video_token_index` in token ids (HF port, `masked_scatter` of the rows into
-//!   those positions in order; each run must be exactly one video's rows)
+//!   those positions in order; each run must be exactly one video's rows, under the
+//!   video-token budget or in the HF processor's frames x (patches + 1) layout)
 //!   ([`MultimodalModel::id_parts`]).
 
 use std::path::Path;
@@ -90,6 +91,8 @@ pub struct MultimodalModel {
     /// Identifies the weights and the budget that produce a video's rows (the key of the
     /// memory's cache of encoded example videos).
     pub video_fingerprint: String,
+    /// Storage of the tower's weight matrices (part of `video_fingerprint`).
+    tower_format: WeightFormat,
 }
 
 impl MultimodalModel {
@@ -121,7 +124,14 @@ impl MultimodalModel {
         let budget = options.budget;
         let tokens = budget.layout(&vision.tower.cfg, vision.tower.cfg.frames_per_video())?;
         let video_fingerprint = format!("{} {budget:?} {:?}", vision.fingerprint, options.tower);
-        Ok(Self { lm, vision, tokens, video_token_index: dir.video_token_index, video_fingerprint })
+        Ok(Self {
+            lm,
+            vision,
+            tokens,
+            video_token_index: dir.video_token_index,
+            video_fingerprint,
+            tower_format: options.tower,
+        })
     }
 
     /// How clips are prepared for this model's tower.
@@ -189,42 +199,65 @@ impl MultimodalModel {
         Ok(parts)
     }
 
-    /// Token ids with runs of `video_token_index`: each run becomes the next video's rows
-    /// and must be exactly `rows_per_video` long.
-    pub fn id_parts(&self, ids: &[u32]) -> Result<Vec<Part>> {
+    /// Token ids with runs of `video_token_index`: each run becomes the next video's rows.
+    /// Every run must be one video's rows under the video-token budget, or every run the HF
+    /// port's processor layout, frames x (patches + 1) (its config's `video_seq_length`:
+    /// CLS kept, no pooling); in the second case the model switches to that layout for its
+    /// videos (so encode them after this call).
+    pub fn id_parts(&mut self, ids: &[u32]) -> Result<Vec<Part>> {
         let Some(video_id) = self.video_token_index else {
             return Ok(vec![Part::Tokens(ids.to_vec())]);
         };
-        let rows = self.rows_per_video();
-        let mut parts = Vec::new();
-        let mut text = Vec::new();
+        // (start, length) of each run of the video id.
+        let mut runs = Vec::new();
         let mut i = 0;
         while i < ids.len() {
-            if ids[i] != video_id {
-                text.push(ids[i]);
-                i += 1;
-                continue;
-            }
             let run = ids[i..].iter().take_while(|&&t| t == video_id).count();
-            if run != rows {
-                bail!(
-                    "positions {i}..{}: a run of {run} video tokens ({video_id}), but a video gives {rows} rows under the video-token budget \
-                     ({} frames x {} rows; `--video-cls keep --video-pool 1` is upstream Video-LLaVA's frames x (patches + 1))",
-                    i + run - 1,
-                    self.tokens.frame_ids().len(),
-                    self.tokens.rows_per_frame()
-                );
+            if run > 0 {
+                runs.push((i, run));
             }
-            if !text.is_empty() {
-                parts.push(Part::Tokens(std::mem::take(&mut text)));
-            }
-            parts.push(Part::Video(parts.iter().filter(|p| matches!(p, Part::Video(_))).count()));
-            i += run;
+            i += run.max(1);
         }
-        if !text.is_empty() {
-            parts.push(Part::Tokens(text));
+        self.choose_id_layout(&runs, video_id)?;
+        let mut parts = Vec::new();
+        let mut from = 0;
+        for (n, &(start, run)) in runs.iter().enumerate() {
+            if start > from {
+                parts.push(Part::Tokens(ids[from..start].to_vec()));
+            }
+            parts.push(Part::Video(n));
+            from = start + run;
+        }
+        if from < ids.len() {
+            parts.push(Part::Tokens(ids[from..].to_vec()));
         }
         Ok(parts)
+    }
+
+    /// Keeps the budget's layout when every run is that long, else switches to the HF
+    /// port's layout when every run is that long; any other run is an error naming it.
+    fn choose_id_layout(&mut self, runs: &[(usize, usize)], video_id: u32) -> Result<()> {
+        let rows = self.rows_per_video();
+        if runs.iter().all(|&(_, run)| run == rows) {
+            return Ok(());
+        }
+        let cfg = &self.vision.tower.cfg;
+        let hf = VideoTokenBudget::upstream().layout(cfg, cfg.frames_per_video())?;
+        if let Some(&(start, run)) = runs.iter().find(|&&(_, run)| run != hf.rows_per_video()) {
+            bail!(
+                "positions {start}..{}: a run of {run} video tokens ({video_id}), but a video gives {rows} rows under the video-token budget \
+                 ({} frames x {} rows) and {} in the HF port's layout ({} frames x (patches + 1))",
+                start + run - 1,
+                self.tokens.frame_ids().len(),
+                self.tokens.rows_per_frame(),
+                hf.rows_per_video(),
+                hf.frame_ids().len(),
+            );
+        }
+        self.video_fingerprint =
+            format!("{} {:?} {:?}", self.vision.fingerprint, VideoTokenBudget::upstream(), self.tower_format);
+        self.tokens = hf;
+        Ok(())
     }
 }
 

@@ -99,8 +99,8 @@ fn prepare(
         return Ok(Prepared { lm, parts: vec![Part::Tokens(ids)], videos: Vec::new(), rows_per_video: 0 });
     };
     let load = LoadOptions { progress, ..LoadOptions::new(format, options.budget) };
-    let model = MultimodalModel::open(ctx, &options.model, options.video_tower.as_deref(), &load)?;
-    let (parts, videos) = one_video_prompt(ctx, &model, &options.prompt, video)?;
+    let mut model = MultimodalModel::open(ctx, &options.model, options.video_tower.as_deref(), &load)?;
+    let (parts, videos) = one_video_prompt(ctx, &mut model, &options.prompt, video)?;
     let rows_per_video = model.rows_per_video();
     Ok(Prepared { lm: model.lm, parts, videos, rows_per_video })
 }

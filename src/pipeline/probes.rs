@@ -65,8 +65,8 @@ pub fn mllm_logits(
 ) -> Result<Logits> {
     let format = choose_format(ctx, model.weights);
     let options = LoadOptions { progress, ..LoadOptions::new(format, model.budget) };
-    let mm = MultimodalModel::open(ctx, &model.dir, model.video_tower.as_deref(), &options)?;
-    let (parts, videos) = one_video_prompt(ctx, &mm, prompt, video)?;
+    let mut mm = MultimodalModel::open(ctx, &model.dir, model.video_tower.as_deref(), &options)?;
+    let (parts, videos) = one_video_prompt(ctx, &mut mm, prompt, video)?;
     let n = positions(&parts, mm.rows_per_video());
     let mut session = Session::new(ctx, &mm.lm.model, n, Sampling::default())?;
     session.prefill(&segments(&parts, &videos)?)?;

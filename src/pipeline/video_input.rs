@@ -92,7 +92,7 @@ pub enum PromptInput {
 /// A prompt with one video: its parts and the video's projected rows on the GPU.
 pub fn one_video_prompt(
     ctx: &GpuContext,
-    model: &MultimodalModel,
+    model: &mut MultimodalModel,
     prompt: &PromptInput,
     video: &VideoInput,
 ) -> Result<(Vec<Part>, Vec<VideoRows>)> {
