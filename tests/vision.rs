@@ -357,3 +357,121 @@ fn probe_vision_preprocesses_a_frame_directory() {
     assert!(!written.contains("projected"), "a bare tower has no projector");
     let _ = std::fs::remove_file(&out);
 }
+
+/// The fixture's config with non-zero LoRA settings (rank 4, alpha 8), as LanguageBind releases
+/// its configs.
+fn with_lora_settings(config: String) -> String {
+    config.replace("\"lora_r\": 0,", "\"lora_r\": 4,").replace("\"lora_alpha\": 16,", "\"lora_alpha\": 8,")
+}
+
+/// Small deterministic values in [-0.5, 0.5).
+fn noise(n: usize, seed: u64) -> Vec<f32> {
+    let mut s = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+    (0..n)
+        .map(|_| {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((s >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        })
+        .collect()
+}
+
+fn tower_outputs(dir: &Path) -> (Vec<f32>, Vec<f32>) {
+    let model = VisionModel::open(ctx(), dir, None, WeightFormat::F32).unwrap_or_else(|e| panic!("{e:#}"));
+    let out = model.tower.forward(ctx(), &reference(LB, "pixel_values", &[8, 3, 28, 28]), 8).expect("forward");
+    (out.hidden, out.pooled)
+}
+
+#[test]
+fn lora_settings_without_lora_tensors_load_the_weights_as_stored() {
+    let dir = edited_tower("lora-settings", |_| {}, with_lora_settings);
+    let opened = ModelDir::open(&dir, None).expect("opens");
+    assert!(opened.notes().iter().any(|n| n.contains("no LoRA tensors")), "{:?}", opened.notes());
+    let (hidden, pooled) = tower_outputs(&dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_close("lora-settings hidden", &hidden, &reference(LB, "hidden_layer_m2", &[8, 5, 32]), F32_TOLERANCE);
+    assert_close("lora-settings pooled", &pooled, &reference(LB, "pooled", &[32]), F32_TOLERANCE);
+}
+
+/// The adapted layers: (stem, out, in, base moved to `base_layer`).
+const ADAPTED: [(&str, usize, usize, bool); 2] = [
+    ("vision_model.encoder.layers.0.self_attn.q_proj", 32, 32, true),
+    ("vision_model.encoder.layers.1.mlp.fc1", 64, 32, false),
+];
+
+/// A (rank 4) and B for each adapted layer.
+fn adapter(i: usize, out: usize, inp: usize) -> (Vec<f32>, Vec<f32>) {
+    (noise(4 * inp, 2 * i as u64), noise(out * 4, 2 * i as u64 + 1))
+}
+
+#[test]
+fn lora_tensors_are_merged_at_load() {
+    let peft = edited_tower(
+        "lora-peft",
+        |t| {
+            for (i, (stem, out, inp, moved)) in ADAPTED.into_iter().enumerate() {
+                if moved {
+                    for (name, _, _) in t.iter_mut().filter(|(n, _, _)| n.starts_with(&format!("{stem}."))) {
+                        *name = name.replacen(stem, &format!("{stem}.base_layer"), 1);
+                    }
+                }
+                let (a, b) = adapter(i, out, inp);
+                t.push((format!("{stem}.lora_A.weight"), vec![4, inp], a));
+                t.push((format!("{stem}.lora_B.default.weight"), vec![out, 4], b));
+            }
+        },
+        with_lora_settings,
+    );
+    // The same weights merged here: W + (8 / 4) B A.
+    let merged = edited_tower(
+        "lora-merged",
+        |t| {
+            for (i, (stem, out, inp, _)) in ADAPTED.into_iter().enumerate() {
+                let (a, b) = adapter(i, out, inp);
+                let w = &mut t.iter_mut().find(|(n, _, _)| *n == format!("{stem}.weight")).expect("base weight").2;
+                for o in 0..out {
+                    for c in 0..inp {
+                        w[o * inp + c] += 2.0 * (0..4).map(|k| b[o * 4 + k] * a[k * inp + c]).sum::<f32>();
+                    }
+                }
+            }
+        },
+        |c| c,
+    );
+    let opened = ModelDir::open(&peft, None).expect("opens");
+    assert!(opened.notes().iter().any(|n| n.contains("merged 2 LoRA adapters")), "{:?}", opened.notes());
+    let (got, want) = (tower_outputs(&peft), tower_outputs(&merged));
+    let plain = reference(LB, "hidden_layer_m2", &[8, 5, 32]);
+    let _ = (std::fs::remove_dir_all(&peft), std::fs::remove_dir_all(&merged));
+    assert!(got.0.iter().zip(&plain).any(|(x, y)| (x - y).abs() > 1e-3), "the adapters change the outputs");
+    assert_close("lora hidden", &got.0, &want.0, F32_TOLERANCE);
+    assert_close("lora pooled", &got.1, &want.1, F32_TOLERANCE);
+}
+
+#[test]
+fn lora_tensors_that_are_not_a_pair_are_named() {
+    let stem = "vision_model.encoder.layers.0.self_attn.q_proj";
+    let dir = edited_tower(
+        "lora-half",
+        |t| t.push((format!("{stem}.lora_A.weight"), vec![4, 32], noise(128, 7))),
+        with_lora_settings,
+    );
+    let err = ModelDir::open(&dir, None).err().map(|e| format!("{e:#}")).expect("a lone lora_A is an error");
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(err.contains(&format!("{stem}.lora_A.weight")) && err.contains("pair"), "{err}");
+}
+
+#[test]
+fn lora_tensors_without_lora_r_are_refused() {
+    let stem = "vision_model.encoder.layers.0.self_attn.q_proj";
+    let dir = edited_tower(
+        "lora-norank",
+        |t| {
+            t.push((format!("{stem}.lora_A.weight"), vec![4, 32], noise(128, 7)));
+            t.push((format!("{stem}.lora_B.weight"), vec![32, 4], noise(128, 8)));
+        },
+        |c| c,
+    );
+    let err = ModelDir::open(&dir, None).err().map(|e| format!("{e:#}")).expect("LoRA tensors need lora_r");
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(err.contains("lora_r") && err.contains(&format!("{stem}.lora_B.weight")), "{err}");
+}

@@ -31,6 +31,7 @@ use crate::models::llama::config::{LlamaConfig, TextConfigJson};
 use crate::models::projector::ProjectorConfig;
 use crate::models::var_builder::VarBuilder;
 use crate::models::vision::config::{VisionConfig, VisionConfigJson};
+use crate::models::vision::LoraMerge;
 use crate::weights::WeightStore;
 
 /// The name of a model directory's configuration file.
@@ -87,6 +88,8 @@ struct Tower {
     /// With the config's feature selection.
     config: VisionConfig,
     weights: TowerWeights,
+    /// The checkpoint's LoRA adapters, merged as the tower is read (see `vision::lora`).
+    lora: Option<LoraMerge>,
 }
 
 pub struct ModelDir {
@@ -101,6 +104,8 @@ pub struct ModelDir {
     /// HF port: the id whose runs receive video rows.
     pub video_token_index: Option<u32>,
     weights: WeightStore,
+    /// What opening found worth saying (LoRA adapters merged, LoRA settings unused).
+    notes: Vec<String>,
 }
 
 /// The layout `json` describes.
@@ -162,7 +167,11 @@ fn hf_contents(json: &ConfigJson, top: &Place) -> Result<Contents> {
     let vision = parse::<VisionConfigJson>(vision_value, &vision_place)?.validate(&vision_place)?;
     let config = vision.with_hf_selection(json, top)?;
     let projector = ProjectorConfig::from_hf(json, config.hidden_size, text_json.hidden_size, top)?;
-    Ok(Contents { text: Ok(text), tower: Ok(Tower { config, weights: TowerWeights::Own }), projector: Some(projector) })
+    Ok(Contents {
+        text: Ok(text),
+        tower: Ok(Tower { config, weights: TowerWeights::Own, lora: None }),
+        projector: Some(projector),
+    })
 }
 
 /// Original Video-LLaVA: the decoder and projector here, the tower in its own directory
@@ -194,7 +203,7 @@ fn original_contents(
                 );
             }
             let weights = TowerWeights::Dir { weights: WeightStore::open_dir(&tower_dir)?, path: tower_dir };
-            Ok(Tower { config, weights })
+            Ok(Tower { config, weights, lora: None })
         }
         Err(reason) => Err(reason),
     };
@@ -217,6 +226,32 @@ fn original_tower_dir(dir: &Path, json: &ConfigJson, top: &Place, override_dir: 
         ));
     }
     Ok(candidate)
+}
+
+/// The LoRA adapters of the tower's checkpoint `store` (in `dir`), with a note in `notes`
+/// when they are merged or when the config's LoRA settings find no adapters.
+fn tower_lora(
+    config: &VisionConfig,
+    store: &WeightStore,
+    dir: &Path,
+    notes: &mut Vec<String>,
+) -> Result<Option<LoraMerge>> {
+    let field = Place::file(&dir.join(CONFIG_FILE)).object("vision_config").field("lora_r");
+    let merge = LoraMerge::scan(store, config.lora, &field)?;
+    match (&merge, config.lora) {
+        (Some(m), _) => notes.push(format!(
+            "{}: merged {} LoRA adapters into the tower's weights (W + alpha/r B A, alpha/r = {})",
+            dir.display(),
+            m.adapters(),
+            m.scale()
+        )),
+        (None, Some(lora)) => notes.push(format!(
+            "{field}: {} but the checkpoint holds no LoRA tensors; the weights are used as stored",
+            lora.r
+        )),
+        (None, None) => {}
+    }
+    Ok(merge)
 }
 
 /// `config.json` and the weight files of a directory, in path order.
@@ -263,25 +298,41 @@ impl ModelDir {
                 let config = tower_config(&value, &json, &top)?;
                 Contents {
                     text: Err(format!("{top}: a video tower alone, with no language model")),
-                    tower: Ok(Tower { config, weights: TowerWeights::Own }),
+                    tower: Ok(Tower { config, weights: TowerWeights::Own, lora: None }),
                     projector: None,
                 }
             }
         };
+        let weights = WeightStore::open_dir(dir)?;
+        let mut tower = contents.tower;
+        let mut notes = Vec::new();
+        if let Ok(t) = &mut tower {
+            let (store, tower_dir) = match &t.weights {
+                TowerWeights::Own => (&weights, dir),
+                TowerWeights::Dir { path, weights } => (weights, path.as_path()),
+            };
+            t.lora = tower_lora(&t.config, store, tower_dir, &mut notes)?;
+        }
         Ok(Self {
             path: dir.to_path_buf(),
             layout,
             text: contents.text,
-            tower: contents.tower,
+            tower,
             projector: contents.projector,
             video_token_index: json.video_token_index,
-            weights: WeightStore::open_dir(dir)?,
+            weights,
+            notes,
         })
     }
 
     /// The decoder's settings.
     pub fn text(&self) -> Result<&LlamaConfig> {
         self.text.as_ref().map_err(|e| anyhow!("{e}"))
+    }
+
+    /// What opening found worth saying (e.g. LoRA adapters merged into the tower).
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 
     /// The tower's settings, with the config's feature selection.
@@ -305,14 +356,15 @@ impl ModelDir {
 
     /// The tower's checkpoint, scoped to the tower's tensors.
     pub fn tower_vars<'a>(&'a self, ctx: &'a GpuContext, format: WeightFormat) -> Result<VarBuilder<'a>> {
-        let (store, dir, scopes): (_, _, &[&str]) = match &self.tower()?.weights {
+        let tower = self.tower()?;
+        let (store, dir, scopes): (_, _, &[&str]) = match &tower.weights {
             TowerWeights::Dir { path, weights } => (weights, path.as_path(), &["vision_model"]),
             TowerWeights::Own if self.layout == Layout::HfVideoLlava => {
                 (&self.weights, self.path.as_path(), &["video_tower.vision_model", "video_tower"])
             }
             TowerWeights::Own => (&self.weights, self.path.as_path(), &["vision_model"]),
         };
-        let root = VarBuilder::new(ctx, store, format);
+        let root = VarBuilder::new(ctx, store, format).with_lora(tower.lora.as_ref());
         let scope = scopes.iter().find(|s| root.pp(s).contains("embeddings.class_embedding")).with_context(|| {
             let looked: Vec<String> = scopes.iter().map(|s| format!("`{s}.embeddings.class_embedding`")).collect();
             format!("{}: no video tower weights (looked for {})", dir.display(), looked.join(", "))

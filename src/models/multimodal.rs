@@ -110,6 +110,9 @@ impl MultimodalModel {
                 dir.path.display()
             );
         }
+        for note in dir.notes() {
+            options.progress.note(note);
+        }
         let vision = VisionModel::load(ctx, dir, options.tower)?;
         let lm = LanguageModel::load(ctx, dir, options.decoder, options.progress)?;
         let projector = vision.projector.as_ref().expect("checked above");

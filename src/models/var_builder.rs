@@ -12,6 +12,7 @@ use anyhow::{bail, Context, Result};
 use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
 use crate::kernels::Matrix;
 use crate::models::layers::{LayerNorm, Linear};
+use crate::models::vision::LoraMerge;
 use crate::progress::{Progress, Silent};
 use crate::weights::WeightStore;
 
@@ -25,18 +26,25 @@ pub struct VarBuilder<'a> {
     progress: &'a dyn Progress,
     /// Names below this builder are `{prefix}.{name}` (or `name` at the root).
     prefix: String,
+    /// LoRA adapters merged into the tensors they adapt as they are read.
+    lora: Option<&'a LoraMerge>,
 }
 
 impl<'a> VarBuilder<'a> {
     /// The root of `store` (no prefix).
     pub fn new(ctx: &'a GpuContext, store: &'a WeightStore, format: WeightFormat) -> Self {
-        Self { ctx, store, format, progress: &Silent, prefix: String::new() }
+        Self { ctx, store, format, progress: &Silent, prefix: String::new(), lora: None }
     }
 
     /// The same builder, advancing `progress` by one step per tensor read (named in the
     /// report); the caller starts and finishes the job.
     pub fn with_progress(self, progress: &'a dyn Progress) -> Self {
         Self { progress, ..self }
+    }
+
+    /// The same builder, reading the tensors `lora` adapts with their adapters merged in.
+    pub fn with_lora(self, lora: Option<&'a LoraMerge>) -> Self {
+        Self { lora, ..self }
     }
 
     /// The scope `name` below this one (`name` may itself hold dots).
@@ -58,7 +66,8 @@ impl<'a> VarBuilder<'a> {
     }
 
     pub fn contains(&self, name: impl Display) -> bool {
-        self.store.contains(&self.name(name))
+        let full = self.name(name);
+        self.store.contains(&full) || self.lora.is_some_and(|l| l.contains(&full))
     }
 
     /// Fails when the checkpoint holds numbered scopes `{scope}.{i}.*` with `i >= count`
@@ -96,6 +105,9 @@ impl<'a> VarBuilder<'a> {
 
     fn read(&self, full_name: &str, shape: &[usize]) -> Result<Vec<f32>> {
         self.progress.advance(1, full_name);
+        if let Some(merged) = self.lora.map(|l| l.read(self.store, full_name, shape)).transpose()?.flatten() {
+            return Ok(merged);
+        }
         self.store.f32(full_name, shape)
     }
 

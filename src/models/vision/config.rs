@@ -14,6 +14,7 @@ use anyhow::{bail, Result};
 use ragdrive_data::frames::PreprocessConfig;
 use serde::Deserialize;
 
+use super::lora::LoraConfig;
 use crate::kernels::Activation;
 use crate::models::config_file::Place;
 use crate::models::model_dir::ConfigJson;
@@ -52,7 +53,11 @@ pub struct VisionConfigJson {
     pub hidden_act: Option<String>,
     pub add_time_attn: Option<bool>,
     pub num_frames: Option<usize>,
+    /// LanguageBind's LoRA settings (see `vision::lora`); `lora_dropout` does not apply at
+    /// inference.
     pub lora_r: Option<i64>,
+    pub lora_alpha: Option<f64>,
+    pub lora_dropout: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -75,6 +80,9 @@ pub struct VisionConfig {
     /// the end, so -2 is the output of the second-to-last layer. Default -2.
     pub feature_layer: i64,
     pub select: ConfigSelect,
+    /// `lora_r` > 0 with `lora_alpha` (default `lora_r`): what LoRA tensors in the
+    /// checkpoint are merged with. Without such tensors the weights are used as stored.
+    pub lora: Option<LoraConfig>,
 }
 
 impl VisionConfigJson {
@@ -111,9 +119,17 @@ impl VisionConfigJson {
             Some(true) => Some(place.positive("num_frames", self.num_frames, None)?),
             _ => None,
         };
-        if let Some(r) = self.lora_r.filter(|&r| r != 0) {
-            bail!("{}: {r}: LoRA adapters are not supported; merge them into the weights first", place.field("lora_r"));
-        }
+        let lora = match self.lora_r.unwrap_or(0) {
+            0 => None,
+            r if r < 0 || r as usize > MAX_SIZE => bail!("{}: {r} is not a LoRA rank", place.field("lora_r")),
+            r => {
+                let alpha = self.lora_alpha.unwrap_or(r as f64);
+                if !alpha.is_finite() {
+                    bail!("{}: {alpha} is not a number", place.field("lora_alpha"));
+                }
+                Some(LoraConfig { r: r as usize, alpha: alpha as f32 })
+            }
+        };
         let eps = place.positive_f32("layer_norm_eps", self.layer_norm_eps, 1e-5)?;
         Ok(VisionConfig {
             hidden_size,
@@ -128,6 +144,7 @@ impl VisionConfigJson {
             temporal_frames,
             feature_layer: -2,
             select: ConfigSelect::ClsAndPatches,
+            lora,
         })
     }
 }
