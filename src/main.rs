@@ -9,7 +9,8 @@ use ragdrive_core::errln;
 mod cli;
 
 use cli::{
-    adapters, demo, eval, generate, infer, memory, probe_lm, probe_mllm, probe_topk, probe_vision, prompt, retriever,
+    adapters, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk, probe_vision, prompt,
+    retriever,
 };
 
 #[derive(Parser)]
@@ -30,6 +31,8 @@ enum Command {
     Demo(demo::DemoArgs),
     /// Continue a prompt with a language model.
     Generate(generate::GenerateArgs),
+    /// Show what a model directory holds: layout, parts, sizes, warnings (no GPU).
+    Inspect(inspect::InspectArgs),
     /// Explain one driving clip: retrieve examples, answer action, justification, control.
     Infer(infer::InferArgs),
     /// Run RA-ICL over a test manifest and score it like the paper (resumable).
@@ -105,6 +108,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Demo(a) => demo::run(a, adapter),
         Command::Generate(a) => generate::run(a, adapter),
         Command::Infer(a) => infer::run(a, adapter),
+        Command::Inspect(a) => inspect::run(a),
         Command::Eval(a) => eval::run(a, adapter),
         Command::Prompt(a) => prompt::run(a, adapter),
         Command::Probe(Probe::Lm(a)) => probe_lm::run(a, adapter),

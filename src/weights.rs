@@ -144,6 +144,12 @@ impl WeightStore {
         shard.header.tensors.get(name).map(|t| t.shape.clone())
     }
 
+    /// The stored element type of `name` (`F32`, `BF16`, ...).
+    pub fn dtype(&self, name: &str) -> Option<Dtype> {
+        let shard = &self.shards[*self.index.get(name)?];
+        shard.header.tensors.get(name).map(|t| t.dtype)
+    }
+
     /// The stored metadata and bytes of a tensor, with the file it lives in.
     fn raw(&self, name: &str) -> Result<(&TensorEntry, &[u8], &Path)> {
         let shard_index =

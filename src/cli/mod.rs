@@ -10,6 +10,7 @@ pub mod eval;
 pub mod generate;
 pub mod infer;
 pub mod inputs;
+pub mod inspect;
 pub mod memory;
 pub mod pipeline_args;
 pub mod print;

@@ -92,6 +92,17 @@ struct Tower {
     lora: Option<LoraMerge>,
 }
 
+/// Where a directory's tower tensors are ([`ModelDir::tower_tensors`]).
+pub struct TowerTensors<'a> {
+    pub store: &'a WeightStore,
+    pub dir: &'a Path,
+    /// The tensors are `{scope}.*`.
+    pub scope: &'static str,
+    /// Whether `store` is the directory's own checkpoint (not an original layout's tower
+    /// directory).
+    pub own: bool,
+}
+
 pub struct ModelDir {
     pub path: PathBuf,
     pub layout: Layout,
@@ -356,20 +367,31 @@ impl ModelDir {
 
     /// The tower's checkpoint, scoped to the tower's tensors.
     pub fn tower_vars<'a>(&'a self, ctx: &'a GpuContext, format: WeightFormat) -> Result<VarBuilder<'a>> {
-        let tower = self.tower()?;
-        let (store, dir, scopes): (_, _, &[&str]) = match &tower.weights {
+        let tensors = self.tower_tensors()?;
+        let root = VarBuilder::new(ctx, tensors.store, format).with_lora(self.tower()?.lora.as_ref());
+        Ok(root.pp(tensors.scope))
+    }
+
+    /// Where the tower's tensors are: the checkpoint, its directory and the scope.
+    pub fn tower_tensors(&self) -> Result<TowerTensors<'_>> {
+        let (store, dir, scopes): (_, _, &[&'static str]) = match &self.tower()?.weights {
             TowerWeights::Dir { path, weights } => (weights, path.as_path(), &["vision_model"]),
             TowerWeights::Own if self.layout == Layout::HfVideoLlava => {
                 (&self.weights, self.path.as_path(), &["video_tower.vision_model", "video_tower"])
             }
             TowerWeights::Own => (&self.weights, self.path.as_path(), &["vision_model"]),
         };
-        let root = VarBuilder::new(ctx, store, format).with_lora(tower.lora.as_ref());
-        let scope = scopes.iter().find(|s| root.pp(s).contains("embeddings.class_embedding")).with_context(|| {
-            let looked: Vec<String> = scopes.iter().map(|s| format!("`{s}.embeddings.class_embedding`")).collect();
-            format!("{}: no video tower weights (looked for {})", dir.display(), looked.join(", "))
-        })?;
-        Ok(root.pp(scope))
+        let scope =
+            scopes.iter().find(|s| store.contains(&format!("{s}.embeddings.class_embedding"))).with_context(|| {
+                let looked: Vec<String> = scopes.iter().map(|s| format!("`{s}.embeddings.class_embedding`")).collect();
+                format!("{}: no video tower weights (looked for {})", dir.display(), looked.join(", "))
+            })?;
+        Ok(TowerTensors { store, dir, scope, own: matches!(self.tower()?.weights, TowerWeights::Own) })
+    }
+
+    /// The directory's own checkpoint.
+    pub fn weights(&self) -> &WeightStore {
+        &self.weights
     }
 
     /// The fingerprint of the tower and projector (what a memory built with this model

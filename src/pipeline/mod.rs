@@ -13,6 +13,7 @@
 pub mod encoder;
 pub mod eval;
 pub mod generate;
+pub mod inspect;
 pub mod manifest;
 pub mod memory_ops;
 pub mod neighbours;

@@ -10,6 +10,7 @@
 //!   h = rms_norm(x); x += Wd^T (silu(h Wg^T) * (h Wu^T))
 //! then logits = rms_norm(x) Wlm^T for the rows that are asked for.
 
+use crate::weights::WeightStore;
 use anyhow::{bail, Context, Result};
 
 use super::config::LlamaConfig;
@@ -81,6 +82,15 @@ struct TensorNames {
     body: &'static str,
     /// Full name of the LM head weight.
     lm_head: &'static str,
+}
+
+/// The decoder's tensors in `store`: the scope of its body and the LM head's full name, for
+/// the first layout whose embedding table `store` holds.
+pub(crate) fn decoder_tensor_names(store: &WeightStore) -> Option<(&'static str, &'static str)> {
+    TensorNames::LAYOUTS
+        .iter()
+        .find(|names| store.contains(&format!("{}.embed_tokens.weight", names.body)))
+        .map(|names| (names.body, names.lm_head))
 }
 
 impl TensorNames {
