@@ -239,32 +239,6 @@ fn original_tower_dir(dir: &Path, json: &ConfigJson, top: &Place, override_dir: 
     Ok(candidate)
 }
 
-/// The LoRA adapters of the tower's checkpoint `store` (in `dir`), with a note in `notes`
-/// when they are merged or when the config's LoRA settings find no adapters.
-fn tower_lora(
-    config: &VisionConfig,
-    store: &WeightStore,
-    dir: &Path,
-    notes: &mut Vec<String>,
-) -> Result<Option<LoraMerge>> {
-    let field = Place::file(&dir.join(CONFIG_FILE)).object("vision_config").field("lora_r");
-    let merge = LoraMerge::scan(store, config.lora, &field)?;
-    match (&merge, config.lora) {
-        (Some(m), _) => notes.push(format!(
-            "{}: merged {} LoRA adapters into the tower's weights (W + alpha/r B A, alpha/r = {})",
-            dir.display(),
-            m.adapters(),
-            m.scale()
-        )),
-        (None, Some(lora)) => notes.push(format!(
-            "{field}: {} but the checkpoint holds no LoRA tensors; the weights are used as stored",
-            lora.r
-        )),
-        (None, None) => {}
-    }
-    Ok(merge)
-}
-
 /// `config.json` and the weight files of a directory, in path order.
 fn opened_files(dir: &Path, weights: &WeightStore) -> Vec<PathBuf> {
     let mut files: Vec<PathBuf> =
@@ -314,26 +288,47 @@ impl ModelDir {
                 }
             }
         };
-        let weights = WeightStore::open_dir(dir)?;
-        let mut tower = contents.tower;
-        let mut notes = Vec::new();
-        if let Ok(t) = &mut tower {
-            let (store, tower_dir) = match &t.weights {
-                TowerWeights::Own => (&weights, dir),
-                TowerWeights::Dir { path, weights } => (weights, path.as_path()),
-            };
-            t.lora = tower_lora(&t.config, store, tower_dir, &mut notes)?;
-        }
-        Ok(Self {
+        let mut opened = Self {
             path: dir.to_path_buf(),
             layout,
             text: contents.text,
-            tower,
+            tower: contents.tower,
             projector: contents.projector,
             video_token_index: json.video_token_index,
-            weights,
-            notes,
-        })
+            weights: WeightStore::open_dir(dir)?,
+            notes: Vec::new(),
+        };
+        opened.scan_tower_lora()?;
+        Ok(opened)
+    }
+
+    /// Finds the LoRA adapters among the tower's tensors (see `vision::lora`), with a note
+    /// when they are merged or when the config's LoRA settings find none. A tower without
+    /// weights is left for loading to report.
+    fn scan_tower_lora(&mut self) -> Result<()> {
+        let (Ok(tower), Ok(tensors)) = (self.tower(), self.tower_tensors()) else {
+            return Ok(());
+        };
+        let config = tower.config.lora;
+        let field = Place::file(&tensors.dir.join(CONFIG_FILE)).object("vision_config").field("lora_r");
+        let merge = LoraMerge::scan(tensors.store, &format!("{}.", tensors.scope), config, &field)?;
+        match (&merge, config) {
+            (Some(m), _) => self.notes.push(format!(
+                "{}: merged {} LoRA adapters into the tower's weights (W + alpha/r B A, alpha/r = {})",
+                tensors.dir.display(),
+                m.adapters(),
+                m.scale()
+            )),
+            (None, Some(lora)) => self.notes.push(format!(
+                "{field}: {} but the checkpoint holds no LoRA tensors; the weights are used as stored",
+                lora.r
+            )),
+            (None, None) => {}
+        }
+        if let Ok(tower) = &mut self.tower {
+            tower.lora = merge;
+        }
+        Ok(())
     }
 
     /// The decoder's settings.

@@ -10,7 +10,6 @@
 //!   h = rms_norm(x); x += Wd^T (silu(h Wg^T) * (h Wu^T))
 //! then logits = rms_norm(x) Wlm^T for the rows that are asked for.
 
-use crate::weights::WeightStore;
 use anyhow::{bail, Context, Result};
 
 use super::config::LlamaConfig;
@@ -23,6 +22,7 @@ use crate::kernels::norm::rms_norm;
 use crate::kernels::rope::{rope, RopeTable};
 use crate::kernels::{Matrix, Rows, Span};
 use crate::models::var_builder::VarBuilder;
+use crate::weights::WeightStore;
 
 struct Layer {
     attn_norm: GpuBuffer,

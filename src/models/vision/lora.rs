@@ -57,13 +57,14 @@ fn classify(name: &str) -> Option<std::result::Result<(&str, &str), ()>> {
 }
 
 impl LoraMerge {
-    /// The adapters of `store` (`None` when it holds no LoRA tensors), checked against
-    /// `config` (`field`: where the config says `lora_r`). Anything but complete A / B pairs
-    /// of rank `r` over a base weight is an error naming the tensors.
-    pub fn scan(store: &WeightStore, config: Option<LoraConfig>, field: &str) -> Result<Option<Self>> {
+    /// The adapters among the tensors `{prefix}*` of `store` (`None` when there are no
+    /// LoRA tensors), checked against `config` (`field`: where the config says `lora_r`).
+    /// Anything but complete A / B pairs of rank `r` over a base weight is an error naming
+    /// the tensors.
+    pub fn scan(store: &WeightStore, prefix: &str, config: Option<LoraConfig>, field: &str) -> Result<Option<Self>> {
         let mut found = BTreeMap::<String, Found>::new();
         let mut other = Vec::new();
-        for name in store.names() {
+        for name in store.names().filter(|n| n.starts_with(prefix)) {
             match classify(name) {
                 None => {}
                 Some(Err(())) => other.push(format!("`{name}`")),
