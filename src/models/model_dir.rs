@@ -31,6 +31,7 @@ use crate::models::llama::config::{LlamaConfig, TextConfigJson};
 use crate::models::projector::ProjectorConfig;
 use crate::models::var_builder::VarBuilder;
 use crate::models::vision::config::{VisionConfig, VisionConfigJson};
+use crate::models::vision::LoraMerge;
 use crate::weights::WeightStore;
 
 /// The name of a model directory's configuration file.
@@ -87,6 +88,19 @@ struct Tower {
     /// With the config's feature selection.
     config: VisionConfig,
     weights: TowerWeights,
+    /// The checkpoint's LoRA adapters, merged as the tower is read (see `vision::lora`).
+    lora: Option<LoraMerge>,
+}
+
+/// Where a directory's tower tensors are ([`ModelDir::tower_tensors`]).
+pub struct TowerTensors<'a> {
+    pub store: &'a WeightStore,
+    pub dir: &'a Path,
+    /// The tensors are `{scope}.*`.
+    pub scope: &'static str,
+    /// Whether `store` is the directory's own checkpoint (not an original layout's tower
+    /// directory).
+    pub own: bool,
 }
 
 pub struct ModelDir {
@@ -101,6 +115,8 @@ pub struct ModelDir {
     /// HF port: the id whose runs receive video rows.
     pub video_token_index: Option<u32>,
     weights: WeightStore,
+    /// What opening found worth saying (LoRA adapters merged, LoRA settings unused).
+    notes: Vec<String>,
 }
 
 /// The layout `json` describes.
@@ -162,7 +178,11 @@ fn hf_contents(json: &ConfigJson, top: &Place) -> Result<Contents> {
     let vision = parse::<VisionConfigJson>(vision_value, &vision_place)?.validate(&vision_place)?;
     let config = vision.with_hf_selection(json, top)?;
     let projector = ProjectorConfig::from_hf(json, config.hidden_size, text_json.hidden_size, top)?;
-    Ok(Contents { text: Ok(text), tower: Ok(Tower { config, weights: TowerWeights::Own }), projector: Some(projector) })
+    Ok(Contents {
+        text: Ok(text),
+        tower: Ok(Tower { config, weights: TowerWeights::Own, lora: None }),
+        projector: Some(projector),
+    })
 }
 
 /// Original Video-LLaVA: the decoder and projector here, the tower in its own directory
@@ -194,7 +214,7 @@ fn original_contents(
                 );
             }
             let weights = TowerWeights::Dir { weights: WeightStore::open_dir(&tower_dir)?, path: tower_dir };
-            Ok(Tower { config, weights })
+            Ok(Tower { config, weights, lora: None })
         }
         Err(reason) => Err(reason),
     };
@@ -263,12 +283,12 @@ impl ModelDir {
                 let config = tower_config(&value, &json, &top)?;
                 Contents {
                     text: Err(format!("{top}: a video tower alone, with no language model")),
-                    tower: Ok(Tower { config, weights: TowerWeights::Own }),
+                    tower: Ok(Tower { config, weights: TowerWeights::Own, lora: None }),
                     projector: None,
                 }
             }
         };
-        Ok(Self {
+        let mut opened = Self {
             path: dir.to_path_buf(),
             layout,
             text: contents.text,
@@ -276,12 +296,49 @@ impl ModelDir {
             projector: contents.projector,
             video_token_index: json.video_token_index,
             weights: WeightStore::open_dir(dir)?,
-        })
+            notes: Vec::new(),
+        };
+        opened.scan_tower_lora()?;
+        Ok(opened)
+    }
+
+    /// Finds the LoRA adapters among the tower's tensors (see `vision::lora`), with a note
+    /// when they are merged or when the config's LoRA settings find none. A tower without
+    /// weights is left for loading to report.
+    fn scan_tower_lora(&mut self) -> Result<()> {
+        let (Ok(tower), Ok(tensors)) = (self.tower(), self.tower_tensors()) else {
+            return Ok(());
+        };
+        let config = tower.config.lora;
+        let field = Place::file(&tensors.dir.join(CONFIG_FILE)).object("vision_config").field("lora_r");
+        let merge = LoraMerge::scan(tensors.store, &format!("{}.", tensors.scope), config, &field)?;
+        match (&merge, config) {
+            (Some(m), _) => self.notes.push(format!(
+                "{}: merged {} LoRA adapters into the tower's weights (W + alpha/r B A, alpha/r = {})",
+                tensors.dir.display(),
+                m.adapters(),
+                m.scale()
+            )),
+            (None, Some(lora)) => self.notes.push(format!(
+                "{field}: {} but the checkpoint holds no LoRA tensors; the weights are used as stored",
+                lora.r
+            )),
+            (None, None) => {}
+        }
+        if let Ok(tower) = &mut self.tower {
+            tower.lora = merge;
+        }
+        Ok(())
     }
 
     /// The decoder's settings.
     pub fn text(&self) -> Result<&LlamaConfig> {
         self.text.as_ref().map_err(|e| anyhow!("{e}"))
+    }
+
+    /// What opening found worth saying (e.g. LoRA adapters merged into the tower).
+    pub fn notes(&self) -> &[String] {
+        &self.notes
     }
 
     /// The tower's settings, with the config's feature selection.
@@ -305,19 +362,31 @@ impl ModelDir {
 
     /// The tower's checkpoint, scoped to the tower's tensors.
     pub fn tower_vars<'a>(&'a self, ctx: &'a GpuContext, format: WeightFormat) -> Result<VarBuilder<'a>> {
-        let (store, dir, scopes): (_, _, &[&str]) = match &self.tower()?.weights {
+        let tensors = self.tower_tensors()?;
+        let root = VarBuilder::new(ctx, tensors.store, format).with_lora(self.tower()?.lora.as_ref());
+        Ok(root.pp(tensors.scope))
+    }
+
+    /// Where the tower's tensors are: the checkpoint, its directory and the scope.
+    pub fn tower_tensors(&self) -> Result<TowerTensors<'_>> {
+        let (store, dir, scopes): (_, _, &[&'static str]) = match &self.tower()?.weights {
             TowerWeights::Dir { path, weights } => (weights, path.as_path(), &["vision_model"]),
             TowerWeights::Own if self.layout == Layout::HfVideoLlava => {
                 (&self.weights, self.path.as_path(), &["video_tower.vision_model", "video_tower"])
             }
             TowerWeights::Own => (&self.weights, self.path.as_path(), &["vision_model"]),
         };
-        let root = VarBuilder::new(ctx, store, format);
-        let scope = scopes.iter().find(|s| root.pp(s).contains("embeddings.class_embedding")).with_context(|| {
-            let looked: Vec<String> = scopes.iter().map(|s| format!("`{s}.embeddings.class_embedding`")).collect();
-            format!("{}: no video tower weights (looked for {})", dir.display(), looked.join(", "))
-        })?;
-        Ok(root.pp(scope))
+        let scope =
+            scopes.iter().find(|s| store.contains(&format!("{s}.embeddings.class_embedding"))).with_context(|| {
+                let looked: Vec<String> = scopes.iter().map(|s| format!("`{s}.embeddings.class_embedding`")).collect();
+                format!("{}: no video tower weights (looked for {})", dir.display(), looked.join(", "))
+            })?;
+        Ok(TowerTensors { store, dir, scope, own: matches!(self.tower()?.weights, TowerWeights::Own) })
+    }
+
+    /// The directory's own checkpoint.
+    pub fn weights(&self) -> &WeightStore {
+        &self.weights
     }
 
     /// The fingerprint of the tower and projector (what a memory built with this model

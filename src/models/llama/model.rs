@@ -22,6 +22,7 @@ use crate::kernels::norm::rms_norm;
 use crate::kernels::rope::{rope, RopeTable};
 use crate::kernels::{Matrix, Rows, Span};
 use crate::models::var_builder::VarBuilder;
+use crate::weights::WeightStore;
 
 struct Layer {
     attn_norm: GpuBuffer,
@@ -81,6 +82,15 @@ struct TensorNames {
     body: &'static str,
     /// Full name of the LM head weight.
     lm_head: &'static str,
+}
+
+/// The decoder's tensors in `store`: the scope of its body and the LM head's full name, for
+/// the first layout whose embedding table `store` holds.
+pub(crate) fn decoder_tensor_names(store: &WeightStore) -> Option<(&'static str, &'static str)> {
+    TensorNames::LAYOUTS
+        .iter()
+        .find(|names| store.contains(&format!("{}.embed_tokens.weight", names.body)))
+        .map(|names| (names.body, names.lm_head))
 }
 
 impl TensorNames {
