@@ -22,6 +22,7 @@
 //! ([`VideoTokens::record`], the `video_rows` kernel).
 
 use anyhow::{bail, Result};
+use ragdrive_core::sampling::linspace_indices;
 
 use crate::gpu::{GpuBuffer, Recorder};
 use crate::kernels::video_rows::{video_rows, VideoRowsLayout};
@@ -81,19 +82,11 @@ impl VideoTokenBudget {
             keep_cls,
             grid,
             pool: self.pool,
-            frame_ids: linspace_floor(frames_per_video, kept),
+            frame_ids: linspace_indices(frames_per_video, kept),
             frames_per_video,
             width: cfg.hidden_size,
         })
     }
-}
-
-/// `floor(linspace(0, n - 1, k))`, computed as numpy does for these sizes.
-fn linspace_floor(n: usize, k: usize) -> Vec<usize> {
-    if k == 1 {
-        return vec![0];
-    }
-    (0..k).map(|i| ((i as f64) * (n - 1) as f64 / (k - 1) as f64).floor() as usize).collect()
 }
 
 /// A resolved budget: which rows of [frames, 1 + grid^2, width] features form a video.

@@ -57,9 +57,7 @@ impl VideoInput {
             },
             VideoInput::Video(path) => ClipSource::Video { path: path.clone(), start: None, end: None },
         };
-        if cfg.num_channels != 3 {
-            bail!("frame preprocessing gives RGB, but the tower expects {} channels", cfg.num_channels);
-        }
+        cfg.check_rgb()?;
         let clip = load_clip(&source, &cfg.preprocess())?;
         Ok(VideoPixels { pixels: clip.normalised(), frames: clip.num_frames(), preprocessed: true })
     }

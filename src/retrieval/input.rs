@@ -14,14 +14,6 @@ pub const SIGNAL_KEY_LEN: usize = KEY_LEN;
 /// Most clips [`pooled_embeddings`] puts into one tower forward by default.
 const DEFAULT_CLIPS_PER_FORWARD: usize = 8;
 
-/// Errors unless the tower takes RGB frames (what the preprocessing produces).
-fn check_rgb_tower(tower: &VisionTower) -> Result<()> {
-    if tower.cfg.num_channels != 3 {
-        bail!("frame preprocessing gives RGB, but the tower expects {} channels", tower.cfg.num_channels);
-    }
-    Ok(())
-}
-
 /// The retriever's input row for one clip: the pooled video embedding, then the 28 key
 /// values of docs/retrieval.md (speed x7, curvature x7, acceleration x7, course x7).
 pub fn retrieval_input(pooled: &[f32], signals: &Signals) -> Vec<f32> {
@@ -51,7 +43,7 @@ pub fn pooled_embeddings(
     clips: &[&PreprocessedClip],
     per_forward: usize,
 ) -> Result<Vec<f32>> {
-    check_rgb_tower(tower)?;
+    tower.cfg.check_rgb()?;
     let width = tower.cfg.hidden_size;
     let mut out = Vec::with_capacity(clips.len() * width);
     for batch in clips.chunks(per_forward.max(1)) {

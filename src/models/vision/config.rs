@@ -227,6 +227,14 @@ impl VisionConfig {
     pub fn preprocess(&self) -> PreprocessConfig {
         PreprocessConfig { num_frames: self.frames_per_video(), size: self.image_size, ..Default::default() }
     }
+
+    /// Errors unless the tower takes RGB frames (what [`VisionConfig::preprocess`] gives).
+    pub fn check_rgb(&self) -> Result<()> {
+        if self.num_channels != 3 {
+            bail!("frame preprocessing gives RGB, but the tower expects {} channels", self.num_channels);
+        }
+        Ok(())
+    }
 }
 
 /// Frames per video Video-LLaVA samples when the tower does not fix a number.
