@@ -10,10 +10,10 @@ mod common;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitStatus, Output, Stdio};
+use std::process::{ExitStatus, Stdio};
 use std::sync::OnceLock;
 
-use common::{copy_dir, fixture, scratch};
+use common::{copy_dir, fixture, ragdrive as run, ragdrive_command as bin, scratch};
 use ragdrive_memory::Memory;
 use serde_json::Value;
 
@@ -23,17 +23,6 @@ fn assets(rel: &str) -> PathBuf {
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
-}
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ragdrive"));
-    // lavapipe complains on stderr without it; harmless either way.
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    c
-}
-
-fn run(args: &[&str]) -> Output {
-    bin().args(args).output().expect("run ragdrive")
 }
 
 /// Runs with stdout a pipe whose read end is closed before the command can write to it

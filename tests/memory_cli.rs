@@ -6,41 +6,15 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-use common::{copy_dir, scratch};
+use common::{copy_dir, ragdrive_fails as fails, ragdrive_ok as ok, scratch};
 use ragdrive_memory::search::top_k;
 use ragdrive_memory::Memory;
 use serde_json::Value;
 
 const TOWER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/languagebind/video-tower");
 const CLIPS: usize = 10;
-
-fn bin() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ragdrive"));
-    // lavapipe complains on stderr without it; harmless either way.
-    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
-    c
-}
-
-fn run(args: &[&str]) -> Output {
-    bin().args(args).output().expect("run ragdrive")
-}
-
-/// Runs and requires success; returns stdout.
-fn ok(args: &[&str]) -> String {
-    let out = run(args);
-    assert!(out.status.success(), "ragdrive {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap()
-}
-
-/// Runs and requires failure; returns stderr.
-fn fails(args: &[&str]) -> String {
-    let out = run(args);
-    assert!(!out.status.success(), "ragdrive {args:?} succeeded unexpectedly");
-    String::from_utf8(out.stderr).unwrap()
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

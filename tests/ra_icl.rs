@@ -10,27 +10,10 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-use common::copy_dir;
+use common::{copy_dir, ragdrive as bin, ragdrive_fails as fails, ragdrive_ok as ok};
 use serde_json::Value;
-
-fn bin(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ragdrive")).args(args).output().expect("running ragdrive")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = bin(args);
-    assert!(out.status.success(), "ragdrive {args:?} failed:\n{}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8(out.stdout).unwrap()
-}
-
-fn fails(args: &[&str]) -> String {
-    let out = bin(args);
-    assert!(!out.status.success(), "ragdrive {args:?} should have failed");
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

@@ -7,7 +7,6 @@ mod common;
 use common::{ctx, fixture, scratch};
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::retriever::train::data::TrainingSet;
@@ -18,12 +17,7 @@ use ragdrive_core::rng::SplitMix64;
 
 /// Runs `ragdrive ARGS...`; the error is its stderr.
 fn ragdrive(args: &[&str]) -> Result<(), String> {
-    let out = Command::new(env!("CARGO_BIN_EXE_ragdrive"))
-        .args(args)
-        // lavapipe complains on stderr without it; harmless either way.
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .output()
-        .expect("run ragdrive");
+    let out = common::ragdrive(args);
     if out.status.success() {
         Ok(())
     } else {

@@ -46,14 +46,17 @@ pub fn copy_dir(from: &Path, to: &Path) {
     }
 }
 
+/// The `ragdrive` binary of this build, to be given arguments and run.
+pub fn ragdrive_command() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ragdrive"));
+    // Mesa's lavapipe complains on stderr without it; harmless either way.
+    c.env("XDG_RUNTIME_DIR", std::env::temp_dir());
+    c
+}
+
 /// Runs the `ragdrive` binary of this build with `args`, capturing its output.
 pub fn ragdrive(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_ragdrive"))
-        .args(args)
-        // Mesa's lavapipe complains on stderr without it; harmless either way.
-        .env("XDG_RUNTIME_DIR", std::env::temp_dir())
-        .output()
-        .expect("running ragdrive")
+    ragdrive_command().args(args).output().expect("running ragdrive")
 }
 
 /// Runs `ragdrive` and requires success; returns stdout.
