@@ -147,26 +147,43 @@ fn config_json_must_be_an_object() {
     assert!(err.contains("text_config: must be a JSON object"), "{err}");
 }
 
-/// The shape fields never take LlamaConfig's 7B defaults; the fields whose defaults real
-/// checkpoints rely on still do (docs/llm.md).
+/// An absent shape field takes LlamaConfig's default, which the tensor shapes then refute:
+/// an error naming the field, the default, the tensor and the value to add (docs/llm.md);
+/// the fields the shapes do not show keep their documented defaults.
 #[test]
-fn missing_shape_fields_are_errors_and_documented_defaults_remain() {
+fn absent_shape_fields_take_defaults_that_the_tensors_refute() {
     let dir = copy_fixture("llama/f16", "missing");
     let base = read_config(&dir);
-    for field in ["vocab_size", "hidden_size", "intermediate_size", "num_hidden_layers", "num_attention_heads"] {
+    for (field, default, tensor, value) in [
+        ("vocab_size", 32000, "model.embed_tokens.weight` is [320, 64]", 320),
+        ("hidden_size", 4096, "model.embed_tokens.weight` is [320, 64]", 64),
+        ("intermediate_size", 11008, "model.layers.0.mlp.gate_proj.weight` is [112, 64]", 112),
+        ("num_hidden_layers", 32, "model.layers.1`", 2),
+        ("num_attention_heads", 32, "model.layers.0.self_attn.q_proj.weight` is [64, 64]", 4),
+    ] {
         edit_config(&dir, |c| {
             *c = base.clone();
             c.as_object_mut().unwrap().remove(field);
         });
         let err = open_error(&dir);
-        assert!(err.contains(field) && err.contains("required field is missing"), "{field}: {err}");
+        let fix = format!("add `\"{field}\": {value}`");
+        assert!(
+            err.contains(&format!("config.json: {field}: absent"))
+                && err.contains(&format!("LlamaConfig default {default} "))
+                && err.contains(tensor)
+                && err.contains(&fix),
+            "{field}: {err}"
+        );
     }
     let hf = copy_fixture("video_llava/hf", "missing-text");
     edit_config(&hf, |c| {
         c["text_config"].as_object_mut().unwrap().remove("num_hidden_layers");
     });
     let err = open_error(&hf);
-    assert!(err.contains("text_config.num_hidden_layers") && err.contains("missing"), "{err}");
+    assert!(
+        err.contains("text_config.num_hidden_layers: absent") && err.contains("`\"num_hidden_layers\": 2`"),
+        "{err}"
+    );
     edit_config(&dir, |c| {
         *c = base.clone();
         for field in ["rms_norm_eps", "rope_parameters", "max_position_embeddings", "num_key_value_heads", "hidden_act"]
@@ -178,6 +195,16 @@ fn missing_shape_fields_are_errors_and_documented_defaults_remain() {
     let cfg = dir.text().unwrap();
     assert_eq!((cfg.rms_norm_eps, cfg.rope_theta, cfg.max_position_embeddings), (1e-6, 10000.0, 2048));
     assert_eq!(cfg.num_kv_heads, cfg.num_heads);
+    let defaulted: Vec<(&str, bool)> = cfg.defaulted.iter().map(|d| (d.name, d.checked)).collect();
+    assert_eq!(
+        defaulted,
+        [
+            ("num_key_value_heads", true),
+            ("rms_norm_eps", false),
+            ("rope_theta", false),
+            ("max_position_embeddings", false)
+        ]
+    );
 }
 
 #[test]

@@ -14,7 +14,8 @@ fn inspect(dir: &Path) -> Value {
     serde_json::from_str(&out).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
-const KEYS: [&str; 7] = ["model", "layout", "parts", "context", "video_rows_per_clip", "memory_bytes", "warnings"];
+const KEYS: [&str; 8] =
+    ["model", "layout", "parts", "defaulted", "context", "video_rows_per_clip", "memory_bytes", "warnings"];
 
 /// Checks the top-level keys and returns (tensors, parameters) of `part` (None: absent).
 fn part(report: &Value, name: &str) -> Option<(u64, u64)> {
@@ -90,7 +91,21 @@ fn a_missing_tokenizer_is_a_warning() {
     let r = inspect(&dir);
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(r["parts"]["tokenizer"], "none");
-    assert!(warnings(&r).iter().any(|w| w.contains("no tokenizer.json")), "{:?}", warnings(&r));
+    assert!(warnings(&r).iter().any(|w| w.contains("no tokenizer.json or tokenizer.model")), "{:?}", warnings(&r));
+}
+
+/// A SentencePiece `tokenizer.model` (the original Video-LLaVA ships only that) is the
+/// directory's tokenizer, with no warning.
+#[test]
+fn a_tokenizer_model_is_the_tokenizer() {
+    let dir = scratch("inspect-spm");
+    copy_dir(&fixture("llama/f32-gqa"), &dir);
+    std::fs::remove_file(dir.join("tokenizer.json")).unwrap();
+    std::fs::copy(fixture("tokenizer/spm/tokenizer.model"), dir.join("tokenizer.model")).unwrap();
+    let r = inspect(&dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    assert_eq!(r["parts"]["tokenizer"], "tokenizer.model");
+    assert!(warnings(&r).is_empty(), "{:?}", warnings(&r));
 }
 
 #[test]

@@ -28,6 +28,7 @@ use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::config_file::{parse, read_json, Place};
 use crate::models::fingerprint::files_fingerprint;
 use crate::models::llama::config::{LlamaConfig, TextConfigJson};
+use crate::models::llama::defaulted;
 use crate::models::projector::ProjectorConfig;
 use crate::models::var_builder::VarBuilder;
 use crate::models::vision::config::{VisionConfig, VisionConfigJson};
@@ -156,11 +157,9 @@ fn tower_config(value: &Value, json: &ConfigJson, top: &Place) -> Result<VisionC
 }
 
 /// The decoder's settings of the object at `place` (`outer_tie`: the top level's
-/// `tie_word_embeddings`, where the object is nested), with the fields as written.
-fn text_config(value: &Value, place: &Place, outer_tie: Option<bool>) -> Result<(TextConfigJson, LlamaConfig)> {
-    let json: TextConfigJson = parse(value, place)?;
-    let cfg = json.validate(place, outer_tie)?;
-    Ok((json, cfg))
+/// `tie_word_embeddings`, where the object is nested).
+fn text_config(value: &Value, place: &Place, outer_tie: Option<bool>) -> Result<LlamaConfig> {
+    parse::<TextConfigJson>(value, place)?.validate(place, outer_tie)
 }
 
 /// The validated parts of a directory, before its own weights are opened.
@@ -173,11 +172,11 @@ struct Contents {
 /// HF `video_llava`: everything in one `config.json` and one checkpoint.
 fn hf_contents(json: &ConfigJson, top: &Place) -> Result<Contents> {
     let (text_value, text_place) = object(&json.text_config, "text_config", top)?;
-    let (text_json, text) = text_config(text_value, &text_place, json.tie_word_embeddings)?;
+    let text = text_config(text_value, &text_place, json.tie_word_embeddings)?;
     let (vision_value, vision_place) = object(&json.vision_config, "vision_config", top)?;
     let vision = parse::<VisionConfigJson>(vision_value, &vision_place)?.validate(&vision_place)?;
     let config = vision.with_hf_selection(json, top)?;
-    let projector = ProjectorConfig::from_hf(json, config.hidden_size, text_json.hidden_size, top)?;
+    let projector = ProjectorConfig::from_hf(json, config.hidden_size, text.hidden_size, top)?;
     Ok(Contents {
         text: Ok(text),
         tower: Ok(Tower { config, weights: TowerWeights::Own, lora: None }),
@@ -195,8 +194,8 @@ fn original_contents(
     top: &Place,
     override_dir: Option<&Path>,
 ) -> Result<Contents> {
-    let (text_json, text) = text_config(value, top, None)?;
-    let projector = ProjectorConfig::from_llava(json, text_json.hidden_size, top)?;
+    let text = text_config(value, top, None)?;
+    let projector = ProjectorConfig::from_llava(json, text.hidden_size, top)?;
     let tower = match original_tower_dir(dir, json, top, override_dir) {
         Ok(tower_dir) => {
             let path = tower_dir.join(CONFIG_FILE);
@@ -269,9 +268,9 @@ impl ModelDir {
                 let text = match json.model_type.as_deref() {
                     Some("llava_next_video") => {
                         let (text_value, text_place) = object(&json.text_config, "text_config", &top)?;
-                        text_config(text_value, &text_place, json.tie_word_embeddings)?.1
+                        text_config(text_value, &text_place, json.tie_word_embeddings)?
                     }
-                    _ => text_config(&value, &top, None)?.1,
+                    _ => text_config(&value, &top, None)?,
                 };
                 Contents {
                     text: Ok(text),
@@ -298,6 +297,9 @@ impl ModelDir {
             weights: WeightStore::open_dir(dir)?,
             notes: Vec::new(),
         };
+        if let Ok(text) = &mut opened.text {
+            defaulted::check(text, &opened.weights)?;
+        }
         opened.scan_tower_lora()?;
         Ok(opened)
     }

@@ -44,8 +44,8 @@ pub struct ProjectorConfig {
 impl ProjectorConfig {
     /// HF `video_llava` config (top level at `top`): `projector_hidden_act` must be `gelu`,
     /// `multimodal_projector_bias` (default true), widths from `vision_config.hidden_size`
-    /// (`vision_width`) and `text_config.hidden_size` (`text_width`, required).
-    pub fn from_hf(json: &ConfigJson, vision_width: usize, text_width: Option<usize>, top: &Place) -> Result<Self> {
+    /// (`vision_width`) and the decoder's `hidden_size` (`text_width`).
+    pub fn from_hf(json: &ConfigJson, vision_width: usize, text_width: usize, top: &Place) -> Result<Self> {
         match json.projector_hidden_act.as_deref().unwrap_or("gelu") {
             "gelu" => {}
             other => bail!(
@@ -55,16 +55,16 @@ impl ProjectorConfig {
         }
         Ok(Self {
             in_width: vision_width,
-            out_width: top.positive("text_config.hidden_size", text_width, None)?,
+            out_width: text_width,
             bias: json.multimodal_projector_bias.unwrap_or(true),
             names: ProjectorNames::HfPort,
         })
     }
 
     /// Original Video-LLaVA config (top level at `top`): `mm_projector_type` must be
-    /// `mlp2x_gelu`; widths `mm_hidden_size` -> `hidden_size` (`text_width`), both required;
-    /// biases always present.
-    pub fn from_llava(json: &ConfigJson, text_width: Option<usize>, top: &Place) -> Result<Self> {
+    /// `mlp2x_gelu`; widths `mm_hidden_size` (required) -> the decoder's `hidden_size`
+    /// (`text_width`); biases always present.
+    pub fn from_llava(json: &ConfigJson, text_width: usize, top: &Place) -> Result<Self> {
         match json.mm_projector_type.as_deref().unwrap_or("linear") {
             "mlp2x_gelu" => {}
             other => {
@@ -76,7 +76,7 @@ impl ProjectorConfig {
         }
         Ok(Self {
             in_width: top.positive("mm_hidden_size", json.mm_hidden_size, None)?,
-            out_width: top.positive("hidden_size", text_width, None)?,
+            out_width: text_width,
             bias: true,
             names: ProjectorNames::Original,
         })

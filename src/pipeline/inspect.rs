@@ -1,7 +1,8 @@
 //! `ragdrive inspect`: what a model directory holds, read from its config and the checkpoint
 //! headers ([`ModelDir::open`]) without a GPU: the layout, the parts found with their
-//! tensors, dtypes and parameter counts, the context, a clip's video rows under the default
-//! budget, the weights' memory per weight format, and every warning in one place.
+//! tensors, dtypes and parameter counts, the decoder's config fields that took
+//! transformers' defaults, the context, a clip's video rows under the default budget, the
+//! weights' memory per weight format, and every warning in one place.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -11,6 +12,7 @@ use serde::Serialize;
 
 use crate::models::llama::model::decoder_tensor_names;
 use crate::models::model_dir::{Layout, ModelDir};
+use crate::models::tokenizer::TokenizerFile;
 use crate::models::video_features::VideoTokenBudget;
 use crate::weights::WeightStore;
 
@@ -32,7 +34,7 @@ pub struct Parts {
     pub decoder: Option<PartSummary>,
     pub tower: Option<PartSummary>,
     pub projector: Option<PartSummary>,
-    /// `tokenizer.json`, or `none`.
+    /// `tokenizer.json`, `tokenizer.model`, or `none`.
     pub tokenizer: &'static str,
 }
 
@@ -52,12 +54,23 @@ pub struct Memory {
     pub f16: u64,
 }
 
+/// A decoder config field that was absent and took transformers' `LlamaConfig` default.
+#[derive(Debug, Serialize, PartialEq)]
+pub struct DefaultedField {
+    pub field: &'static str,
+    pub value: String,
+    /// Whether the checkpoint's tensor shapes confirm it (some fields do not show in them).
+    pub checked: bool,
+}
+
 #[derive(Debug, Serialize, PartialEq)]
 pub struct Inspection {
     pub model: PathBuf,
     /// `hf_video_llava`, `original_video_llava`, `llama` or `tower`.
     pub layout: &'static str,
     pub parts: Parts,
+    /// The decoder's config fields that took defaults (empty: none, or no decoder).
+    pub defaulted: Vec<DefaultedField>,
     /// The decoder's `max_position_embeddings`.
     pub context: Option<usize>,
     pub video_rows_per_clip: Option<VideoRows>,
@@ -195,13 +208,18 @@ pub fn inspect(dir: &Path, video_tower: Option<&Path>) -> Result<Inspection> {
         warnings.extend(unused_warning(t.dir, &unused));
     }
 
-    let tokenizer = if dir.join("tokenizer.json").is_file() {
-        "tokenizer.json"
-    } else {
-        if text.is_ok() {
-            warnings.push(format!("{}: no tokenizer.json; prompts must be given as token ids (--ids)", dir.display()));
+    let tokenizer = match TokenizerFile::find(dir) {
+        Some(TokenizerFile::Json(_)) => "tokenizer.json",
+        Some(TokenizerFile::SentencePiece(_)) => "tokenizer.model",
+        None => {
+            if text.is_ok() {
+                warnings.push(format!(
+                    "{}: no tokenizer.json or tokenizer.model; prompts must be given as token ids (--ids)",
+                    dir.display()
+                ));
+            }
+            "none"
         }
-        "none"
     };
     let video_rows_per_clip = match md.vision() {
         Ok(cfg) => {
@@ -225,6 +243,11 @@ pub fn inspect(dir: &Path, video_tower: Option<&Path>) -> Result<Inspection> {
         model: dir.to_path_buf(),
         layout: layout_name(md.layout),
         parts,
+        defaulted: text
+            .iter()
+            .flat_map(|t| &t.defaulted)
+            .map(|d| DefaultedField { field: d.name, value: d.value.clone(), checked: d.checked })
+            .collect(),
         context: text.ok().map(|t| t.max_position_embeddings),
         video_rows_per_clip,
         memory_bytes,
@@ -255,6 +278,17 @@ impl Inspection {
             });
         }
         lines.push(format!("  tokenizer: {}", self.parts.tokenizer));
+        if !self.defaulted.is_empty() {
+            let fields: Vec<String> = self
+                .defaulted
+                .iter()
+                .map(|d| {
+                    let how = if d.checked { "matches the weights" } else { "not shown by the weights" };
+                    format!("{} = {} ({how})", d.field, d.value)
+                })
+                .collect();
+            lines.push(format!("  defaulted (transformers' LlamaConfig): {}", fields.join(", ")));
+        }
         if let Some(context) = self.context {
             lines.push(format!("  context: {context} positions"));
         }

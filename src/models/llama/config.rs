@@ -1,8 +1,11 @@
 //! LLaMA / Vicuna settings from a `config.json` object: the top level for `model_type`
 //! `llama` and for original Video-LLaVA (`llava`, LlavaLlamaForCausalLM, a LlamaConfig
-//! subclass), the `text_config` object for HF `video_llava`. The shape fields are required;
-//! the others, absent, take transformers' `LlamaConfig` defaults (docs/llm.md, "Config
-//! fields"). Unsupported or impossible settings are errors naming the field.
+//! subclass), the `text_config` object for HF `video_llava`. Absent fields take
+//! transformers' `LlamaConfig` defaults, the shape fields included (transformers 4 writes a
+//! nested `text_config` as a difference from them); each default taken is recorded in
+//! [`LlamaConfig::defaulted`] and checked against the checkpoint's tensor shapes at open
+//! ([`super::defaulted`]). See docs/llm.md, "Config fields". Unsupported or impossible
+//! settings are errors naming the field.
 
 use anyhow::{bail, Result};
 use serde::Deserialize;
@@ -13,10 +16,17 @@ use crate::models::config_file::Place;
 /// the products of two sizes cannot overflow.
 const MAX_SIZE: usize = 1 << 24;
 
-/// Appended to a missing shape field's error.
-const SHAPE_FIELD_HINT: &str = " (shape fields have no default: a config written by transformers 4 as a \
-     difference from LlamaConfig's defaults, as HF ports write `text_config`, needs them added; the defaults \
-     are vocab_size 32000, hidden_size 4096, intermediate_size 11008, num_hidden_layers 32, num_attention_heads 32)";
+/// transformers' `LlamaConfig` defaults (`configuration_llama.py`) for the shape fields.
+const DEFAULT_SHAPES: [(&str, usize); 5] = [
+    ("vocab_size", 32000),
+    ("hidden_size", 4096),
+    ("intermediate_size", 11008),
+    ("num_hidden_layers", 32),
+    ("num_attention_heads", 32),
+];
+const DEFAULT_RMS_NORM_EPS: f64 = 1e-6;
+const DEFAULT_ROPE_THETA: f64 = 10000.0;
+const DEFAULT_MAX_POSITIONS: usize = 2048;
 
 /// The language-model fields of a config object, as written.
 #[derive(Debug, Clone, Default, Deserialize)]
@@ -72,6 +82,26 @@ impl TokenIds {
     }
 }
 
+/// A field absent from the config that took transformers' `LlamaConfig` default.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Defaulted {
+    pub name: &'static str,
+    /// The field as errors name it: `file: text_config.hidden_size`.
+    pub field: String,
+    /// The value used, as reported.
+    pub value: String,
+    /// Whether the checkpoint's tensor shapes confirmed the value ([`super::defaulted`]);
+    /// false for fields the shapes do not show (`rms_norm_eps`, `rope_theta`, ...).
+    pub checked: bool,
+}
+
+impl Defaulted {
+    /// Records in `list` that `name` of the object at `place` took the default `value`.
+    fn record(list: &mut Vec<Self>, place: &Place, name: &'static str, value: String) {
+        list.push(Self { name, field: place.field(name), value, checked: false });
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct LlamaConfig {
     pub vocab_size: usize,
@@ -87,6 +117,8 @@ pub struct LlamaConfig {
     pub tie_word_embeddings: bool,
     pub bos_token_id: Option<u32>,
     pub eos_token_ids: Vec<u32>,
+    /// The fields that took transformers' defaults, in config order.
+    pub defaulted: Vec<Defaulted>,
 }
 
 impl TextConfigJson {
@@ -122,40 +154,75 @@ impl TextConfigJson {
                 }
             }
         }
-        let shape = |field: &str, value: Option<usize>| -> Result<usize> {
-            match value {
-                None => bail!("{}: required field is missing{SHAPE_FIELD_HINT}", place.field(field)),
+        let mut defaulted = Vec::new();
+        let written = [
+            self.vocab_size,
+            self.hidden_size,
+            self.intermediate_size,
+            self.num_hidden_layers,
+            self.num_attention_heads,
+        ];
+        let mut shapes = [0; 5];
+        for ((&(field, fallback), out), value) in DEFAULT_SHAPES.iter().zip(&mut shapes).zip(written) {
+            *out = match value {
                 Some(v) if v == 0 || v > MAX_SIZE => {
                     bail!("{}: {v} is not a size of a LLaMA model (1..={MAX_SIZE})", place.field(field))
                 }
-                Some(v) => Ok(v),
-            }
-        };
-        let vocab_size = shape("vocab_size", self.vocab_size)?;
-        let hidden_size = shape("hidden_size", self.hidden_size)?;
-        let intermediate_size = shape("intermediate_size", self.intermediate_size)?;
-        let num_layers = shape("num_hidden_layers", self.num_hidden_layers)?;
-        let num_heads = shape("num_attention_heads", self.num_attention_heads)?;
-        let num_kv_heads = self.num_key_value_heads.unwrap_or(num_heads);
-        if num_kv_heads == 0 || !num_heads.is_multiple_of(num_kv_heads) {
-            bail!(
-                "{}: {num_kv_heads} must divide num_attention_heads = {num_heads}",
-                place.field("num_key_value_heads")
-            );
+                Some(v) => v,
+                None => {
+                    Defaulted::record(&mut defaulted, place, field, fallback.to_string());
+                    fallback
+                }
+            };
         }
+        let [vocab_size, hidden_size, intermediate_size, num_layers, num_heads] = shapes;
+        let num_kv_heads = self.num_key_value_heads.unwrap_or_else(|| {
+            Defaulted::record(
+                &mut defaulted,
+                place,
+                "num_key_value_heads",
+                format!("{num_heads} (num_attention_heads)"),
+            );
+            num_heads
+        });
         let head_dim = match self.head_dim {
             Some(d) => d,
-            None if hidden_size.is_multiple_of(num_heads) => hidden_size / num_heads,
+            None if hidden_size.is_multiple_of(num_heads) => {
+                let value = format!("{} (hidden_size / num_attention_heads)", hidden_size / num_heads);
+                Defaulted::record(&mut defaulted, place, "head_dim", value);
+                hidden_size / num_heads
+            }
             None => bail!(
-                "{}: {hidden_size} is not a multiple of num_attention_heads = {num_heads} (and no head_dim is given)",
-                place.field("hidden_size")
+                "{}: {hidden_size} is not a multiple of num_attention_heads = {num_heads} (and no head_dim is given){}",
+                place.field("hidden_size"),
+                defaults_note(&defaulted)
             ),
         };
-        if !head_dim.is_multiple_of(2) || head_dim > 256 || head_dim == 0 {
-            bail!("{}: {head_dim} is not supported (even, at most 256)", place.field("head_dim"));
+        if num_kv_heads == 0 || !num_heads.is_multiple_of(num_kv_heads) {
+            bail!(
+                "{}: {num_kv_heads} must divide num_attention_heads = {num_heads}{}",
+                place.field("num_key_value_heads"),
+                defaults_note(&defaulted)
+            );
         }
-        let rms_norm_eps = place.positive_f32("rms_norm_eps", self.rms_norm_eps, 1e-6)? as f32;
-        let rope_theta = place.positive_f32(&rope_theta.1, rope_theta.0, 10000.0)?;
+        if !head_dim.is_multiple_of(2) || head_dim > 256 || head_dim == 0 {
+            bail!(
+                "{}: {head_dim} is not supported (even, at most 256){}",
+                place.field("head_dim"),
+                defaults_note(&defaulted)
+            );
+        }
+        if self.rms_norm_eps.is_none() {
+            Defaulted::record(&mut defaulted, place, "rms_norm_eps", format!("{DEFAULT_RMS_NORM_EPS:e}"));
+        }
+        if rope_theta.0.is_none() {
+            Defaulted::record(&mut defaulted, place, "rope_theta", DEFAULT_ROPE_THETA.to_string());
+        }
+        if self.max_position_embeddings.is_none() {
+            Defaulted::record(&mut defaulted, place, "max_position_embeddings", DEFAULT_MAX_POSITIONS.to_string());
+        }
+        let rms_norm_eps = place.positive_f32("rms_norm_eps", self.rms_norm_eps, DEFAULT_RMS_NORM_EPS)? as f32;
+        let rope_theta = place.positive_f32(&rope_theta.1, rope_theta.0, DEFAULT_ROPE_THETA)?;
         Ok(LlamaConfig {
             vocab_size,
             hidden_size,
@@ -169,13 +236,26 @@ impl TextConfigJson {
             max_position_embeddings: place.positive(
                 "max_position_embeddings",
                 self.max_position_embeddings,
-                Some(2048),
+                Some(DEFAULT_MAX_POSITIONS),
             )?,
             tie_word_embeddings: self.tie_word_embeddings.or(outer_tie).unwrap_or(false),
             bos_token_id: self.bos_token_id.as_ref().and_then(|ids| ids.ids().first().copied()),
             eos_token_ids: self.eos_token_id.as_ref().map(TokenIds::ids).unwrap_or_default(),
+            defaulted,
         })
     }
+}
+
+/// For an error that defaulted fields may have caused: which ones, and the fix.
+fn defaults_note(defaulted: &[Defaulted]) -> String {
+    if defaulted.is_empty() {
+        return String::new();
+    }
+    let listed: Vec<String> = defaulted.iter().map(|d| format!("{} = {}", d.name, d.value)).collect();
+    format!(
+        " (absent fields took transformers' LlamaConfig defaults: {}; add the checkpoint's values to the config)",
+        listed.join(", ")
+    )
 }
 
 impl LlamaConfig {

@@ -1,6 +1,7 @@
 //! LLaMA / Vicuna decoder: configuration, weights on the GPU, KV-cached decoding sessions.
 
 pub mod config;
+pub mod defaulted;
 pub mod load;
 pub mod model;
 pub mod session;
