@@ -102,10 +102,16 @@ fn a_tokenizer_model_is_the_tokenizer() {
     copy_dir(&fixture("llama/f32-gqa"), &dir);
     std::fs::remove_file(dir.join("tokenizer.json")).unwrap();
     std::fs::copy(fixture("tokenizer/spm/tokenizer.model"), dir.join("tokenizer.model")).unwrap();
+    std::fs::copy(fixture("tokenizer/spm/tokenizer_config.json"), dir.join("tokenizer_config.json")).unwrap();
     let r = inspect(&dir);
-    let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(r["parts"]["tokenizer"], "tokenizer.model");
     assert!(warnings(&r).is_empty(), "{:?}", warnings(&r));
+    // `legacy: false` is not what the conversion does: said, not silently ignored.
+    std::fs::write(dir.join("tokenizer_config.json"), r#"{"legacy": false}"#).unwrap();
+    let r = inspect(&dir);
+    let _ = std::fs::remove_dir_all(&dir);
+    let w = warnings(&r);
+    assert!(w.len() == 1 && w[0].contains("tokenizer_config.json: legacy is false"), "{w:?}");
 }
 
 #[test]

@@ -131,6 +131,30 @@ fn library_gives_the_published_ids_and_the_references_decodes() {
 }
 
 #[derive(Deserialize)]
+struct SpecialCase {
+    text: String,
+    legacy: Vec<u32>,
+    non_legacy: Vec<u32>,
+}
+
+/// Around special tokens both directories follow transformers' legacy mode (a `▁` dummy
+/// prefix after each special token: `</s>USER` is `</s> ▁US ER`), which `legacy=False`
+/// does not (`</s> USER`); docs/checkpoints.md.
+#[test]
+fn special_tokens_follow_the_legacy_tokenizer() {
+    let text = std::fs::read_to_string(fixture("tokenizer/llama-real/special.json")).unwrap();
+    let cases: Vec<SpecialCase> = serde_json::from_str(&text).unwrap();
+    assert_eq!(cases.len(), 5);
+    for (name, _) in DIRS {
+        let tok = load(name);
+        for case in &cases {
+            assert_eq!(tok.encode(case.text.as_str(), true).unwrap().get_ids(), case.legacy, "{name}: {:?}", case.text);
+            assert_ne!(case.legacy, case.non_legacy, "{:?}", case.text);
+        }
+    }
+}
+
+#[derive(Deserialize)]
 struct TokenizeJson {
     ids: Vec<u32>,
     tokens: Vec<String>,

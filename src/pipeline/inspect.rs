@@ -208,7 +208,11 @@ pub fn inspect(dir: &Path, video_tower: Option<&Path>) -> Result<Inspection> {
         warnings.extend(unused_warning(t.dir, &unused));
     }
 
-    let tokenizer = match TokenizerFile::find(dir) {
+    let tokenizer_file = TokenizerFile::find(dir);
+    if let Some(file) = &tokenizer_file {
+        warnings.extend(file.note()?);
+    }
+    let tokenizer = match tokenizer_file {
         Some(TokenizerFile::Json(_)) => "tokenizer.json",
         Some(TokenizerFile::SentencePiece(_)) => "tokenizer.model",
         None => {

@@ -19,7 +19,10 @@ Writes fixtures/tokenizer/llama-real/:
   (`LlamaTokenizerFast.from_pretrained(spm, from_slow=True)`, `save_pretrained`);
 - ggml-vocab-llama-spm.gguf.inp / .out: copied verbatim;
 - decoded.json: per test string, the decode of its `.out` ids by the slow tokenizer (what
-  the spm directory must give) and by the fast one (the hf directory), special tokens skipped.
+  the spm directory must give) and by the fast one (the hf directory), special tokens skipped;
+- special.json: texts with special tokens (RAG-Driver's `</s>USER:` turns) and their ids
+  (BOS included) from the slow tokenizer in legacy mode (what both directories give) and
+  with legacy=False (which differs after a special token).
 
 Before writing, it checks that sentencepiece itself, the slow `LlamaTokenizer` (legacy and
 not) and the converted fast tokenizer all give the `.out` ids for every string, and fails
@@ -40,6 +43,8 @@ from transformers import LlamaTokenizer, LlamaTokenizerFast
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "fixtures", "tokenizer", "llama-real")
 VOCAB = "models/ggml-vocab-llama-spm.gguf"
 SEPARATOR = "\n__ggml_vocab_test__\n"
+SPECIAL_PROBES = ["ASSISTANT: The car slows down.</s>USER: Why does the ego car doing this? ASSISTANT:",
+                  "<s>Hello", "a </s> b", "</s></s>x", "x<unk>y"]
 
 
 def read_gguf_vocab(llama_cpp: str):
@@ -104,10 +109,11 @@ def main() -> None:
     tokens, scores, types = read_gguf_vocab(llama_cpp)
     texts, want = read_tests(llama_cpp)
 
-    shutil.rmtree(ROOT, ignore_errors=True)
+    # The generated files only: README.md stays.
     spm_dir, hf_dir = os.path.join(ROOT, "spm"), os.path.join(ROOT, "hf")
-    os.makedirs(spm_dir)
-    os.makedirs(hf_dir)
+    for d in (spm_dir, hf_dir):
+        shutil.rmtree(d, ignore_errors=True)
+        os.makedirs(d)
     model_path = os.path.join(spm_dir, "tokenizer.model")
     with open(model_path, "wb") as f:
         f.write(model_proto(tokens, scores, types))
@@ -152,6 +158,11 @@ def main() -> None:
         json.dump({"versions": {"sentencepiece": spm.__version__, "transformers": transformers.__version__,
                                 "tokenizers": tokenizers.__version__},
                    "decoded": decoded}, f, ensure_ascii=False, indent=1)
+        f.write("\n")
+    special = [{"text": t, "legacy": slow.encode(t), "non_legacy": slow_new.encode(t)} for t in SPECIAL_PROBES]
+    assert all(fast.encode(c["text"]) == c["legacy"] for c in special)
+    with open(os.path.join(ROOT, "special.json"), "w", encoding="utf-8") as f:
+        json.dump(special, f, ensure_ascii=False)
         f.write("\n")
     print(f"{len(texts)} strings: sentencepiece, slow (legacy and not) and fast give the .out ids; "
           f"{sum(d['slow'] == t for d, t in zip(decoded, texts))} slow and "

@@ -39,6 +39,22 @@ impl TokenizerFile {
         }
     }
 
+    /// What the engine does differently from transformers with this file, for `ragdrive
+    /// inspect`: a `tokenizer.model` whose `tokenizer_config.json` sets `legacy: false` is
+    /// still converted in legacy mode (docs/checkpoints.md, "Tokenizer").
+    pub fn note(&self) -> Result<Option<String>> {
+        let Self::SentencePiece(path) = self else { return Ok(None) };
+        let config = path.with_file_name("tokenizer_config.json");
+        if !config.exists() || config_file::read::<TokenizerConfigJson>(&config)?.legacy != Some(false) {
+            return Ok(None);
+        }
+        Ok(Some(format!(
+            "{}: legacy is false, but tokenizer.model is converted in legacy mode: after a special token \
+             (`</s>USER:`) the ids differ from transformers' LlamaTokenizer with legacy=False (docs/checkpoints.md)",
+            config.display()
+        )))
+    }
+
     pub fn load(&self) -> Result<Tokenizer> {
         match self {
             Self::Json(path) => read_json_tokenizer(path),
@@ -81,6 +97,7 @@ const DEFAULT_ADDED: SpecialTokensAdded = SpecialTokensAdded { bos: true, eos: f
 struct TokenizerConfigJson {
     add_bos_token: Option<bool>,
     add_eos_token: Option<bool>,
+    legacy: Option<bool>,
 }
 
 fn special_tokens_added(path: &Path) -> Result<SpecialTokensAdded> {
