@@ -57,10 +57,10 @@ pub fn check(cfg: &mut LlamaConfig, store: &WeightStore) -> Result<()> {
     let q = tensor("layers.0.self_attn.q_proj.weight");
     let k = tensor("layers.0.self_attn.k_proj.weight");
     let evidence = |name: &str| -> Option<Evidence> {
-        let rows = |t: &Option<(String, Vec<usize>)>,
-                    dim: usize,
-                    expected: usize,
-                    implied: &dyn Fn(usize) -> Option<usize>| {
+        let dim_of = |t: &Option<(String, Vec<usize>)>,
+                      dim: usize,
+                      expected: usize,
+                      implied: &dyn Fn(usize) -> Option<usize>| {
             t.as_ref().map(|(seen, shape)| Evidence {
                 seen: seen.clone(),
                 expected,
@@ -69,19 +69,19 @@ pub fn check(cfg: &mut LlamaConfig, store: &WeightStore) -> Result<()> {
             })
         };
         match name {
-            "vocab_size" => rows(&embed, 0, cfg.vocab_size, &Some),
-            "hidden_size" => rows(&embed, 1, cfg.hidden_size, &Some),
-            "intermediate_size" => rows(&gate, 0, cfg.intermediate_size, &Some),
+            "vocab_size" => dim_of(&embed, 0, cfg.vocab_size, &Some),
+            "hidden_size" => dim_of(&embed, 1, cfg.hidden_size, &Some),
+            "intermediate_size" => dim_of(&gate, 0, cfg.intermediate_size, &Some),
             "num_hidden_layers" => layer_count(store, body).map(|n| Evidence {
                 seen: format!("the checkpoint holds `{body}.layers.0` .. `{body}.layers.{}`", n - 1),
                 expected: cfg.num_layers,
                 found: n,
                 implied: Some(n),
             }),
-            "num_key_value_heads" => rows(&k, 0, cfg.kv_width(), &|r| exact_div(r, cfg.head_dim)),
-            "num_attention_heads" if head_dim_given => rows(&q, 0, cfg.q_width(), &|r| exact_div(r, cfg.head_dim)),
+            "num_key_value_heads" => dim_of(&k, 0, cfg.kv_width(), &|r| exact_div(r, cfg.head_dim)),
+            "num_attention_heads" if head_dim_given => dim_of(&q, 0, cfg.q_width(), &|r| exact_div(r, cfg.head_dim)),
             "num_attention_heads" if kv_given => {
-                rows(&k, 0, cfg.kv_width(), &|r| exact_div(cfg.num_kv_heads * cfg.hidden_size, r))
+                dim_of(&k, 0, cfg.kv_width(), &|r| exact_div(cfg.num_kv_heads * cfg.hidden_size, r))
             }
             _ => None,
         }
