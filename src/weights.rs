@@ -1,9 +1,14 @@
 //! Reading checkpoints: safetensors files (single or sharded with
-//! `model.safetensors.index.json`), memory-mapped so that peak host memory stays near one
-//! tensor, with every header validated (`header`) and every tensor shape checked by name.
+//! `model.safetensors.index.json`) and PyTorch `.bin` files (torch.save state dicts, single or
+//! sharded with `pytorch_model.bin.index.json`; `torch_bin`), memory-mapped so that peak host
+//! memory stays near one tensor, with every header validated (`header`, `torch_bin`) and every
+//! tensor shape checked by name.
 
 mod header;
+mod stored;
+mod torch_bin;
 
+use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fs::File;
 use std::path::{Path, PathBuf};
@@ -13,12 +18,13 @@ use half::{bf16, f16};
 use memmap2::Mmap;
 use safetensors::Dtype;
 
-use header::{Header, TensorEntry};
+use header::Header;
+use stored::{Place, StoredTensor};
 
 struct Shard {
     path: PathBuf,
     map: Mmap,
-    header: Header,
+    tensors: HashMap<String, StoredTensor>,
 }
 
 /// All tensors of one checkpoint, by name.
@@ -30,7 +36,8 @@ pub struct WeightStore {
     files: Vec<PathBuf>,
 }
 
-/// `model.safetensors.index.json`: which shard holds each tensor.
+/// `model.safetensors.index.json` (or `pytorch_model.bin.index.json`): which shard holds
+/// each tensor.
 #[derive(serde::Deserialize)]
 struct ShardIndex {
     weight_map: HashMap<String, String>,
@@ -77,26 +84,46 @@ fn open_shard(path: &Path) -> Result<Shard> {
     // SAFETY: the map is read-only; a checkpoint modified while loaded is the user's error
     // and at worst yields wrong values, which the shape and header checks cannot prevent.
     let map = unsafe { Mmap::map(&file) }.with_context(|| format!("mapping {}", path.display()))?;
-    let header = Header::read(path, &map)?;
-    Ok(Shard { path: path.to_path_buf(), map, header })
+    let tensors = if map.starts_with(torch_bin::ZIP_MAGIC) || path.extension().is_some_and(|e| e == "bin") {
+        torch_bin::read(&map).map_err(|e| anyhow!("{}: {e:#}", path.display()))?
+    } else {
+        let header = Header::read(path, &map)?;
+        let data = header.data_start;
+        (header.tensors.into_iter())
+            .map(|(name, t)| {
+                let place = Place::Bytes(data + t.start..data + t.end);
+                (name, StoredTensor { dtype: t.dtype, shape: t.shape, place })
+            })
+            .collect()
+    };
+    Ok(Shard { path: path.to_path_buf(), map, tensors })
 }
 
+/// The weight files of a directory, by name, in the order they are looked for; safetensors
+/// first, so that a directory holding both formats is read from its safetensors.
+const INDEXES: [(&str, &str); 2] =
+    [("model.safetensors.index.json", "model.safetensors"), ("pytorch_model.bin.index.json", "pytorch_model.bin")];
+
 impl WeightStore {
-    /// Opens the safetensors files of a model directory: `model.safetensors.index.json`
-    /// (shards), else `model.safetensors`, else every `*.safetensors` file in the directory.
+    /// Opens the weights of a model directory, the first found of: `model.safetensors.index.json`
+    /// (shards), `model.safetensors`, `pytorch_model.bin.index.json` (shards),
+    /// `pytorch_model.bin`, every `*.safetensors` file in the directory.
     pub fn open_dir(dir: &Path) -> Result<Self> {
-        let index_path = dir.join("model.safetensors.index.json");
-        if index_path.exists() {
-            let index: ShardIndex = crate::models::config_file::read(&index_path)?;
-            let files = index.shard_files(&index_path)?;
-            let mut store = Self::open_files(&files.iter().map(|f| dir.join(f)).collect::<Vec<_>>())?;
-            index.check(&index_path, &store)?;
-            store.files.insert(0, index_path);
-            return Ok(store);
+        for (index, single) in INDEXES {
+            let index_path = dir.join(index);
+            if index_path.exists() {
+                let index: ShardIndex = crate::models::config_file::read(&index_path)?;
+                let files = index.shard_files(&index_path)?;
+                let mut store = Self::open_files(&files.iter().map(|f| dir.join(f)).collect::<Vec<_>>())?;
+                index.check(&index_path, &store)?;
+                store.files.insert(0, index_path);
+                return Ok(store);
+            }
+            if dir.join(single).exists() {
+                return Self::open_files(&[dir.join(single)]);
+            }
         }
-        let files: Vec<PathBuf> = if dir.join("model.safetensors").exists() {
-            vec![dir.join("model.safetensors")]
-        } else {
+        let files: Vec<PathBuf> = {
             let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
                 .with_context(|| format!("reading directory {}", dir.display()))?
                 .filter_map(|e| e.ok().map(|e| e.path()))
@@ -106,7 +133,10 @@ impl WeightStore {
             files
         };
         if files.is_empty() {
-            bail!("{}: no safetensors weights found (expected model.safetensors or an index)", dir.display());
+            bail!(
+                "{}: no weights found (expected model.safetensors, pytorch_model.bin or the index of their shards)",
+                dir.display()
+            );
         }
         Self::open_files(&files)
     }
@@ -116,7 +146,7 @@ impl WeightStore {
         let mut index = HashMap::new();
         for path in files {
             let shard = open_shard(path)?;
-            for name in shard.header.tensors.keys() {
+            for name in shard.tensors.keys() {
                 if index.insert(name.clone(), shards.len()).is_some() {
                     bail!("tensor `{name}` appears in more than one shard ({})", path.display());
                 }
@@ -140,24 +170,37 @@ impl WeightStore {
     }
 
     pub fn shape(&self, name: &str) -> Option<Vec<usize>> {
-        let shard = &self.shards[*self.index.get(name)?];
-        shard.header.tensors.get(name).map(|t| t.shape.clone())
+        self.stored(name).map(|t| t.shape.clone())
     }
 
     /// The stored element type of `name` (`F32`, `BF16`, ...).
     pub fn dtype(&self, name: &str) -> Option<Dtype> {
-        let shard = &self.shards[*self.index.get(name)?];
-        shard.header.tensors.get(name).map(|t| t.dtype)
+        self.stored(name).map(|t| t.dtype)
     }
 
-    /// The stored metadata and bytes of a tensor, with the file it lives in.
-    fn raw(&self, name: &str) -> Result<(&TensorEntry, &[u8], &Path)> {
+    /// The bytes `name` takes in row-major order (as a safetensors file stores it).
+    pub fn byte_len(&self, name: &str) -> Option<usize> {
+        self.stored(name).map(StoredTensor::byte_len)
+    }
+
+    fn stored(&self, name: &str) -> Option<&StoredTensor> {
+        self.shards[*self.index.get(name)?].tensors.get(name)
+    }
+
+    /// The stored metadata and row-major bytes of a tensor, with the file it lives in; the
+    /// bytes are borrowed from the mapped file unless the tensor is a strided view.
+    fn raw(&self, name: &str) -> Result<(&StoredTensor, Cow<'_, [u8]>, &Path)> {
         let shard_index =
             *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
         let shard = &self.shards[shard_index];
-        let info = &shard.header.tensors[name];
-        let data = shard.header.data_start;
-        Ok((info, &shard.map[data + info.start..data + info.end], &shard.path))
+        let info = &shard.tensors[name];
+        Ok((info, info.bytes(&shard.map), &shard.path))
+    }
+
+    /// The dtype, shape and row-major bytes of a tensor, as stored.
+    pub fn bytes(&self, name: &str) -> Result<(Dtype, &[usize], Cow<'_, [u8]>)> {
+        let (info, bytes, _) = self.raw(name)?;
+        Ok((info.dtype, &info.shape, bytes))
     }
 
     /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.

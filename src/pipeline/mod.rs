@@ -9,7 +9,9 @@
 //! - The memory: [`memory_ops`] (build, add, search, re-embed), [`neighbours`], the clip
 //!   [`encoder`] they share and a memory's [`sources`] (what it was built with).
 //! - Single models: [`generate`], [`probes`] and the [`video_input`] they read.
+//! - Model directories: [`inspect`], and [`convert`] to safetensors.
 
+pub mod convert;
 pub mod encoder;
 pub mod eval;
 pub mod generate;
