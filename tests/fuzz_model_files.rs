@@ -2,7 +2,8 @@
 //! fixture files: safetensors headers (`WeightStore::open_files`), `config.json`
 //! (`ModelDir::open` on a copy of a fixture directory, then loading and one decoding step
 //! where it opens), `tokenizer.json` (through `LanguageModel::load`) and the shard index
-//! (`WeightStore::open_dir`). Mutations: bit flips, truncations, spans deleted or repeated,
+//! (`WeightStore::open_dir`), PyTorch `.bin` archives (`WeightStore::open_files`: the zip
+//! directory and the restricted unpickler). Mutations: bit flips, truncations, spans deleted or repeated,
 //! length fields that lie, huge or negative numbers in shape fields, 1e300 and NaN in config
 //! numbers, values of the wrong type, fields removed.
 //!
@@ -257,6 +258,19 @@ impl Mutator {
         text
     }
 
+    /// A mutated copy of the torch.save archive `base`: one to three byte-level edits of its
+    /// pickle, of its central directory and end records (the last 512 bytes), or anywhere.
+    fn torch_bin(&mut self, base: &[u8]) -> Vec<u8> {
+        let pickle = base.windows(2).position(|w| w == b"\x80\x02").expect("a pickle");
+        let ranges = [pickle..pickle + 512, base.len().saturating_sub(512)..base.len(), 0..base.len()];
+        let mut out = base.to_vec();
+        for _ in 0..1 + self.below(3) {
+            let range = self.pick(&ranges).clone();
+            self.bytes(&mut out, range);
+        }
+        out
+    }
+
     /// A mutated copy of the safetensors file `base`: edits of the header text (keeping the
     /// length field right, so that the checks behind it are reached), a length field that
     /// lies, or byte-level edits of the header region and truncations.
@@ -409,6 +423,28 @@ fn safetensors_headers() {
     let path = dir.join("model.safetensors");
     for i in 0..iterations(4000) {
         let input = m.safetensors(&bases[i % bases.len()]);
+        std::fs::write(&path, &input).unwrap();
+        campaign.check(&input, || read_all(&WeightStore::open_files(std::slice::from_ref(&path))?));
+    }
+}
+
+#[test]
+fn torch_bin_archives() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let dir = scratch("fuzz-torch-bin");
+    let bases: Vec<Vec<u8>> = [
+        "torch_bin/llama-bf16-sharded/pytorch_model-00004-of-00004.bin",
+        "torch_bin/zip64.bin",
+        "torch_bin/original/video_tower/pytorch_model.bin",
+    ]
+    .iter()
+    .map(|f| std::fs::read(fixture(f)).unwrap())
+    .collect();
+    let mut m = Mutator::new("torch bin");
+    let mut campaign = Campaign::new("torch .bin archives", &dir);
+    let path = dir.join("pytorch_model.bin");
+    for i in 0..iterations(3000) {
+        let input = m.torch_bin(&bases[i % bases.len()]);
         std::fs::write(&path, &input).unwrap();
         campaign.check(&input, || read_all(&WeightStore::open_files(std::slice::from_ref(&path))?));
     }

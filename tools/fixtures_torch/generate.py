@@ -15,6 +15,9 @@ bit; the configs and tokenizer files are copied):
   tensors are views into shared storages: each layer's q/k/v weights are slices of one fused
   [3 * width, width] storage (contiguous views at an offset) and every fc2 weight is the
   transpose of a contiguous [in, out] storage (a non-contiguous view);
+- `zip64.bin`: fixtures/llama/bf16-tied's first shard rewritten by Python's zipfile with its
+  zip64 threshold lowered to 4 bytes, so that the sizes, offsets and the end record are zip64
+  ones (torch writes those past 4 GiB; torch.load reads this file back);
 - `bad/malicious/pytorch_model.bin`: a zip whose data.pkl calls `os.system` through
   GLOBAL + REDUCE (pickle writes it as `posix.system`), with the llama-f32 config;
 - `bad/storage-size.bin`: a torch.save file whose storage `data/0` lost its last 4 bytes.
@@ -38,6 +41,11 @@ OUT = FIX / "torch_bin"
 COPIED = ["config.json", "generation_config.json", "tokenizer.json", "tokenizer_config.json"]
 # What the malicious pickle would run; the tests check that it never appears.
 MARKER = "/tmp/ragdrive-torch-bin-pwned"
+
+
+def put(z, name, data):
+    """A stored member with a fixed timestamp, so that reruns give the same bytes."""
+    z.writestr(zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0)), data)
 
 
 def safetensors_dir(src):
@@ -114,9 +122,23 @@ def malicious(dst):
     code = pickle.dumps(Payload(), protocol=2)
     assert b"system" in code
     with zipfile.ZipFile(dst / "pytorch_model.bin", "w", zipfile.ZIP_STORED) as z:
-        z.writestr("archive/data.pkl", code)
-        z.writestr("archive/byteorder", "little")
-        z.writestr("archive/version", "3\n")
+        put(z, "archive/data.pkl", code)
+        put(z, "archive/byteorder", "little")
+        put(z, "archive/version", "3\n")
+
+
+def zip64(src, path):
+    limit, count = zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT
+    zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT = 4, 2
+    try:
+        with zipfile.ZipFile(src) as z, zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as dst:
+            for info in z.infolist():
+                put(dst, info.filename, z.read(info))
+    finally:
+        zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT = limit, count
+    data = path.read_bytes()
+    assert b"PK\x06\x06" in data and b"PK\x06\x07" in data, "zip64 end record and locator"
+    check(path, torch.load(src, weights_only=True))
 
 
 def storage_size(path):
@@ -125,7 +147,7 @@ def storage_size(path):
     with zipfile.ZipFile(buf) as src, zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as dst:
         for info in src.infolist():
             data = src.read(info)
-            dst.writestr(info.filename, data[:-4] if info.filename.endswith("/data/0") else data)
+            put(dst, info.filename, data[:-4] if info.filename.endswith("/data/0") else data)
 
 
 def main():
@@ -136,6 +158,7 @@ def main():
     sharded(FIX / "llama" / "bf16-tied", OUT / "llama-bf16-sharded", "40KB")
     single(FIX / "video_llava" / "original", OUT / "original")
     single(FIX / "video_llava" / "original" / "video_tower", OUT / "original" / "video_tower", tower_views)
+    zip64(OUT / "llama-bf16-sharded" / "pytorch_model-00004-of-00004.bin", OUT / "zip64.bin")
     malicious(OUT / "bad" / "malicious")
     storage_size(OUT / "bad" / "storage-size.bin")
     meta = {"torch": torch.__version__.split("+")[0]}

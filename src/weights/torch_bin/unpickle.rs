@@ -386,3 +386,69 @@ pub fn state_dict(code: &[u8]) -> Result<Vec<(String, TensorRef)>> {
         })
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pickle of `body` between PROTO 2 and STOP.
+    fn pickle(body: &[u8]) -> Vec<u8> {
+        [b"\x80\x02".as_slice(), body, b"."].concat()
+    }
+
+    fn error(body: &[u8]) -> String {
+        format!("{:#}", state_dict(&pickle(body)).err().expect("refused"))
+    }
+
+    /// `{'w': _rebuild_tensor_v2(('storage', FloatStorage, '0', 'cpu', 6), 1, (2, 2), (1, 2), False, OrderedDict())}`
+    const TENSOR: &[u8] = b"}(X\x01\x00\x00\x00wctorch._utils\n_rebuild_tensor_v2\nq\x00((X\x07\x00\x00\x00storagectorch\nFloatStorage\nX\x01\x00\x00\x000X\x03\x00\x00\x00cpuK\x06tQK\x01K\x02K\x02\x86K\x01K\x02\x86\x89ccollections\nOrderedDict\n)RtRu";
+
+    #[test]
+    fn a_state_dict_gives_its_views() {
+        let dict = state_dict(&pickle(TENSOR)).unwrap();
+        let storage = StorageRef { key: "0".into(), dtype: Dtype::F32, numel: 6 };
+        assert_eq!(dict, [("w".to_string(), TensorRef { storage, offset: 1, size: vec![2, 2], stride: vec![1, 2] })]);
+    }
+
+    #[test]
+    fn globals_outside_the_list_are_refused_by_name() {
+        for (global, name) in [
+            (b"cbuiltins\neval\n".as_slice(), "`builtins.eval`"),
+            (b"cos\nsystem\n", "`os.system`"),
+            (b"ctorch\nload\n", "`torch.load`"),
+            (b"ctorch._utils\n_rebuild_parameter\n", "`torch._utils._rebuild_parameter`"),
+        ] {
+            let body = [global, b"X\x02\x00\x00\x00idR".as_slice()].concat();
+            let err = error(&body);
+            assert!(err.contains(name) && err.contains("byte 2 (opcode 0x63)"), "{err}");
+        }
+        assert!(error(b"ctorch\nComplexFloatStorage\n").contains("`torch.ComplexFloatStorage` is not supported"));
+    }
+
+    #[test]
+    fn malformed_pickles_are_errors() {
+        for (body, want) in [
+            (b"".as_slice(), "pops an empty stack"),
+            (b"}(X\x01\x00\x00\x00wK\x01u", "entry `w` is an int, not a tensor"),
+            (b"}(K\x01K\x01u", "key is an int"),
+            (b"K\x01", "holds no dict of tensors"),
+            (b"(\x85", "TUPLE1 with fewer than 1"),
+            (b"h\x07", "memo index 7 was never stored"),
+            (b"X\xff\xff\xff\x00", "truncated"),
+            (b"\x8a\x09", "an int of 9 bytes"),
+            (b"}K\x01", "values left on the stack"),
+            (b"}K\x01K\x01u", "needs a MARK"),
+            (b"}(K\x01u", "odd number"),
+            (b")ccollections\nOrderedDict\n)RR", "arguments that are not a tuple"),
+            (b"})R", "REDUCE calls a dict with 0 arguments"),
+        ] {
+            let err = error(body);
+            assert!(err.contains(want), "{body:?}: {err}");
+        }
+        assert!(format!("{:#}", state_dict(b"\x80\x02}").unwrap_err()).contains("without STOP"));
+        let offset = b"tQK\x01";
+        let at = TENSOR.windows(4).position(|w| w == offset).expect("the offset");
+        let negative = [&TENSOR[..at + 2], b"\x8a\x01\xff", &TENSOR[at + 4..]].concat();
+        assert!(error(&negative).contains("storage offset should be a non-negative int"));
+    }
+}
