@@ -27,6 +27,15 @@ struct Shard {
     tensors: HashMap<String, StoredTensor>,
 }
 
+/// One tensor as stored ([`WeightStore::bytes`]).
+#[derive(Debug, PartialEq)]
+pub struct TensorBytes<'a> {
+    pub dtype: Dtype,
+    pub shape: &'a [usize],
+    /// Row-major, borrowed from the mapped file unless the tensor is a strided view.
+    pub bytes: Cow<'a, [u8]>,
+}
+
 /// All tensors of one checkpoint, by name.
 pub struct WeightStore {
     shards: Vec<Shard>,
@@ -197,10 +206,10 @@ impl WeightStore {
         Ok((info, info.bytes(&shard.map), &shard.path))
     }
 
-    /// The dtype, shape and row-major bytes of a tensor, as stored.
-    pub fn bytes(&self, name: &str) -> Result<(Dtype, &[usize], Cow<'_, [u8]>)> {
+    /// A tensor as stored: its dtype, shape and row-major bytes.
+    pub fn bytes(&self, name: &str) -> Result<TensorBytes<'_>> {
         let (info, bytes, _) = self.raw(name)?;
-        Ok((info.dtype, &info.shape, bytes))
+        Ok(TensorBytes { dtype: info.dtype, shape: &info.shape, bytes })
     }
 
     /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.

@@ -34,10 +34,9 @@ fn assert_same_tensors(a: &WeightStore, b: &WeightStore, what: &str) {
     other.sort_unstable();
     assert_eq!(names, other, "{what}: tensor names");
     for name in names {
-        let (da, sa, ba) = a.bytes(name).unwrap();
-        let (db, sb, bb) = b.bytes(name).unwrap();
-        assert_eq!((da, sa), (db, sb), "{what}: `{name}` dtype and shape");
-        assert!(ba == bb, "{what}: `{name}` bytes differ");
+        let (ta, tb) = (a.bytes(name).unwrap(), b.bytes(name).unwrap());
+        assert_eq!((ta.dtype, ta.shape), (tb.dtype, tb.shape), "{what}: `{name}` dtype and shape");
+        assert!(ta.bytes == tb.bytes, "{what}: `{name}` bytes differ");
     }
 }
 

@@ -90,9 +90,9 @@ impl View for &Tensor<'_> {
     }
     /// Called once per tensor as its file is written: the one step of progress it is.
     fn data(&self) -> Cow<'_, [u8]> {
-        let (_, _, bytes) = self.store.bytes(self.name).expect("a listed tensor of an opened store");
+        let tensor = self.store.bytes(self.name).expect("a listed tensor of an opened store");
         self.progress.advance(1, self.name);
-        bytes
+        tensor.bytes
     }
     fn data_len(&self) -> usize {
         self.len

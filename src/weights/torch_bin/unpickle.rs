@@ -179,7 +179,7 @@ impl<'a> Machine<'a> {
         Ok(())
     }
     fn set_items(&mut self, items: Vec<Value>) -> Result<()> {
-        if items.len() % 2 != 0 {
+        if !items.len().is_multiple_of(2) {
             bail!("SETITEMS with an odd number of values");
         }
         let Value::Dict(dict) = self.top()? else {
@@ -397,7 +397,7 @@ mod tests {
     }
 
     fn error(body: &[u8]) -> String {
-        format!("{:#}", state_dict(&pickle(body)).err().expect("refused"))
+        format!("{:#}", state_dict(&pickle(body)).expect_err("refused"))
     }
 
     /// `{'w': _rebuild_tensor_v2(('storage', FloatStorage, '0', 'cpu', 6), 1, (2, 2), (1, 2), False, OrderedDict())}`
