@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 use ragdrive::gpu::WeightFormat;
 use ragdrive::models::llama::{LanguageModel, Sampling, Segment, Session};
 use ragdrive::models::multimodal::{positions, segments, LoadOptions, MultimodalModel};
+use ragdrive::models::retriever::{Retriever, RetrieverParams, TORCH_WEIGHTS_FILE};
 use ragdrive::models::video_features::VideoTokenBudget;
 use ragdrive::models::vision::VisionModel;
 use ragdrive::pipeline::convert::{convert, ConvertOptions};
@@ -121,6 +122,21 @@ fn original_layout_twins_give_identical_logits() {
         session.logits(n).unwrap()
     };
     assert_eq!(run("torch_bin/original"), run("video_llava/original"));
+}
+
+/// A retriever directory with `retriever.bin` instead of `retriever.safetensors`.
+#[test]
+fn retriever_bin_gives_identical_embeddings() {
+    let (bin, st) = (fixture("torch_bin/retriever"), fixture("retriever/tiny"));
+    assert!(bin.join(TORCH_WEIGHTS_FILE).is_file());
+    assert_eq!(RetrieverParams::load(&bin).unwrap().values, RetrieverParams::load(&st).unwrap().values);
+    let reference = WeightStore::open_files(&[st.join("reference.safetensors")]).unwrap();
+    let input = reference.f32("input", &reference.shape("input").unwrap()).unwrap();
+    let embed = |dir: &Path| {
+        let retriever = Retriever::load(ctx(), dir).unwrap();
+        retriever.embed(ctx(), &input, input.len() / retriever.config.input_dim()).unwrap()
+    };
+    assert_eq!(embed(&bin), embed(&st));
 }
 
 #[test]

@@ -10,11 +10,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use ragdrive_core::fnv::Fnv1a64;
 
-/// Fingerprint of a retriever directory (`retriever.json`, `retriever.safetensors`). A
+/// Fingerprint of a retriever directory (`retriever.json`, its weights file). A
 /// model directory's is `ModelDir::fingerprint`, over the files it opened.
 pub fn retriever_fingerprint(dir: &Path) -> Result<String> {
-    use crate::models::retriever::{CONFIG_FILE, WEIGHTS_FILE};
-    files_fingerprint(&[dir.join(CONFIG_FILE), dir.join(WEIGHTS_FILE)])
+    use crate::models::retriever::{weights_path, CONFIG_FILE};
+    files_fingerprint(&[dir.join(CONFIG_FILE), weights_path(dir)])
 }
 
 const FULL_HASH_LIMIT: u64 = 64 << 20;

@@ -15,6 +15,8 @@ bit; the configs and tokenizer files are copied):
   tensors are views into shared storages: each layer's q/k/v weights are slices of one fused
   [3 * width, width] storage (contiguous views at an offset) and every fc2 weight is the
   transpose of a contiguous [in, out] storage (a non-contiguous view);
+- `retriever/`: fixtures/retriever/tiny's `retriever.safetensors` as `retriever.bin`, with its
+  `retriever.json`;
 - `zip64.bin`: fixtures/llama/bf16-tied's first shard rewritten by Python's zipfile with its
   zip64 threshold lowered to 4 bytes, so that the sizes, offsets and the end record are zip64
   ones (torch writes those past 4 GiB; torch.load reads this file back);
@@ -127,6 +129,14 @@ def malicious(dst):
         put(z, "archive/version", "3\n")
 
 
+def retriever(src, dst):
+    dst.mkdir(parents=True)
+    shutil.copy(src / "retriever.json", dst / "retriever.json")
+    sd = load_file(src / "retriever.safetensors")
+    torch.save(sd, dst / "retriever.bin")
+    check(dst / "retriever.bin", sd)
+
+
 def zip64(src, path):
     limit, count = zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT
     zipfile.ZIP64_LIMIT, zipfile.ZIP_FILECOUNT_LIMIT = 4, 2
@@ -158,6 +168,7 @@ def main():
     sharded(FIX / "llama" / "bf16-tied", OUT / "llama-bf16-sharded", "40KB")
     single(FIX / "video_llava" / "original", OUT / "original")
     single(FIX / "video_llava" / "original" / "video_tower", OUT / "original" / "video_tower", tower_views)
+    retriever(FIX / "retriever" / "tiny", OUT / "retriever")
     zip64(OUT / "llama-bf16-sharded" / "pytorch_model-00004-of-00004.bin", OUT / "zip64.bin")
     malicious(OUT / "bad" / "malicious")
     storage_size(OUT / "bad" / "storage-size.bin")

@@ -5,7 +5,7 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 
 use super::config::RetrieverConfig;
-use super::params::{check_tensor_names, WEIGHTS_FILE};
+use super::params::{check_tensor_names, weights_path};
 use crate::gpu::{GpuContext, Recorder, WeightFormat};
 use crate::kernels::elementwise::unary;
 use crate::kernels::l2norm::l2_normalize;
@@ -36,11 +36,11 @@ pub fn check_rows(input: &[f32], n: usize, width: usize, what: &str) -> Result<(
 }
 
 impl Retriever {
-    /// Loads `DIR/retriever.json` and `DIR/retriever.safetensors` (exactly the tensors of
+    /// Loads `DIR/retriever.json` and `DIR/retriever.safetensors` or `retriever.bin` (exactly the tensors of
     /// `params::param_specs`) onto the GPU.
     pub fn load(ctx: &GpuContext, dir: &Path) -> Result<Self> {
         let config = RetrieverConfig::load(dir)?;
-        let path = dir.join(WEIGHTS_FILE);
+        let path = weights_path(dir);
         let store = WeightStore::open_files(std::slice::from_ref(&path))?;
         Self::from_store(ctx, &store, config).with_context(|| format!("loading {}", path.display()))
     }

@@ -15,4 +15,4 @@ pub mod train;
 
 pub use config::{RetrieverConfig, CONFIG_FILE};
 pub use embed::Retriever;
-pub use params::{param_specs, ParamSpec, RetrieverParams, WEIGHTS_FILE};
+pub use params::{param_specs, weights_path, ParamSpec, RetrieverParams, TORCH_WEIGHTS_FILE, WEIGHTS_FILE};

@@ -1,7 +1,7 @@
 //! `retriever.safetensors`: the retriever's parameters on the host, by name.
 
 use std::collections::HashSet;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
@@ -10,6 +10,20 @@ use crate::weights::{write_f32_tensors, WeightStore};
 
 /// The weights file's name inside a retriever directory.
 pub const WEIGHTS_FILE: &str = "retriever.safetensors";
+
+/// The same parameters saved by PyTorch (`torch.save` of the state dict), read where
+/// [`WEIGHTS_FILE`] is absent.
+pub const TORCH_WEIGHTS_FILE: &str = "retriever.bin";
+
+/// The weights file of the retriever directory `dir`: [`WEIGHTS_FILE`], else
+/// [`TORCH_WEIGHTS_FILE`] where only that exists.
+pub fn weights_path(dir: &Path) -> PathBuf {
+    let torch = dir.join(TORCH_WEIGHTS_FILE);
+    match dir.join(WEIGHTS_FILE) {
+        st if !st.exists() && torch.exists() => torch,
+        st => st,
+    }
+}
 
 /// One parameter tensor: its name in `retriever.safetensors` and its shape.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -97,10 +111,10 @@ impl RetrieverParams {
         Self::from_fn(config, |spec| store.f32(&spec.name, &spec.shape))
     }
 
-    /// Loads `DIR/retriever.json` and `DIR/retriever.safetensors`.
+    /// Loads `DIR/retriever.json` and `DIR/retriever.safetensors` (or `retriever.bin`).
     pub fn load(dir: &Path) -> Result<Self> {
         let config = RetrieverConfig::load(dir)?;
-        let path = dir.join(WEIGHTS_FILE);
+        let path = weights_path(dir);
         let store = WeightStore::open_files(std::slice::from_ref(&path))?;
         Self::from_store(&store, &config).with_context(|| format!("loading {}", path.display()))
     }
