@@ -87,6 +87,15 @@ fn place(name: &str, tensor: &TensorRef, storage: Range<usize>) -> Result<Stored
     let place = if contiguous {
         let start = storage.start + offset * elem;
         Place::Bytes(start..start + numel * elem)
+    } else if numel as u64 > s.numel {
+        // An expanded view (a stride of 0) larger than its storage: gathering it could take
+        // any amount of memory, and no checkpoint stores a weight that way.
+        bail!(
+            "{what}: a view with more elements ({numel}) than its storage `data/{}` ({}), i.e. an expanded \
+             tensor; save it with .contiguous() or .clone()",
+            s.key,
+            s.numel
+        );
     } else {
         Place::Strided { storage, offset, stride }
     };
@@ -131,4 +140,38 @@ pub fn read(file: &[u8]) -> Result<HashMap<String, StoredTensor>> {
         }
     }
     Ok(tensors)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use safetensors::Dtype;
+    use unpickle::StorageRef;
+
+    /// A view of storage `0` (`numel` f32 elements at bytes 100..100 + 4 numel).
+    fn view(numel: u64, offset: u64, size: &[u64], stride: &[u64]) -> Result<StoredTensor> {
+        let storage = StorageRef { key: "0".into(), dtype: Dtype::F32, numel };
+        let tensor = TensorRef { storage, offset, size: size.to_vec(), stride: stride.to_vec() };
+        place("w", &tensor, 100..100 + 4 * numel as usize)
+    }
+
+    #[test]
+    fn views_are_placed_or_refused() {
+        let row = view(12, 4, &[2, 4], &[4, 1]).unwrap();
+        assert!(matches!(row.place, Place::Bytes(ref r) if *r == (116..148)));
+        let column = view(12, 0, &[3, 1], &[1, 7]).unwrap();
+        assert!(matches!(column.place, Place::Bytes(ref r) if *r == (100..112)), "size-1 dims: any stride");
+        let transposed = view(12, 0, &[4, 3], &[1, 4]).unwrap();
+        assert!(matches!(transposed.place, Place::Strided { offset: 0, .. }));
+        let empty = view(12, 0, &[0, 5], &[5, 1]).unwrap();
+        assert_eq!(empty.byte_len(), 0);
+
+        let err = |r: Result<StoredTensor>| format!("{:#}", r.expect_err("refused"));
+        assert!(err(view(12, 5, &[2, 4], &[4, 1])).contains("reaches past the 12 elements"));
+        assert!(err(view(12, 0, &[1 << 40], &[0])).contains("more elements (1099511627776) than its storage"));
+        assert!(err(view(12, 0, &[u64::MAX, 4], &[4, 1])).contains("does not fit in memory"));
+        let storage = StorageRef { key: "0".into(), dtype: Dtype::F32, numel: 12 };
+        let short = TensorRef { storage, offset: 0, size: vec![12], stride: vec![1] };
+        assert!(err(place("w", &short, 0..44)).contains("holds 44 bytes, but the pickle says 12 elements of 4 bytes"));
+    }
 }
