@@ -108,8 +108,8 @@ fn open_shard(path: &Path) -> Result<Shard> {
     Ok(Shard { path: path.to_path_buf(), map, tensors })
 }
 
-/// The weight files of a directory, by name, in the order they are looked for; safetensors
-/// first, so that a directory holding both formats is read from its safetensors.
+/// A directory's (shard index, single file) names, in the order they are looked for:
+/// safetensors first, so that a directory holding both formats is read from its safetensors.
 const INDEXES: [(&str, &str); 2] =
     [("model.safetensors.index.json", "model.safetensors"), ("pytorch_model.bin.index.json", "pytorch_model.bin")];
 
@@ -132,15 +132,12 @@ impl WeightStore {
                 return Self::open_files(&[dir.join(single)]);
             }
         }
-        let files: Vec<PathBuf> = {
-            let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-                .with_context(|| format!("reading directory {}", dir.display()))?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
-                .collect();
-            files.sort();
-            files
-        };
+        let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+            .with_context(|| format!("reading directory {}", dir.display()))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|e| e == "safetensors"))
+            .collect();
+        files.sort();
         if files.is_empty() {
             bail!(
                 "{}: no weights found (expected model.safetensors, pytorch_model.bin or the index of their shards)",
