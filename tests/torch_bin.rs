@@ -16,7 +16,7 @@ use ragdrive::models::retriever::{Retriever, RetrieverParams, TORCH_WEIGHTS_FILE
 use ragdrive::models::video_features::VideoTokenBudget;
 use ragdrive::models::vision::VisionModel;
 use ragdrive::pipeline::convert::{convert, ConvertOptions};
-use ragdrive::progress::Silent;
+use ragdrive::progress::{Progress, Silent};
 use ragdrive::weights::WeightStore;
 
 /// The twins: (.bin directory, its safetensors source).
@@ -252,7 +252,9 @@ fn convert_round_trip() {
     assert_eq!(skipped, [fixture("torch_bin/original/video_tower")]);
 
     let out = dir.join("sharded");
-    let done = convert(&fixture("torch_bin/llama-f32"), &out, &small(), &Silent).unwrap();
+    let counted = Counted::default();
+    let done = convert(&fixture("torch_bin/llama-f32"), &out, &small(), &counted).unwrap();
+    assert_eq!(*counted.0.lock().unwrap(), (1, 21, 21, 1), "(starts, total, steps, finishes)");
     assert!(done.weight_files.len() > 3, "{:?}", done.weight_files);
     assert_eq!(done.weight_files.last().unwrap(), "model.safetensors.index.json");
     assert_eq!(done.copied, ["config.json", "generation_config.json", "tokenizer.json", "tokenizer_config.json"]);
@@ -263,6 +265,23 @@ fn convert_round_trip() {
         serde_json::from_str(&std::fs::read_to_string(out.join("model.safetensors.index.json")).unwrap()).unwrap();
     assert_eq!(index["metadata"]["total_size"], done.bytes);
     assert_eq!(logits(&out, &[1, 2, 3]), logits(&fixture("llama/f32-gqa"), &[1, 2, 3]));
+}
+
+/// Counts progress reports: (starts, announced total, steps, finishes).
+#[derive(Default)]
+struct Counted(std::sync::Mutex<(u64, u64, u64, u64)>);
+
+impl Progress for Counted {
+    fn start(&self, _what: &str, total: u64) {
+        let mut c = self.0.lock().unwrap();
+        (c.0, c.1) = (c.0 + 1, total);
+    }
+    fn advance(&self, steps: u64, _detail: &str) {
+        self.0.lock().unwrap().2 += steps;
+    }
+    fn finish(&self) {
+        self.0.lock().unwrap().3 += 1;
+    }
 }
 
 fn small() -> ConvertOptions {
