@@ -1,15 +1,15 @@
 //! Engine microbenchmarks (`cargo bench --bench engine [-- FILTER]`): every GPU figure is
 //! printed beside the same work done by a multi-threaded CPU loop in the same run, and the
-//! ratio. Sections: matmul, bandwidth, topk, decode, attention (per-query vs query-tiled
+//! ratio. Sections: matmul, matvec (the one-row reductions, alternating), bandwidth, topk, decode, attention (per-query vs query-tiled
 //! kernel, same run; `RAGDRIVE_BENCH_CASES=<substring>` keeps the attention cases whose name
 //! contains it, `RAGDRIVE_BENCH_TILED_ONLY=1` skips the slow per-query kernel, shown as NaN).
 
 use std::time::Instant;
 
-use ragdrive::gpu::{GpuContext, Recorder, WeightFormat};
+use ragdrive::gpu::{GpuContext, KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul};
-use ragdrive::kernels::matmul::linear;
+use ragdrive::kernels::matmul::{linear, linear_with};
 use ragdrive::kernels::norm::rms_norm;
 use ragdrive::kernels::topk::topk;
 use ragdrive::kernels::{Matrix, Rows, Span};
@@ -77,6 +77,54 @@ fn bench_matmul(ctx: &GpuContext) {
                 flops / cpu_s / 1e9,
                 cpu_s / gpu_s
             );
+        }
+    }
+}
+
+/// The one-row (decode) matmul under each matrix-vector reduction the adapter offers, the
+/// choices alternating over rounds in one run: medians of GB/s of weights read, beside the
+/// GPU copy bandwidth.
+fn bench_matvec(ctx: &GpuContext) {
+    let copy_gbs = probe::gpu_copy_gbs(ctx);
+    println!("\n## matvec 1xNxK (GB/s of weights; medians of 5 alternating rounds; copy bandwidth {copy_gbs:.2} GB/s)");
+    let mut choices: Vec<(&str, KernelPolicy)> = Vec::new();
+    if ctx.adapter.subgroup {
+        choices.push(("subgroup", KernelPolicy { matvec: MatvecReduction::Subgroup, ..ctx.policy }));
+    }
+    choices.push(("tree", KernelPolicy { matvec: MatvecReduction::Tree, ..ctx.policy }));
+    choices.push((
+        "old register",
+        KernelPolicy { matvec: MatvecReduction::Old, family: KernelFamily::RegisterBlocked, ..ctx.policy },
+    ));
+    choices
+        .push(("old tiled", KernelPolicy { matvec: MatvecReduction::Old, family: KernelFamily::Tiled, ..ctx.policy }));
+    for (n, k) in [(4096, 4096), (11008, 4096)] {
+        for format in [WeightFormat::F16, WeightFormat::F32] {
+            let wm = Matrix::upload(ctx, &rand_vec(n * k, 2), n, k, format).unwrap();
+            let xb = ctx.upload(&rand_vec(k, 1)).unwrap();
+            let y = ctx.scratch(n).unwrap();
+            let mut gbs = vec![Vec::new(); choices.len()];
+            for _ in 0..5 {
+                for (i, (_, policy)) in choices.iter().enumerate() {
+                    let s = time(3, || {
+                        let mut rec = Recorder::new(ctx);
+                        linear_with(&mut rec, policy, Rows::dense(&xb, 1, k), &wm, None, Rows::dense(&y, 1, n), false)
+                            .unwrap();
+                        rec.submit().unwrap();
+                        ctx.wait().unwrap();
+                    });
+                    gbs[i].push(wm.bytes() as f64 / s / 1e9);
+                }
+            }
+            let row: Vec<String> = choices
+                .iter()
+                .zip(&mut gbs)
+                .map(|((name, _), g)| {
+                    g.sort_by(f64::total_cmp);
+                    format!("{name} {:6.2} ({:4.2}x copy)", g[g.len() / 2], g[g.len() / 2] / copy_gbs)
+                })
+                .collect();
+            println!("1x{n}x{k} {format:?}: {}", row.join(" | "));
         }
     }
 }
@@ -276,6 +324,9 @@ fn main() {
     println!("# ragdrive engine benchmarks on {}", ctx.describe());
     if run("matmul") {
         bench_matmul(&ctx);
+    }
+    if run("matvec") {
+        bench_matvec(&ctx);
     }
     if run("bandwidth") {
         bench_bandwidth(&ctx);

@@ -39,6 +39,14 @@ pub fn round_f16(v: &[f32]) -> Vec<f32> {
     v.iter().map(|x| half::f16::from_f32(*x).to_f32()).collect()
 }
 
+/// The values a matrix in `format` holds for `w` (the reference's weights).
+pub fn stored(format: ragdrive::gpu::WeightFormat, w: &[f32]) -> Vec<f32> {
+    match format {
+        ragdrive::gpu::WeightFormat::F32 => w.to_vec(),
+        ragdrive::gpu::WeightFormat::F16 => round_f16(w),
+    }
+}
+
 /// y [m, n] = x [m, k] w[n, k]^T + b, accumulated in f64.
 pub fn linear(x: &[f32], w: &[f32], b: Option<&[f32]>, m: usize, n: usize, k: usize) -> Vec<f32> {
     let mut y = vec![0.0f32; m * n];

@@ -1,34 +1,122 @@
-use ragdrive::gpu::{KernelFamily, Recorder, WeightFormat};
+use ragdrive::gpu::shaders::WEIGHT_VARIANTS;
+use ragdrive::gpu::{KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::matmul::linear_with;
 use ragdrive::kernels::{Matrix, Rows};
 
 use crate::common::*;
 
-/// Runs one matmul of shape (m, n, k) on the GPU and returns Y.
-fn gpu_linear(
-    family: KernelFamily,
+/// One matmul on the GPU: x [m, k] read at `x_offset`, w [n, k] in `format` uploaded in
+/// chunks of at most `chunk_bytes`, y written into rows `y_stride` apart starting at
+/// `y_offset` of a buffer that holds `y0` (kept around the view; added to with `accumulate`).
+struct Case<'a> {
+    policy: KernelPolicy,
     format: WeightFormat,
-    x: &[f32],
-    w: &[f32],
-    b: Option<&[f32]>,
-    (m, n, k): (usize, usize, usize),
+    x: &'a [f32],
+    w: &'a [f32],
+    bias: Option<&'a [f32]>,
+    shape: (usize, usize, usize),
     chunk_bytes: u64,
-) -> Vec<f32> {
-    let ctx = ctx();
-    let wm = Matrix::upload_split(ctx, w, n, k, format, chunk_bytes).unwrap();
-    let xb = ctx.upload(x).unwrap();
-    let bb = b.map(|b| ctx.upload(b).unwrap());
-    let y = ctx.scratch(m * n).unwrap();
-    let mut rec = Recorder::new(ctx);
-    linear_with(&mut rec, family, Rows::dense(&xb, m, k), &wm, bb.as_ref(), Rows::dense(&y, m, n)).unwrap();
-    rec.submit().unwrap();
-    ctx.read(&y, 0, m * n).unwrap()
+    x_offset: usize,
+    y0: &'a [f32],
+    y_offset: usize,
+    y_stride: usize,
+    accumulate: bool,
 }
 
-const FAMILIES: [KernelFamily; 2] = [KernelFamily::RegisterBlocked, KernelFamily::Tiled];
+impl Case<'_> {
+    fn run(&self) -> Vec<f32> {
+        let ctx = ctx();
+        let (m, n, k) = self.shape;
+        let wm = Matrix::upload_split(ctx, self.w, n, k, self.format, self.chunk_bytes).unwrap();
+        let mut x = vec![0.5f32; self.x_offset];
+        x.extend_from_slice(self.x);
+        let xb = ctx.upload(&x).unwrap();
+        let bb = self.bias.map(|b| ctx.upload(b).unwrap());
+        let y = ctx.upload(self.y0).unwrap();
+        let xv = Rows { buf: &xb, offset: self.x_offset, rows: m, stride: k };
+        let yv = Rows { buf: &y, offset: self.y_offset, rows: m, stride: self.y_stride };
+        let mut rec = Recorder::new(ctx);
+        linear_with(&mut rec, &self.policy, xv, &wm, bb.as_ref(), yv, self.accumulate).unwrap();
+        rec.submit().unwrap();
+        ctx.read(&y, 0, self.y0.len()).unwrap()
+    }
+
+    /// The CPU reference of the whole y buffer after the run.
+    fn want(&self) -> Vec<f32> {
+        let (m, n, k) = self.shape;
+        let yv = linear(self.x, &stored(self.format, self.w), self.bias, m, n, k);
+        let mut want = self.y0.to_vec();
+        for i in 0..m {
+            for j in 0..n {
+                let at = self.y_offset + i * self.y_stride + j;
+                want[at] = if self.accumulate { want[at] + yv[i * n + j] } else { yv[i * n + j] };
+            }
+        }
+        want
+    }
+
+    fn check(&self, what: &str) {
+        assert_close(&format!("{what} {:?} {:?}", self.format, self.policy), &self.run(), &self.want(), 1e-5);
+    }
+}
+
+/// A dense case: y [m, n] from zeros, one chunk, no offsets.
+fn dense<'a>(
+    policy: KernelPolicy,
+    format: WeightFormat,
+    x: &'a [f32],
+    w: &'a [f32],
+    bias: Option<&'a [f32]>,
+    shape: (usize, usize, usize),
+    y0: &'a [f32],
+) -> Case<'a> {
+    Case {
+        policy,
+        format,
+        x,
+        w,
+        bias,
+        shape,
+        chunk_bytes: u64::MAX,
+        x_offset: 0,
+        y0,
+        y_offset: 0,
+        y_stride: shape.1,
+        accumulate: false,
+    }
+}
+
+/// The matrix-vector reductions this adapter runs: the subgroup one where it offers
+/// subgroups (lavapipe does), and the tree everywhere.
+fn reductions() -> Vec<MatvecReduction> {
+    let mut r = vec![MatvecReduction::Tree];
+    if ctx().adapter.subgroup {
+        r.push(MatvecReduction::Subgroup);
+    }
+    r
+}
+
+/// Every family with every matrix-vector reduction.
+fn policies() -> Vec<KernelPolicy> {
+    let base = ctx().policy;
+    let families = [KernelFamily::RegisterBlocked, KernelFamily::Tiled];
+    families
+        .iter()
+        .flat_map(|&family| reductions().into_iter().map(move |matvec| KernelPolicy { family, matvec, ..base }))
+        .collect()
+}
+
+/// The formats the tests run are exactly the weight variants the kernels are compiled in.
+#[test]
+fn every_weight_variant_is_a_tested_format() {
+    let formats: Vec<&str> = WeightFormat::ALL.iter().map(|f| f.variant_name()).collect();
+    let variants: Vec<&str> = WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
+    assert_eq!(formats, variants);
+}
 
 /// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64), with and without bias,
-/// both weight formats, both kernel families, and both the M = 1 and general paths.
+/// every weight format, kernel family and matrix-vector reduction, both the M = 1 and
+/// general paths.
 #[test]
 fn matmul_awkward_shapes_all_variants() {
     let shapes = [
@@ -48,45 +136,77 @@ fn matmul_awkward_shapes_all_variants() {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 1.0);
         let b = rng.vec(n, 1.0);
-        for format in [WeightFormat::F32, WeightFormat::F16] {
-            let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
+        let y0 = vec![0.0; m * n];
+        for &format in WeightFormat::ALL {
             for bias in [None, Some(b.as_slice())] {
-                let want = linear(&x, &w_stored, bias, m, n, k);
-                for family in FAMILIES {
-                    let got = gpu_linear(family, format, &x, &w, bias, (m, n, k), u64::MAX);
-                    assert_close(
-                        &format!("matmul {m}x{n}x{k} {format:?} {family:?} bias={}", bias.is_some()),
-                        &got,
-                        &want,
-                        1e-5,
-                    );
+                for policy in policies() {
+                    let case = dense(policy, format, &x, &w, bias, (m, n, k), &y0);
+                    case.check(&format!("matmul {m}x{n}x{k} bias={}", bias.is_some()));
                 }
             }
         }
     }
 }
 
-/// Weights split over several bindings give the same result as one binding.
+/// The matrix-vector kernel (M = 1) over K around its 4-value groups and 64 invocations
+/// (1, 3, 4, 5, 63, 64, 65, 4096 + 4) and N around its rows per workgroup (1, 7, 64, 65,
+/// 11008), with and without bias, writing or adding to y, every reduction and format.
 #[test]
-fn matmul_split_weights() {
+fn matvec_awkward_shapes_every_reduction_and_format() {
+    let mut rng = Rng::new(5);
+    let small_k = [1, 3, 4, 5, 63, 64, 65];
+    let mut shapes: Vec<(usize, usize)> = [1, 7, 64, 65].iter().flat_map(|&n| small_k.map(|k| (n, k))).collect();
+    shapes.extend([(1, 4100), (7, 4100), (65, 4100), (11008, 1), (11008, 5), (11008, 65)]);
+    for (case_no, &(n, k)) in shapes.iter().enumerate() {
+        let x = rng.vec(k, 1.0);
+        let w = rng.vec(n * k, 1.0);
+        let b = rng.vec(n, 1.0);
+        let y0 = rng.vec(n, 1.0);
+        let accumulate = case_no % 2 == 1;
+        for &format in WeightFormat::ALL {
+            for bias in [None, Some(b.as_slice())] {
+                for matvec in reductions() {
+                    let policy = KernelPolicy { matvec, ..ctx().policy };
+                    let case = Case { accumulate, ..dense(policy, format, &x, &w, bias, (1, n, k), &y0) };
+                    case.check(&format!("matvec 1x{n}x{k} bias={} add={accumulate}", bias.is_some()));
+                }
+            }
+        }
+    }
+}
+
+/// Weights split over several bindings, x read at an offset and y written (or added) at an
+/// offset with a row stride wider than N, as a KV-cache slot is: the same as one binding.
+#[test]
+fn matmul_split_weights_and_offsets() {
     let (m, n, k) = (5, 203, 37);
     let mut rng = Rng::new(2);
     let x = rng.vec(m * k, 1.0);
     let w = rng.vec(n * k, 1.0);
     let b = rng.vec(n, 1.0);
-    for format in [WeightFormat::F32, WeightFormat::F16] {
-        let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
-        let want = linear(&x, &w_stored, Some(&b), m, n, k);
-        for family in FAMILIES {
+    let (y_offset, y_stride) = (13, n + 9);
+    let y0 = rng.vec(y_offset + m * y_stride, 1.0);
+    for &format in WeightFormat::ALL {
+        for policy in policies() {
             for rows_m in [1, m] {
-                // ~10 rows per chunk: 21 chunks
-                let got = gpu_linear(family, format, &x[..rows_m * k], &w, Some(&b), (rows_m, n, k), 10 * 40 * 4);
-                assert_close(
-                    &format!("split matmul {format:?} {family:?} m={rows_m}"),
-                    &got,
-                    &want[..rows_m * n],
-                    1e-5,
-                );
+                for accumulate in [false, true] {
+                    let case = Case {
+                        policy,
+                        format,
+                        x: &x[..rows_m * k],
+                        w: &w,
+                        bias: Some(&b),
+                        shape: (rows_m, n, k),
+                        // ~10 rows per chunk: 21 chunks
+                        chunk_bytes: 10 * 40 * 4,
+                        x_offset: 3,
+                        y0: &y0,
+                        y_offset,
+                        y_stride,
+                        accumulate,
+                    };
+                    case.check(&format!("split matmul m={rows_m} add={accumulate}"));
+                }
             }
         }
     }
@@ -96,21 +216,26 @@ fn matmul_split_weights() {
 /// weights (relative 2^-11 per weight), stated tolerance 2e-3 x max|y|.
 #[test]
 fn matmul_f16_against_f32_weights() {
-    let (m, n, k) = (4, 64, 256);
+    let (n, k) = (64, 256);
     let mut rng = Rng::new(3);
-    let x = rng.vec(m * k, 1.0);
     let w = rng.vec(n * k, 1.0);
-    let want = linear(&x, &w, None, m, n, k);
-    let got = gpu_linear(KernelFamily::RegisterBlocked, WeightFormat::F16, &x, &w, None, (m, n, k), u64::MAX);
-    assert_close("f16 vs f32 weights", &got, &want, 2e-3);
+    for m in [1, 4] {
+        let x = rng.vec(m * k, 1.0);
+        let want = linear(&x, &w, None, m, n, k);
+        let y0 = vec![0.0; m * n];
+        for policy in policies() {
+            let got = dense(policy, WeightFormat::F16, &x, &w, None, (m, n, k), &y0).run();
+            assert_close(&format!("f16 vs f32 weights m={m} {policy:?}"), &got, &want, 2e-3);
+        }
+    }
 }
 
 /// The real 7B shapes (release mode): q/k/v/o 4096x4096, MLP 11008x4096 and 4096x11008,
-/// and the 32000x4096 f16 LM head, which exceeds lavapipe's 128 MiB binding and is split.
+/// and the 32000x4096 f16 LM head, which exceeds lavapipe's 128 MiB binding and is split,
+/// under the context's own policy.
 #[test]
 fn matmul_7b_shapes() {
     let mut rng = Rng::new(4);
-    let ctx = ctx();
     let cases = [
         (1, 4096, 4096, WeightFormat::F16),
         (4, 11008, 4096, WeightFormat::F16),
@@ -120,9 +245,7 @@ fn matmul_7b_shapes() {
     for (m, n, k, format) in cases {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 0.05);
-        let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
-        let want = linear(&x, &w_stored, None, m, n, k);
-        let got = gpu_linear(ctx.policy.family, format, &x, &w, None, (m, n, k), u64::MAX);
-        assert_close(&format!("7B matmul {m}x{n}x{k} {format:?}"), &got, &want, 1e-5);
+        let y0 = vec![0.0; m * n];
+        dense(ctx().policy, format, &x, &w, None, (m, n, k), &y0).check(&format!("7B matmul {m}x{n}x{k}"));
     }
 }

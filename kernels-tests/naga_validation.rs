@@ -23,9 +23,11 @@ pub fn module_and_info(src: KernelModule) -> (naga::Module, naga::valid::ModuleI
         let (file, file_line) = composition.locate(line);
         panic!("{name} ({file}:{file_line}): {}", e.emit_to_string(&text))
     });
-    let info = // The one capability beyond the WebGPU baseline: unpack2x16float for packed f16 weights
-    // (wgpu DownlevelFlags::SHADER_F16_IN_F32, offered by Vulkan, Metal, DX12 and GL 4.2+).
-    Validator::new(ValidationFlags::all(), Capabilities::SHADER_FLOAT16_IN_FLOAT32)
+    // The capabilities beyond the WebGPU baseline: unpack2x16float for packed f16 weights
+    // (wgpu DownlevelFlags::SHADER_F16_IN_F32, offered by Vulkan, Metal, DX12 and GL 4.2+),
+    // and subgroup arithmetic in compute shaders for the matrix-vector reduction where the
+    // adapter offers SUBGROUP (the policy runs the tree elsewhere).
+    let info = Validator::new(ValidationFlags::all(), Capabilities::SHADER_FLOAT16_IN_FLOAT32 | Capabilities::SUBGROUP)
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name}: validation failed: {}", e.emit_to_string(&text)));
     (module, info)

@@ -1,45 +1,4 @@
-// Y = X W^T + b, the PyTorch Linear convention: X [M, K] f32 row-major, W [N, K] (f32 or
-// packed f16, see weights_*.wgsl, composed in front of this file), b [N], Y [M, N] f32.
-// `y_offset` / `bias_offset` let one dispatch cover a row-chunk of a split weight (its
-// output columns start at y_offset) or write straight into a KV-cache slot.
-struct Params {
-    m: u32,
-    n: u32,
-    k: u32,
-    has_bias: u32,
-    x_stride: u32,
-    w_stride: u32,
-    y_stride: u32,
-    y_offset: u32,
-    bias_offset: u32,
-    x_offset: u32,
-    _pad0: u32,
-    _pad1: u32,
-}
-
-@group(0) @binding(0) var<uniform> p: Params;
-@group(0) @binding(2) var<storage, read> x: array<f32>;
-@group(0) @binding(3) var<storage, read> bias: array<f32>;
-@group(0) @binding(4) var<storage, read_write> y: array<f32>;
-
-fn x4(row: u32, k: u32) -> vec4<f32> {
-    let i = p.x_offset + row * p.x_stride + k;
-    return vec4<f32>(x[i], x[i + 1u], x[i + 2u], x[i + 3u]);
-}
-
-fn x1(row: u32, k: u32) -> f32 {
-    return x[p.x_offset + row * p.x_stride + k];
-}
-
-fn store(row: u32, col: u32, acc: f32) {
-    if (row < p.m && col < p.n) {
-        var v = acc;
-        if (p.has_bias != 0u) {
-            v = v + bias[p.bias_offset + col];
-        }
-        y[p.y_offset + row * p.y_stride + col] = v;
-    }
-}
+// Matrix products Y = X W^T + b over the operands of linear_io.wgsl (composed in front).
 
 // ---- Register-blocked variant: no workgroup memory, no barriers (fastest on lavapipe).
 // 8x8 invocations, each computing a 4x4 block of Y: a workgroup covers 32 rows x 32 cols.

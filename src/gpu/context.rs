@@ -164,8 +164,9 @@ impl GpuContext {
         let limits = adapter.limits();
         let offered = adapter.features();
         // Weights are stored as f16 packed in u32 and unpacked with `unpack2x16float`, which is
-        // core WGSL, so SHADER_F16 is not required; SUBGROUP is not used by any kernel yet.
-        let features = offered & wgpu::Features::TIMESTAMP_QUERY;
+        // core WGSL, so SHADER_F16 is not required; SUBGROUP, where offered, serves the
+        // matrix-vector reduction (policy.rs).
+        let features = offered & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ragdrive"),
             required_features: features,
@@ -175,7 +176,8 @@ impl GpuContext {
             trace: wgpu::Trace::Off,
         }))
         .with_context(|| format!("creating a device on adapter `{}`", summary.name))?;
-        let policy = KernelPolicy::from_env(adapter.get_info().device_type)?;
+        let policy =
+            KernelPolicy::from_env(adapter.get_info().device_type, features.contains(wgpu::Features::SUBGROUP))?;
         let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY)
             && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
         Ok(Self {
@@ -201,12 +203,13 @@ impl GpuContext {
     /// One line saying what the engine runs on and how.
     pub fn describe(&self) -> String {
         format!(
-            "adapter {} `{}` ({}, {}), kernels: {:?}, f16 weights: {}, timestamps: {}",
+            "adapter {} `{}` ({}, {}), kernels: {:?}, matvec: {:?}, f16 weights: {}, timestamps: {}",
             self.adapter.index,
             self.adapter.name,
             self.adapter.backend,
             self.adapter.device_type,
             self.policy.family,
+            self.policy.matvec,
             if self.adapter.f16_weights { "packed, unpack2x16float" } else { "unavailable (f32 only)" },
             if self.timestamps { "on" } else { "off" }
         )

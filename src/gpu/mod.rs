@@ -13,6 +13,6 @@ pub mod timer;
 pub use buffer::GpuBuffer;
 pub use context::{AdapterSummary, GpuContext};
 pub use kernel::{Kernel, KernelModule};
-pub use policy::{AttentionKernel, KernelFamily, KernelPolicy};
+pub use policy::{AttentionKernel, KernelFamily, KernelPolicy, MatvecReduction};
 pub use recorder::Recorder;
 pub use shaders::WeightFormat;

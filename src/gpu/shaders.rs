@@ -90,6 +90,9 @@ pub enum WeightFormat {
 }
 
 impl WeightFormat {
+    /// Every format, in the order of [`WEIGHT_VARIANTS`] (the kernel tests run each).
+    pub const ALL: &'static [WeightFormat] = &[Self::F32, Self::F16];
+
     /// The name of this format's entry in [`WEIGHT_VARIANTS`].
     pub const fn variant_name(self) -> &'static str {
         match self {

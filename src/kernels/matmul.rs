@@ -1,5 +1,6 @@
-//! `Y = X W^T + b` (PyTorch Linear): tiled / register-blocked matmul and a matrix-vector path
-//! for one-row decode, run once per row-chunk of W.
+//! `Y = X W^T + b` (PyTorch Linear): tiled / register-blocked matmul and a coalesced
+//! matrix-vector kernel for one-row decode, run once per row-chunk of W; optionally added
+//! to Y (a residual add fused into the store).
 
 use anyhow::{bail, Result};
 
@@ -7,7 +8,7 @@ use super::matrix::Matrix;
 use super::views::{u32_of, Rows};
 use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
 use crate::gpu::shaders::{wgsl, WEIGHT_VARIANTS};
-use crate::gpu::{GpuBuffer, KernelFamily, Recorder};
+use crate::gpu::{GpuBuffer, KernelFamily, KernelPolicy, MatvecReduction, Recorder};
 
 kernel_params! {
     struct Params {
@@ -21,8 +22,8 @@ kernel_params! {
         y_offset: u32,
         bias_offset: u32,
         x_offset: u32,
+        accumulate: u32,
         _pad0: u32,
-        _pad1: u32,
     }
 }
 
@@ -30,13 +31,16 @@ kernel_params! {
 /// without one) and writes `y`.
 const OPERANDS: &[&str] = &["w", "x", "bias", "y"];
 
+const BINDINGS: &[Binding] =
+    &[Binding::read("w", 1), Binding::read("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)];
+
 /// The matmul over the extent [N, M] (output columns along x, rows along y), one variant
 /// per weight format.
 pub const MATMUL: Kernel = Kernel {
     name: "matmul",
-    sources: &[wgsl!("matmul.wgsl")],
+    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matmul.wgsl")],
     params: Params::LAYOUT,
-    bindings: &[Binding::read("w", 1), Binding::read("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)],
+    bindings: BINDINGS,
     entries: &[
         // 8x8 invocations, 4x4 outputs each.
         Entry::planar("mm_register", [8, 8, 1], [32, 32], OPERANDS),
@@ -50,29 +54,64 @@ pub const MATMUL: Kernel = Kernel {
     variants: WEIGHT_VARIANTS,
 };
 
-/// The entry point of a matmul: the family and whether it is the M = 1 path.
-fn entry_point(family: KernelFamily, m: usize) -> &'static str {
-    match (family, m == 1) {
-        (KernelFamily::RegisterBlocked, false) => "mm_register",
-        (KernelFamily::Tiled, false) => "mm_tiled",
-        (KernelFamily::RegisterBlocked, true) => "mv_register",
-        (KernelFamily::Tiled, true) => "mv_tiled",
+/// Output rows one matrix-vector workgroup computes (`MV_ROWS` in matvec.wgsl).
+const MATVEC_ROWS: u32 = 4;
+
+/// The matrix-vector product (M = 1) over the extent N, reduced with subgroup operations
+/// (matvec.wgsl, docs/kernels.md).
+pub const MATVEC_SUBGROUP: Kernel = Kernel {
+    name: "matvec_subgroup",
+    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matvec.wgsl"), wgsl!("matvec_subgroup.wgsl")],
+    params: Params::LAYOUT,
+    bindings: BINDINGS,
+    entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
+    variants: WEIGHT_VARIANTS,
+};
+
+/// [`MATVEC_SUBGROUP`] with a workgroup-memory tree reduction instead.
+pub const MATVEC_TREE: Kernel = Kernel {
+    name: "matvec_tree",
+    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matvec.wgsl"), wgsl!("matvec_tree.wgsl")],
+    params: Params::LAYOUT,
+    bindings: BINDINGS,
+    entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
+    variants: WEIGHT_VARIANTS,
+};
+
+/// The kernel and entry point of a matmul of `m` rows under `policy`.
+fn entry_point(policy: &KernelPolicy, m: usize) -> (&'static Kernel, &'static str) {
+    match (m == 1, policy.matvec, policy.family) {
+        (true, MatvecReduction::Subgroup, _) => (&MATVEC_SUBGROUP, "matvec"),
+        (true, MatvecReduction::Tree, _) => (&MATVEC_TREE, "matvec"),
+        (true, MatvecReduction::Old, KernelFamily::RegisterBlocked) => (&MATMUL, "mv_register"),
+        (true, MatvecReduction::Old, KernelFamily::Tiled) => (&MATMUL, "mv_tiled"),
+        (false, _, KernelFamily::RegisterBlocked) => (&MATMUL, "mm_register"),
+        (false, _, KernelFamily::Tiled) => (&MATMUL, "mm_tiled"),
     }
 }
 
 /// Records `y = x w^T (+ bias)` for x [M, K] and w [N, K]; y gets N columns of each row.
 pub fn linear(rec: &mut Recorder, x: Rows, w: &Matrix, bias: Option<&GpuBuffer>, y: Rows) -> Result<()> {
-    linear_with(rec, rec.ctx().policy.family, x, w, bias, y)
+    let policy = rec.ctx().policy;
+    linear_with(rec, &policy, x, w, bias, y, false)
 }
 
-/// [`linear`] with an explicit kernel family (tests cover every variant).
+/// Records `y += x w^T (+ bias)`: [`linear`] with the residual add fused into the store.
+pub fn linear_add(rec: &mut Recorder, x: Rows, w: &Matrix, bias: Option<&GpuBuffer>, y: Rows) -> Result<()> {
+    let policy = rec.ctx().policy;
+    linear_with(rec, &policy, x, w, bias, y, true)
+}
+
+/// [`linear`] (or, with `accumulate`, [`linear_add`]) under an explicit kernel policy: tests
+/// and benchmarks cover every family and matrix-vector reduction.
 pub fn linear_with(
     rec: &mut Recorder,
-    family: KernelFamily,
+    policy: &KernelPolicy,
     x: Rows,
     w: &Matrix,
     bias: Option<&GpuBuffer>,
     y: Rows,
+    accumulate: bool,
 ) -> Result<()> {
     x.check(w.cols, "matmul input")?;
     y.check(w.rows, "matmul output")?;
@@ -85,8 +124,8 @@ pub fn linear_with(
         }
     }
     let dummy = rec.ctx().dummy();
-    let entry = entry_point(family, x.rows);
-    let module = MATMUL.variant(w.format.variant_name());
+    let (kernel, entry) = entry_point(policy, x.rows);
+    let module = kernel.variant(w.format.variant_name());
     for chunk in &w.chunks {
         let n = chunk.rows;
         let params = Params {
@@ -100,6 +139,7 @@ pub fn linear_with(
             y_offset: u32_of(y.offset + chunk.row0, "y offset")?,
             bias_offset: u32_of(chunk.row0, "bias offset")?,
             x_offset: u32_of(x.offset, "x offset")?,
+            accumulate: accumulate as u32,
             ..Default::default()
         };
         rec.dispatch(

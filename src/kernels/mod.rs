@@ -34,6 +34,8 @@ pub const ALL: &[&Kernel] = &[
     &im2col::IM2COL,
     &l2norm::L2NORM,
     &matmul::MATMUL,
+    &matmul::MATVEC_SUBGROUP,
+    &matmul::MATVEC_TREE,
     &norm::NORM,
     &rope::ROPE,
     &topk::TOPK,

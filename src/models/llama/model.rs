@@ -6,8 +6,8 @@
 //!   K[pos0..] = h Wk^T, V[pos0..] = h Wv^T  written straight into the cache [ctx, kv_heads * head_dim]
 //!   rope(q), rope(K[pos0..])                rotate-half, positions pos0 + t
 //!   a = attention(q, K[..pos0+T], V)        causal, grouped-query
-//!   x += a Wo^T
-//!   h = rms_norm(x); x += Wd^T (silu(h Wg^T) * (h Wu^T))
+//!   x += a Wo^T                             the add fused into the matmul's store
+//!   h = rms_norm(x); x += Wd^T (silu(h Wg^T) * (h Wu^T))   (likewise)
 //! then logits = rms_norm(x) Wlm^T for the rows that are asked for.
 
 use anyhow::{bail, Context, Result};
@@ -15,9 +15,9 @@ use anyhow::{bail, Context, Result};
 use super::config::LlamaConfig;
 use crate::gpu::{GpuBuffer, GpuContext, Recorder};
 use crate::kernels::attention::{attention, Attention, Strided};
-use crate::kernels::elementwise::{add_inplace, silu_mul};
+use crate::kernels::elementwise::silu_mul;
 use crate::kernels::embedding::embedding;
-use crate::kernels::matmul::linear;
+use crate::kernels::matmul::{linear, linear_add};
 use crate::kernels::norm::rms_norm;
 use crate::kernels::rope::{rope, RopeTable};
 use crate::kernels::{Matrix, Rows, Span};
@@ -68,7 +68,6 @@ struct Scratch {
     h: GpuBuffer,
     q: GpuBuffer,
     attn: GpuBuffer,
-    tmp: GpuBuffer,
     gate: GpuBuffer,
     up: GpuBuffer,
     act: GpuBuffer,
@@ -239,7 +238,6 @@ impl Llama {
             h: ctx.scratch(n * h)?,
             q: ctx.scratch(n * qw)?,
             attn: ctx.scratch(n * qw)?,
-            tmp: ctx.scratch(n * h)?,
             gate: ctx.scratch(n * cfg.intermediate_size)?,
             up: ctx.scratch(n * cfg.intermediate_size)?,
             act: ctx.scratch(n * cfg.intermediate_size)?,
@@ -272,15 +270,13 @@ impl Llama {
                     scale: 1.0 / (cfg.head_dim as f32).sqrt(),
                 },
             )?;
-            linear(rec, Rows::dense(&s.attn, n, qw), &layer.o, None, Rows::dense(&s.tmp, n, h))?;
-            add_inplace(rec, n * h, Span::of(&s.tmp), Span::of(x))?;
+            linear_add(rec, Rows::dense(&s.attn, n, qw), &layer.o, None, Rows::dense(x, n, h))?;
             rms_norm(rec, Rows::dense(x, n, h), h, &layer.mlp_norm, cfg.rms_norm_eps, &s.h)?;
             let i = cfg.intermediate_size;
             linear(rec, Rows::dense(&s.h, n, h), &layer.gate, None, Rows::dense(&s.gate, n, i))?;
             linear(rec, Rows::dense(&s.h, n, h), &layer.up, None, Rows::dense(&s.up, n, i))?;
             silu_mul(rec, n * i, Span::of(&s.gate), Span::of(&s.up), Span::of(&s.act))?;
-            linear(rec, Rows::dense(&s.act, n, i), &layer.down, None, Rows::dense(&s.tmp, n, h))?;
-            add_inplace(rec, n * h, Span::of(&s.tmp), Span::of(x))?;
+            linear_add(rec, Rows::dense(&s.act, n, i), &layer.down, None, Rows::dense(x, n, h))?;
         }
         cache.len = pos0 + n;
         Ok(())
