@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use ragdrive::gpu::{GpuContext, KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
+use ragdrive::gpu::{GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul};
 use ragdrive::kernels::matmul::{linear, linear_with};
@@ -92,12 +92,6 @@ fn bench_matvec(ctx: &GpuContext) {
         choices.push(("subgroup", KernelPolicy { matvec: MatvecReduction::Subgroup, ..ctx.policy }));
     }
     choices.push(("tree", KernelPolicy { matvec: MatvecReduction::Tree, ..ctx.policy }));
-    choices.push((
-        "old register",
-        KernelPolicy { matvec: MatvecReduction::Old, family: KernelFamily::RegisterBlocked, ..ctx.policy },
-    ));
-    choices
-        .push(("old tiled", KernelPolicy { matvec: MatvecReduction::Old, family: KernelFamily::Tiled, ..ctx.policy }));
     for (n, k) in [(4096, 4096), (11008, 4096)] {
         for format in [WeightFormat::F16, WeightFormat::F32] {
             let wm = Matrix::upload(ctx, &rand_vec(n * k, 2), n, k, format).unwrap();

@@ -25,8 +25,6 @@ pub enum MatvecReduction {
     Subgroup,
     /// A tree in workgroup memory, for adapters without subgroups.
     Tree,
-    /// TEMPORARY for measurement
-    Old,
 }
 
 /// Which attention kernel runs a dispatch.
@@ -95,7 +93,6 @@ impl KernelPolicy {
                 bail!("RAGDRIVE_MATVEC=subgroup, but this adapter offers no subgroup operations: use `tree`")
             }
             Some("tree") => MatvecReduction::Tree,
-            Some("old") => MatvecReduction::Old,
             Some(other) => bail!("RAGDRIVE_MATVEC must be `subgroup` or `tree`, got `{other}`"),
             None if subgroups => MatvecReduction::Subgroup,
             None => MatvecReduction::Tree,

@@ -46,16 +46,12 @@ pub const MATMUL: Kernel = Kernel {
         Entry::planar("mm_register", [8, 8, 1], [32, 32], OPERANDS),
         // 16x16 invocations, 4x4 outputs each, K staged through workgroup memory.
         Entry::planar("mm_tiled", [16, 16, 1], [64, 64], OPERANDS),
-        // M = 1: one output value per invocation.
-        Entry::linear("mv_register", [64, 1, 1], [64, 1], OPERANDS),
-        // M = 1: four output values per workgroup, reduced over K.
-        Entry::linear("mv_tiled", [64, 1, 1], [4, 1], OPERANDS),
     ],
     variants: WEIGHT_VARIANTS,
 };
 
 /// Output rows one matrix-vector workgroup computes (`MV_ROWS` in matvec.wgsl).
-const MATVEC_ROWS: u32 = 4;
+const MATVEC_ROWS: u32 = 8;
 
 /// The matrix-vector product (M = 1) over the extent N, reduced with subgroup operations
 /// (matvec.wgsl, docs/kernels.md).
@@ -83,8 +79,6 @@ fn entry_point(policy: &KernelPolicy, m: usize) -> (&'static Kernel, &'static st
     match (m == 1, policy.matvec, policy.family) {
         (true, MatvecReduction::Subgroup, _) => (&MATVEC_SUBGROUP, "matvec"),
         (true, MatvecReduction::Tree, _) => (&MATVEC_TREE, "matvec"),
-        (true, MatvecReduction::Old, KernelFamily::RegisterBlocked) => (&MATMUL, "mv_register"),
-        (true, MatvecReduction::Old, KernelFamily::Tiled) => (&MATMUL, "mv_tiled"),
         (false, _, KernelFamily::RegisterBlocked) => (&MATMUL, "mm_register"),
         (false, _, KernelFamily::Tiled) => (&MATMUL, "mm_tiled"),
     }
