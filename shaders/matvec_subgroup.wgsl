@@ -1,8 +1,9 @@
 // The matrix-vector entry point (matvec.wgsl) reduced with subgroupAdd (wgpu feature
 // SUBGROUP): each subgroup sums its invocations' partials, then the first MV_ROWS
 // invocations add the subgroups' sums from workgroup memory. The subgroup size is the
-// adapter's (lavapipe: 8 at 256 bits, 4 at 128; GPUs 16 to 64), read at run time; 64 is a
-// multiple of every size wgpu allows, so every subgroup is full.
+// adapter's (8 on lavapipe on AVX2 hosts, docs/lavapipe.md), never assumed: the number of
+// subgroups comes from `num_subgroups`. wgpu allows sizes from 4 to 128; 64 is a multiple
+// of each size up to 64, and a larger subgroup simply holds the whole workgroup.
 var<workgroup> mv_sums: array<array<f32, MV_ROWS>, MV_LANES>;
 
 @compute @workgroup_size(64, 1, 1)

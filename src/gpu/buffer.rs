@@ -136,33 +136,66 @@ impl GpuContext {
         Ok(())
     }
 
-    /// Reads `len` 4-byte values starting at element `offset` back to the host.
+    /// Reads `len` 4-byte values starting at element `offset` back to the host (one copy
+    /// submitted on its own, then a wait).
     pub fn read<T: bytemuck::Pod>(&self, src: &GpuBuffer, offset: usize, len: usize) -> Result<Vec<T>> {
-        if std::mem::size_of::<T>() != 4 {
-            bail!("read expects 4-byte elements");
-        }
+        let mut encoder = self.device.create_command_encoder(&Default::default());
+        let back = ReadBack::record(self, &mut encoder, src, offset, len)?;
+        let index = self.queue.submit([encoder.finish()]);
+        back.wait(self, index)
+    }
+}
+
+/// Values being copied from a GPU buffer into a host-mappable one, by a copy recorded into
+/// some submission (`Recorder::read_back` puts it into the same submit as the work that
+/// produces them).
+pub struct ReadBack {
+    staging: Option<wgpu::Buffer>,
+}
+
+impl ReadBack {
+    /// Records the copy of `len` 4-byte values at element `offset` of `src` into `encoder`.
+    pub(crate) fn record(
+        ctx: &GpuContext,
+        encoder: &mut wgpu::CommandEncoder,
+        src: &GpuBuffer,
+        offset: usize,
+        len: usize,
+    ) -> Result<Self> {
         if offset + len > src.len {
             bail!("read of {len} values at {offset} past the end of a buffer of {}", src.len);
         }
         if len == 0 {
-            return Ok(Vec::new());
+            return Ok(Self { staging: None });
         }
         let bytes = len as u64 * 4;
-        let staging = self.device.create_buffer(&wgpu::BufferDescriptor {
+        let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: bytes,
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let mut encoder = self.device.create_command_encoder(&Default::default());
         encoder.copy_buffer_to_buffer(src.raw(), offset as u64 * 4, &staging, 0, bytes);
-        self.queue.submit([encoder.finish()]);
+        Ok(Self { staging: Some(staging) })
+    }
+
+    /// The values, once `submission` (the one holding the copy) has run; later submissions
+    /// may still be running.
+    pub fn wait<T: bytemuck::Pod>(self, ctx: &GpuContext, submission: wgpu::SubmissionIndex) -> Result<Vec<T>> {
+        if std::mem::size_of::<T>() != 4 {
+            bail!("read expects 4-byte elements");
+        }
+        let Some(staging) = self.staging else {
+            return Ok(Vec::new());
+        };
         let slice = staging.slice(..);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.wait()?;
+        ctx.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
+            .map_err(|e| anyhow!("waiting for the GPU: {e}"))?;
         rx.recv()
             .map_err(|_| anyhow!("the GPU dropped a read-back"))?
             .map_err(|e| anyhow!("mapping a read-back buffer: {e}"))?;

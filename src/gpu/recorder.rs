@@ -5,7 +5,7 @@
 
 use anyhow::{anyhow, bail, Result};
 
-use super::buffer::GpuBuffer;
+use super::buffer::{GpuBuffer, ReadBack};
 use super::context::GpuContext;
 use super::kernel::{Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PARAMS_SLOT};
 use super::timer::PassQueries;
@@ -184,19 +184,30 @@ impl<'a> Recorder<'a> {
         self.pass = Some(begin_pass(encoder, self.queries.as_mut()));
     }
 
-    /// Submits everything recorded, in one command buffer.
-    pub fn submit(mut self) -> Result<()> {
+    /// Copies `len` 4-byte values of `src` at element `offset` back to the host, in stream
+    /// order: the values are ready once this recording's submission has run
+    /// ([`ReadBack::wait`] with the index [`Recorder::submit`] returns).
+    pub fn read_back(&mut self, src: &GpuBuffer, offset: usize, len: usize) -> Result<ReadBack> {
+        self.pass = None;
+        let encoder = self.encoder.as_mut().expect("encoder open while recording");
+        let back = ReadBack::record(self.ctx, encoder, src, offset, len)?;
+        self.pass = Some(begin_pass(encoder, self.queries.as_mut()));
+        Ok(back)
+    }
+
+    /// Submits everything recorded, in one command buffer; the index says when it has run.
+    pub fn submit(mut self) -> Result<wgpu::SubmissionIndex> {
         self.pass = None;
         for (buffer, bytes) in &self.arenas {
             self.ctx.queue.write_buffer(buffer, 0, bytes);
         }
         let mut encoder = self.encoder.take().expect("encoder present");
         let timestamps = self.queries.as_ref().and_then(|q| q.resolve(self.ctx, &mut encoder));
-        self.ctx.queue.submit([encoder.finish()]);
+        let index = self.ctx.queue.submit([encoder.finish()]);
         if let (Some(timer), Some(t)) = (&self.ctx.timer, timestamps) {
             timer.push(t);
         }
-        Ok(())
+        Ok(index)
     }
 }
 

@@ -1,14 +1,16 @@
 //! A decoding session: a model, its KV cache, and the token ids generated on the GPU.
 //! Prefill takes a sequence of segments (token ids, or embedding rows such as projected
-//! video features); decode feeds each chosen token back without leaving the GPU, and only
-//! the chosen id is read back per step (greedy). Sampling with a temperature reads the
-//! last logits row back and samples on the host with a seeded RNG.
+//! video features); decode feeds each chosen token back without leaving the GPU: a greedy
+//! step (logits, argmax, embedding of the chosen id, decoder) is one submit that also copies
+//! the chosen id back, and the following step is recorded and submitted while it runs (its
+//! inputs are all on the GPU), so the host waits only for the id. Sampling with a
+//! temperature reads the last logits row back and samples on the host with a seeded RNG.
 
 use anyhow::{bail, Result};
 use ragdrive_core::rng::SplitMix64;
 
 use super::model::{KvCache, Llama};
-use crate::gpu::{GpuBuffer, GpuContext, Recorder};
+use crate::gpu::{GpuBuffer, GpuContext, ReadBack, Recorder};
 use crate::kernels::argmax::{argmax, NON_FINITE};
 
 /// One part of a prompt.
@@ -83,6 +85,15 @@ fn non_finite_logits(pos: usize) -> String {
     )
 }
 
+/// A submitted greedy step: it chooses the token at `pos` from the previous step's last
+/// hidden row, runs it through the decoder into `x1` (and the cache) and copies the id back.
+struct Step {
+    pos: usize,
+    x1: GpuBuffer,
+    id: ReadBack,
+    submitted: wgpu::SubmissionIndex,
+}
+
 pub struct Session<'m> {
     pub ctx: &'m GpuContext,
     pub model: &'m Llama,
@@ -91,6 +102,10 @@ pub struct Session<'m> {
     ids: GpuBuffer,
     /// Hidden states of the last prefill/decode step (its last row gives the next logits).
     last: Option<(GpuBuffer, usize)>,
+    /// The greedy step after the last chosen token, submitted ahead while that token's step
+    /// ran; used by the next `next_token` unless the context changed since (then its
+    /// writes past `cache.len` are simply overwritten, in queue order).
+    ahead: Option<Step>,
     rng: SplitMix64,
     sampling: Sampling,
 }
@@ -110,6 +125,7 @@ impl<'m> Session<'m> {
             cache: model.new_cache(ctx, context)?,
             ids: ctx.zeros(context + 1)?,
             last: None,
+            ahead: None,
             rng: SplitMix64::new(sampling.seed),
             sampling,
         })
@@ -127,6 +143,7 @@ impl<'m> Session<'m> {
     pub fn rewind(&mut self, len: usize) {
         self.cache.truncate(len);
         self.last = None;
+        self.ahead = None;
     }
 
     /// Appends segments to the context (one submit), ready to choose the next token.
@@ -145,6 +162,7 @@ impl<'m> Session<'m> {
                 self.cache.context
             );
         }
+        self.ahead = None;
         let x = ctx.scratch(n * h)?;
         let mut rec = Recorder::new(ctx);
         let mut row = 0;
@@ -200,46 +218,71 @@ impl<'m> Session<'m> {
 
     /// Chooses the next token after the last step and appends it to the context.
     pub fn next_token(&mut self) -> Result<u32> {
+        self.choose(true)
+    }
+
+    /// [`Session::next_token`]; greedy with `lookahead`, the step after it is submitted
+    /// while this one runs.
+    fn choose(&mut self, lookahead: bool) -> Result<u32> {
         let (x, n) = self.last.take().ok_or_else(|| anyhow::anyhow!("no prefill yet"))?;
         let pos = self.cache.len;
         if pos >= self.cache.context {
             bail!("the context of {} tokens is full", self.cache.context);
         }
-        let v = self.model.cfg.vocab_size;
-        let h = self.model.cfg.hidden_size;
-        let logits = self.ctx.scratch(v)?;
-        let x1 = self.ctx.scratch(h)?;
-        let mut rec = Recorder::new(self.ctx);
-        self.model.record_logits(self.ctx, &mut rec, &x, n - 1, 1, &logits)?;
-        let token = if self.sampling.temperature == 0.0 {
-            // Greedy: choose, embed and run the token in one submit; the id never has to
-            // come back before the next step, it is read once the step has run.
+        if self.sampling.temperature == 0.0 {
             // A non-finite row is flagged in the id itself; its step runs on an embedding the
             // gather leaves unwritten, and is undone below.
-            argmax(&mut rec, &logits, 0, v, &self.ids, pos)?;
-            self.record_feed(&mut rec, pos, &x1)?;
-            rec.submit()?;
-            let t = self.ctx.read::<u32>(&self.ids, pos, 1)?[0];
+            let step = match self.ahead.take() {
+                Some(step) if step.pos == pos => step,
+                _ => self.submit_greedy(pos, &x, n - 1)?,
+            };
+            self.cache.len = pos + 1;
+            if lookahead && pos + 1 < self.cache.context {
+                let next = self.submit_greedy(pos + 1, &step.x1, 0)?;
+                self.cache.truncate(pos + 1);
+                self.ahead = Some(next);
+            }
+            let t = step.id.wait::<u32>(self.ctx, step.submitted)?[0];
             if t == NON_FINITE {
+                self.ahead = None;
                 self.cache.truncate(pos);
                 bail!(non_finite_logits(pos));
             }
-            t
-        } else {
-            rec.submit()?;
-            let row = self.ctx.read::<f32>(&logits, 0, v)?;
-            if row.iter().any(|l| !l.is_finite()) {
-                bail!(non_finite_logits(pos));
-            }
-            let t = sample(&row, self.sampling.temperature, self.sampling.top_p, &mut self.rng);
-            self.ctx.write(&self.ids, pos, &[t])?;
-            let mut rec = Recorder::new(self.ctx);
-            self.record_feed(&mut rec, pos, &x1)?;
-            rec.submit()?;
-            t
-        };
+            self.last = Some((step.x1, 1));
+            return Ok(t);
+        }
+        let v = self.model.cfg.vocab_size;
+        let logits = self.ctx.scratch(v)?;
+        let mut rec = Recorder::new(self.ctx);
+        self.model.record_logits(self.ctx, &mut rec, &x, n - 1, 1, &logits)?;
+        rec.submit()?;
+        let row = self.ctx.read::<f32>(&logits, 0, v)?;
+        if row.iter().any(|l| !l.is_finite()) {
+            bail!(non_finite_logits(pos));
+        }
+        let t = sample(&row, self.sampling.temperature, self.sampling.top_p, &mut self.rng);
+        self.ctx.write(&self.ids, pos, &[t])?;
+        let x1 = self.ctx.scratch(self.model.cfg.hidden_size)?;
+        let mut rec = Recorder::new(self.ctx);
+        self.record_feed(&mut rec, pos, &x1)?;
+        rec.submit()?;
         self.last = Some((x1, 1));
-        Ok(token)
+        Ok(t)
+    }
+
+    /// Submits the greedy step for position `pos` (the cache holding `pos` positions): the
+    /// logits of row `row` of `x`, their argmax into `ids[pos]`, that token through the
+    /// decoder, and the copy of the id back, in one submit.
+    fn submit_greedy(&mut self, pos: usize, x: &GpuBuffer, row: usize) -> Result<Step> {
+        let logits = self.ctx.scratch(self.model.cfg.vocab_size)?;
+        let x1 = self.ctx.scratch(self.model.cfg.hidden_size)?;
+        let mut rec = Recorder::new(self.ctx);
+        self.model.record_logits(self.ctx, &mut rec, x, row, 1, &logits)?;
+        argmax(&mut rec, &logits, 0, self.model.cfg.vocab_size, &self.ids, pos)?;
+        self.record_feed(&mut rec, pos, &x1)?;
+        let id = rec.read_back(&self.ids, pos, 1)?;
+        let submitted = rec.submit()?;
+        Ok(Step { pos, x1, id, submitted })
     }
 
     /// Records the token whose id sits at `ids[pos]`: its embedding, gathered from the id on
@@ -263,7 +306,8 @@ impl<'m> Session<'m> {
             if self.cache.len >= self.cache.context {
                 bail!("the context of {} tokens filled up after {} generated tokens", self.cache.context, out.len());
             }
-            let t = self.next_token()?;
+            // No step ahead after the last token allowed.
+            let t = self.choose(out.len() + 1 < max_new)?;
             out.push(t);
             on_token(t);
             if stop_ids.contains(&t) || stop(&out) {
