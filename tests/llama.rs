@@ -100,6 +100,34 @@ fn kv_cache_decode_equals_full_sequence() {
     assert_eq!(got.len(), r.ids.len() * v);
 }
 
+/// Greedy steps submitted ahead (each `next_token` submits the following step before it
+/// waits for its own id) give transformers' greedy tokens, and a step left in flight is
+/// harmless when the context is rewound, prefilled or generated from instead.
+#[test]
+fn greedy_steps_ahead_match_transformers_across_rewinds() {
+    let dir = fixture("llama/f32-gqa");
+    let r = reference(&dir);
+    assert!(r.greedy.len() >= 4, "the fixture's greedy continuation is too short for this test");
+    let lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).unwrap();
+    let mut s = Session::new(ctx(), &lm.model, 64, Sampling::default()).unwrap();
+    s.prefill(&[Segment::Tokens(&r.ids)]).unwrap();
+    let n = r.ids.len();
+    let first: Vec<u32> = (0..3).map(|_| s.next_token().unwrap()).collect();
+    assert_eq!(first, r.greedy[..3], "greedy tokens with steps submitted ahead");
+    assert_eq!(s.len(), n + 3);
+    // Back to one generated token (the step ahead for position n + 3 is still in flight),
+    // then feed the second token by prefill: the third must come again.
+    s.rewind(n + 1);
+    s.prefill(&[Segment::Tokens(&r.greedy[1..2])]).unwrap();
+    assert_eq!(s.next_token().unwrap(), r.greedy[2], "after a rewind over a step ahead");
+    // generate with one token submits no step ahead; next_token continues from it.
+    assert_eq!(s.generate(1, &[], &|_| false, &mut |_| {}).unwrap(), r.greedy[3..4]);
+    assert_eq!(s.len(), n + 4);
+    if let Some(&fifth) = r.greedy.get(4) {
+        assert_eq!(s.next_token().unwrap(), fifth, "after generate");
+    }
+}
+
 #[test]
 fn tokenizer_matches_hf_probes() {
     let dir = fixture("llama/f32-gqa");
