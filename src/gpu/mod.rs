@@ -10,9 +10,9 @@ pub mod recorder;
 pub mod shaders;
 pub mod timer;
 
-pub use buffer::GpuBuffer;
+pub use buffer::{GpuBuffer, ReadBack};
 pub use context::{AdapterSummary, GpuContext};
 pub use kernel::{Kernel, KernelModule};
-pub use policy::{AttentionKernel, KernelFamily, KernelPolicy};
+pub use policy::{AttentionKernel, KernelFamily, KernelPolicy, MatvecReduction};
 pub use recorder::Recorder;
 pub use shaders::WeightFormat;
