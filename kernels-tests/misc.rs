@@ -1,7 +1,8 @@
-//! RoPE, patch embedding (im2col + matmul = Conv2d) and greedy argmax.
+//! RoPE, patch embedding (im2col + matmul = Conv2d), greedy argmax and the FMA peak kernel.
 
 use ragdrive::gpu::{Recorder, WeightFormat};
 use ragdrive::kernels::argmax::{argmax, NON_FINITE};
+use ragdrive::kernels::fma_peak::{self, fma_peak, FmaPeak};
 use ragdrive::kernels::im2col::{im2col, PatchGeometry};
 use ragdrive::kernels::matmul::linear;
 use ragdrive::kernels::rope::{rope, rope_angles, RopeTable};
@@ -147,4 +148,43 @@ fn argmax_flags_non_finite_rows() {
     argmax(&mut rec, &xb, 1, width, &out, 0).unwrap();
     rec.submit().unwrap();
     assert_eq!(ctx.read::<u32>(&out, 0, 1).unwrap()[0], 42, "non-finite values outside the row");
+}
+
+/// The peak kernel computes its chains (a = a * mul + add, 8 vec4 chains per invocation)
+/// as an f64 CPU loop does, over counts that leave partial workgroups and wrap the start
+/// pattern.
+#[test]
+fn fma_peak_matches_cpu_chains() {
+    let ctx = ctx();
+    for (invocations, iterations, mul, add) in [(1, 1, 0.5, 0.25), (255, 7, 0.999, 0.001), (2053, 100, -0.9, 0.3)] {
+        let run = FmaPeak { invocations, iterations, mul, add };
+        let out = ctx.scratch(invocations).unwrap();
+        let mut rec = Recorder::new(ctx);
+        fma_peak(&mut rec, &run, &out).unwrap();
+        rec.submit().unwrap();
+        let got = ctx.read::<f32>(&out, 0, invocations).unwrap();
+        let want: Vec<f32> = (0..invocations)
+            .map(|i| {
+                let mut sum = 0.0f64;
+                for chain in 0..fma_peak::CHAINS {
+                    for lane in 0..fma_peak::LANES {
+                        let mut a = FmaPeak::start(i, chain, lane) as f64;
+                        for _ in 0..iterations {
+                            a = a * mul as f64 + add as f64;
+                        }
+                        sum += a;
+                    }
+                }
+                sum as f32
+            })
+            .collect();
+        assert_close(&format!("fma_peak {invocations} x {iterations}"), &got, &want, 1e-5);
+        assert_eq!(run.flops(), 2.0 * (invocations * iterations * 32) as f64);
+    }
+    let mut rec = Recorder::new(ctx);
+    let small = ctx.scratch(4).unwrap();
+    let run = FmaPeak { invocations: 5, iterations: 1, mul: 1.0, add: 0.0 };
+    assert!(fma_peak(&mut rec, &run, &small).is_err(), "an output shorter than the invocations is an error");
+    let none = FmaPeak { invocations: 0, iterations: 1, mul: 1.0, add: 0.0 };
+    assert!(fma_peak(&mut rec, &none, &small).is_err(), "no work is an error");
 }

@@ -9,8 +9,8 @@ use ragdrive_core::errln;
 mod cli;
 
 use cli::{
-    adapters, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk, probe_vision, prompt,
-    retriever, tokenize,
+    adapters, bench, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk, probe_vision,
+    prompt, retriever, tokenize,
 };
 
 #[derive(Parser)]
@@ -27,6 +27,8 @@ struct Cli {
 enum Command {
     /// List the GPU adapters (and CPU adapters such as lavapipe) with their limits.
     Adapters(adapters::AdaptersArgs),
+    /// Measure prefill, decode, tower and retrieval rates on this adapter (like llama-bench).
+    Bench(bench::BenchArgs),
     /// Run RA-ICL on the bundled tiny model and held-out clips of two domains (offline).
     Demo(demo::DemoArgs),
     /// Continue a prompt with a language model.
@@ -107,6 +109,7 @@ fn run(cli: Cli) -> Result<()> {
     let adapter = cli.adapter.as_deref();
     match &cli.command {
         Command::Adapters(a) => adapters::run(a),
+        Command::Bench(a) => bench::run_bench(a, adapter),
         Command::Demo(a) => demo::run(a, adapter),
         Command::Generate(a) => generate::run(a, adapter),
         Command::Infer(a) => infer::run(a, adapter),

@@ -3,6 +3,7 @@
 //! tensor, with every header validated (`header`) and every tensor shape checked by name.
 
 mod header;
+pub mod random;
 
 use std::collections::HashMap;
 use std::fs::File;

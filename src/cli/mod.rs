@@ -5,6 +5,7 @@
 
 pub mod adapters;
 pub mod args;
+pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod generate;

@@ -7,6 +7,7 @@ pub mod argmax;
 pub mod attention;
 pub mod elementwise;
 pub mod embedding;
+pub mod fma_peak;
 pub mod im2col;
 pub mod l2norm;
 pub mod matmul;
@@ -31,6 +32,7 @@ pub const ALL: &[&Kernel] = &[
     &attention::ATTENTION_TILED,
     &elementwise::ELEMENTWISE,
     &embedding::EMBEDDING,
+    &fma_peak::FMA_PEAK,
     &im2col::IM2COL,
     &l2norm::L2NORM,
     &matmul::MATMUL,

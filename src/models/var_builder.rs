@@ -14,14 +14,39 @@ use crate::kernels::Matrix;
 use crate::models::layers::{LayerNorm, Linear};
 use crate::models::vision::LoraMerge;
 use crate::progress::{Progress, Silent};
+use crate::weights::random::RandomWeights;
 use crate::weights::WeightStore;
 
-/// A view of a [`WeightStore`] under a name prefix, uploading to one GPU context. Weight
-/// matrices are stored in `format`; vectors (norms, biases, embeddings) stay f32.
+/// Where the tensors come from: a checkpoint, or random values of a model's shapes.
+#[derive(Clone, Copy)]
+enum Source<'a> {
+    Store(&'a WeightStore),
+    Random(&'a RandomWeights),
+}
+
+impl Source<'_> {
+    fn contains(&self, name: &str) -> bool {
+        match self {
+            Source::Store(s) => s.contains(name),
+            Source::Random(r) => r.contains(name),
+        }
+    }
+
+    fn names(&self) -> Box<dyn Iterator<Item = &str> + '_> {
+        match self {
+            Source::Store(s) => Box::new(s.names()),
+            Source::Random(r) => Box::new(r.names()),
+        }
+    }
+}
+
+/// A view of a [`WeightStore`] (or of [`RandomWeights`]) under a name prefix, uploading to
+/// one GPU context. Weight matrices are stored in `format`; vectors (norms, biases,
+/// embeddings) stay f32.
 #[derive(Clone)]
 pub struct VarBuilder<'a> {
     ctx: &'a GpuContext,
-    store: &'a WeightStore,
+    source: Source<'a>,
     format: WeightFormat,
     progress: &'a dyn Progress,
     /// Names below this builder are `{prefix}.{name}` (or `name` at the root).
@@ -33,7 +58,12 @@ pub struct VarBuilder<'a> {
 impl<'a> VarBuilder<'a> {
     /// The root of `store` (no prefix).
     pub fn new(ctx: &'a GpuContext, store: &'a WeightStore, format: WeightFormat) -> Self {
-        Self { ctx, store, format, progress: &Silent, prefix: String::new(), lora: None }
+        Self { ctx, source: Source::Store(store), format, progress: &Silent, prefix: String::new(), lora: None }
+    }
+
+    /// The root of a random model (no prefix): the same loaders run on generated values.
+    pub fn random(ctx: &'a GpuContext, weights: &'a RandomWeights, format: WeightFormat) -> Self {
+        Self { ctx, source: Source::Random(weights), format, progress: &Silent, prefix: String::new(), lora: None }
     }
 
     /// The same builder, advancing `progress` by one step per tensor read (named in the
@@ -67,7 +97,7 @@ impl<'a> VarBuilder<'a> {
 
     pub fn contains(&self, name: impl Display) -> bool {
         let full = self.name(name);
-        self.store.contains(&full) || self.lora.is_some_and(|l| l.contains(&full))
+        self.source.contains(&full) || self.lora.is_some_and(|l| l.contains(&full))
     }
 
     /// Fails when the checkpoint holds numbered scopes `{scope}.{i}.*` with `i >= count`
@@ -77,7 +107,7 @@ impl<'a> VarBuilder<'a> {
         let prefix = format!("{}.", self.name(scope));
         // index -> tensors under it
         let mut extra = BTreeMap::<usize, usize>::new();
-        for name in self.store.names() {
+        for name in self.source.names() {
             let index = name.strip_prefix(&prefix).and_then(|rest| rest.split('.').next()?.parse::<usize>().ok());
             if let Some(i) = index.filter(|&i| i >= count) {
                 *extra.entry(i).or_default() += 1;
@@ -105,10 +135,15 @@ impl<'a> VarBuilder<'a> {
 
     fn read(&self, full_name: &str, shape: &[usize]) -> Result<Vec<f32>> {
         self.progress.advance(1, full_name);
-        if let Some(merged) = self.lora.map(|l| l.read(self.store, full_name, shape)).transpose()?.flatten() {
-            return Ok(merged);
+        match self.source {
+            Source::Store(store) => {
+                if let Some(merged) = self.lora.map(|l| l.read(store, full_name, shape)).transpose()?.flatten() {
+                    return Ok(merged);
+                }
+                store.f32(full_name, shape)
+            }
+            Source::Random(random) => random.f32(full_name, shape),
         }
-        self.store.f32(full_name, shape)
     }
 
     /// Uploads `name` (f32), checking its shape.

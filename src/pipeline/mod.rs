@@ -9,7 +9,9 @@
 //! - The memory: [`memory_ops`] (build, add, search, re-embed), [`neighbours`], the clip
 //!   [`encoder`] they share and a memory's [`sources`] (what it was built with).
 //! - Single models: [`generate`], [`probes`] and the [`video_input`] they read.
+//! - [`bench`]: what an adapter does with a model or a model shape (`ragdrive bench`).
 
+pub mod bench;
 pub mod encoder;
 pub mod eval;
 pub mod generate;
