@@ -1,0 +1,115 @@
+#!/usr/bin/env bash
+# ragdrive on a GPU machine (Vulkan, Metal or DX12 through wgpu): builds the release binary
+# and runs the `ragdrive bench` set, then prints one markdown table with the card's name and
+# writes it to a file (docs/benchmarks.md). Meant to fit 8 minutes with the build.
+#
+#   benches/gpu.sh [--allow-cpu] [--small] [--out FILE] [--reps N]
+#
+# The set: Vicuna-7B (32 layers) pp512 / tg32 with f16, q8_0 and q4_0 weights (a format the
+# build does not offer is listed as such), the LanguageBind ViT-L/14 tower on one clip of 8
+# frames at 224 px, top-2 over 100k x 1024 embeddings, and a 7B RA-ICL query (3 videos x
+# 512 rows + 700 text tokens in one prefill, 3 answers of 20 tokens).
+# It refuses to run on a CPU or software adapter (lavapipe, SwiftShader) unless --allow-cpu.
+# --small (or RAGDRIVE_GPU_SH_SMALL=1) runs the same set on the tiny demo shape with short
+# tests, to check the script itself on such an adapter. RAGDRIVE_ADAPTER picks the adapter.
+set -euo pipefail
+
+root=$(cd "$(dirname "$0")/.." && pwd)
+allow_cpu=0 small=${RAGDRIVE_GPU_SH_SMALL:-0} out="" reps=3
+while [ $# -gt 0 ]; do
+    case $1 in
+        --allow-cpu) allow_cpu=1; shift ;;
+        --small) small=1; shift ;;
+        --out) out=$2; shift 2 ;;
+        --reps) reps=$2; shift 2 ;;
+        *) echo "gpu.sh: unknown argument $1 (see the header of $0)" >&2; exit 2 ;;
+    esac
+done
+
+start=$(date +%s)
+echo "== building ragdrive (release)" >&2
+(cd "$root" && cargo build --release --bin ragdrive) >&2
+ragdrive=$root/target/release/ragdrive
+built=$(( $(date +%s) - start ))
+
+if [ "$small" = 1 ]; then
+    model=(--shape tiny) tests=(-p 64 -n 8) topk=2000
+else
+    model=(--shape 7b) tests=(-p 512 -n 32) topk=100000
+fi
+results=$(mktemp -d)
+trap 'rm -rf "$results"' EXIT
+
+# The adapter ragdrive picks, from a run too short to cost anything.
+"$ragdrive" bench --shape tiny -p 1 -n 1 --reps 1 --json > "$results/probe.json"
+read -r device_type adapter < <(python3 -c '
+import json, sys
+r = json.load(open(sys.argv[1]))
+print(r["device_type"], r["adapter"])' "$results/probe.json")
+if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpipe ]]; then
+    if [ "$allow_cpu" != 1 ]; then
+        echo "gpu.sh: the adapter found is a CPU/software one ($adapter, $device_type): no GPU is visible." >&2
+        echo "        Check the driver (\`ragdrive adapters\`), pick one with RAGDRIVE_ADAPTER, or pass --allow-cpu." >&2
+        exit 1
+    fi
+    echo "gpu.sh: running on a CPU adapter ($adapter) as --allow-cpu asks" >&2
+fi
+
+for format in f16 q8_0 q4_0; do
+    extra=()
+    [ "$format" = f16 ] && extra=(--tower --topk "$topk" --ra-icl)
+    echo "== ${model[*]} $format ${tests[*]} ${extra[*]}" >&2
+    if ! "$ragdrive" bench "${model[@]}" --weights "$format" "${tests[@]}" --reps "$reps" "${extra[@]}" --json \
+        > "$results/$format.json" 2> "$results/$format.err"; then
+        echo "gpu.sh: $format: $(grep -m1 -i error "$results/$format.err" || tail -n 1 "$results/$format.err")" >&2
+        rm -f "$results/$format.json"
+    fi
+done
+total=$(( $(date +%s) - start ))
+
+table=$(python3 - "$results" "$built" "$total" <<'PY'
+import json, sys
+from pathlib import Path
+d, built, total = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
+runs = {f: json.loads((d / f"{f}.json").read_text()) for f in ("f16", "q8_0", "q4_0") if (d / f"{f}.json").exists()}
+if not runs:
+    sys.exit("gpu.sh: every run failed")
+first = next(iter(runs.values()))
+g = lambda x: f"{x:.3g}"  # three significant digits: tiny shapes give small figures
+lim = first["limits"]
+print(f"## {first['adapter']} ({first['backend']}, {first['device_type']}), driver {first['driver']}\n")
+print(f"model {first['model']}; buffer copy {g(lim['copy_gb_per_s'])} GB/s, FMA peak {g(lim['fma_gflops'])} GFLOPS; "
+      f"build {built} s, whole script {total} s\n")
+print("| test | weights | rate | effective | fraction of limit | load |")
+print("| --- | --- | --- | --- | --- | --- |")
+for f in ("f16", "q8_0", "q4_0"):
+    r = runs.get(f)
+    if r is None:
+        print(f"| pp / tg | {f} | not available in this build | | | |")
+        continue
+    load = f"{r['load_s']:.1f} s, peak RSS {r['peak_rss_bytes'] / 2**30:.1f} GiB" if r["peak_rss_bytes"] else f"{r['load_s']:.1f} s"
+    print(f"| pp{r['pp_tokens']} | {f} | {r['pp_tokens_per_s']:.1f} ± {r['pp_stddev']:.1f} tokens/s | "
+          f"{g(r['pp_matmul_gflops'])} GFLOPS | {g(r['pp_fraction_of_fma_peak'])} of FMA | {load} |")
+    print(f"| tg{r['tg_tokens']} | {f} | {r['tg_tokens_per_s']:.2f} ± {r['tg_stddev']:.2f} tokens/s | "
+          f"{g(r['tg_weight_gb_per_s'])} GB/s of weights | {g(r['tg_fraction_of_copy_bandwidth'])} of copy | |")
+r = runs.get("f16")
+if r:
+    t, k, q = r["tower"], r["topk"], r["ra_icl"]
+    print(f"| tower {t['layers']} x {t['width']}, {t['frames']} frames of {t['image_size']} px | f16 | "
+          f"{t['clips_per_s']['median']:.2f} clips/s | | | |")
+    print(f"| top-{k['k']} of {k['rows']} x {k['dim']} | {k['storage']} | {k['queries_per_s']['median']:.1f} queries/s | "
+          f"{g(k['gb_per_s'])} GB/s | {g(k['gb_per_s'] / lim['copy_gb_per_s'])} of copy | |")
+    s = q["shape"]
+    print(f"| RA-ICL {s['videos']} x {s['rows_per_video']} rows + {s['text_tokens']} tokens, {s['turns']} answers "
+          f"of {s['answer_tokens']} | f16 | {q['total_s']:.2f} s (prefill {q['prefill_s']:.2f} s, answers "
+          f"{q['answers_s']:.2f} s) | {g(q['prefill_tokens_per_s'])} tokens/s prefill | | |")
+PY
+)
+echo "$table"
+if [ -z "$out" ]; then
+    slug=$(echo "$adapter" | tr -cs 'A-Za-z0-9' '-' | sed 's/-*$//')
+    out=gpu-bench-$slug-$(date -u +%Y%m%d-%H%M).md
+fi
+echo "$table" > "$out"
+echo "gpu.sh: table written to $out ($total s in all)" >&2
+[ "$total" -le 480 ] || echo "gpu.sh: warning: took $total s, more than the 8 minutes it is meant to fit" >&2
