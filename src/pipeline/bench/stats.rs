@@ -61,3 +61,30 @@ pub fn peak_rss_bytes() -> Option<u64> {
     let kib: u64 = line.trim_start_matches("VmHWM:").trim().trim_end_matches("kB").trim().parse().ok()?;
     Some(kib * 1024)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rate_median_and_spread() {
+        let r = Rate::of(10.0, &[1.0, 2.0, 0.5]);
+        assert_eq!((r.median, r.runs), (10.0, 3));
+        // rates 10, 5, 20: mean 35 / 3, sample variance ((5/3)^2 + (20/3)^2 + (25/3)^2) / 2
+        let want = ((25.0 + 400.0 + 625.0) / 9.0 / 2.0f64).sqrt();
+        assert!((r.stddev - want).abs() < 1e-12, "{} vs {want}", r.stddev);
+        assert_eq!(Rate::of(4.0, &[2.0]).stddev, 0.0);
+        assert_eq!(median(&[4.0, 1.0, 3.0, 2.0]), 2.5);
+    }
+
+    #[test]
+    fn warm_up_is_not_timed() {
+        let mut calls = 0;
+        let times = time_runs(2, || {
+            calls += 1;
+            Ok(())
+        })
+        .unwrap();
+        assert_eq!((calls, times.len()), (3, 2));
+    }
+}
