@@ -73,6 +73,21 @@ fn tower_topk_and_f32_weights() {
     assert_eq!(v["topk"]["dim"], 1024);
 }
 
+/// A model directory: the bundled demo model, its decoder and its video tower.
+#[test]
+fn model_directory_with_its_tower() {
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/assets/model");
+    let out = ragdrive_ok(&["bench", "--model", dir, "-p", "8", "-n", "2", "--reps", "1", "--tower", "--json"]);
+    let v: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["model"], dir);
+    assert_eq!((v["layers"].as_u64(), v["hidden_size"].as_u64()), (Some(4), Some(256)));
+    positive(&v, "/pp_tokens_per_s");
+    positive(&v, "/tg_tokens_per_s");
+    positive(&v, "/load_gb_per_s");
+    assert_eq!((v["tower"]["layers"].as_u64(), v["tower"]["image_size"].as_u64()), (Some(3), Some(64)));
+    positive(&v, "/tower/clips_per_s/median");
+}
+
 #[test]
 fn table_names_the_adapter_and_tests() {
     let out = ragdrive_ok(&["bench", "--shape", "tiny", "-p", "8", "-n", "2", "--reps", "1"]);

@@ -116,7 +116,7 @@ fn gib(bytes: u64) -> String {
 fn print_table(r: &BenchReport) {
     outln!("adapter  {} ({}, {}), driver {}", r.adapter, r.backend, r.device_type, r.driver);
     outln!(
-        "model    {}, {} weights, {} of matrices; built in {:.2} s ({:.2} GB/s); peak RSS {}",
+        "model    {}, {} weights, {} of matrices, on the GPU in {:.2} s ({:.2} GB/s); peak RSS {}",
         r.model,
         r.weights,
         gib(r.weight_bytes),
