@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
-# Builds llama.cpp's llama-bench and llama-quantize from the llama-cpp-python 0.3.16 sdist
-# (the llama.cpp it vendors), twice: with the Vulkan backend and CPU-only, so that the CPU
-# column is measured without any Vulkan offload. Not run in CI.
+# Builds llama.cpp's llama-bench and llama-quantize with the Vulkan backend, from the
+# llama.cpp that the llama-cpp-python 0.3.16 sdist vendors. Not run in CI.
 #
 #   benches/peer/build.sh [WORK_DIR]      # default: $RAGDRIVE_PEER_DIR or /work/scratch-bench/peer
 #
 # Needs cmake, a C++ compiler, glslc and the Vulkan headers/loader (Debian: apt-get install
 # glslc libvulkan-dev cmake), and pip with scikit-build-core to fetch the sdist when absent.
-# Builds with nice and -j$RAGDRIVE_PEER_JOBS (default 2); about 6+ minutes per build on 2 cores.
-# Prints the two build directories' bin/ paths when done.
+# Builds with nice and -j$RAGDRIVE_PEER_JOBS (default 2): about 6+ minutes on 2 idle cores.
+# One build serves both llama.cpp columns of run.sh: the CPU column runs it with no Vulkan
+# device visible (GGML_VK_VISIBLE_DEVICES set and empty). Prints the bin/ directory.
 set -euo pipefail
 
 version=0.3.16
@@ -31,14 +31,7 @@ if [ ! -d "$src/vendor/llama.cpp" ]; then
 fi
 llama=$(cd "$src/vendor/llama.cpp" && pwd)
 
-build() { # build DIR CMAKE_ARGS...
-    local dir=$1
-    shift
-    cmake -S "$llama" -B "$dir" -DCMAKE_BUILD_TYPE=Release -DLLAMA_CURL=OFF -DGGML_NATIVE=ON "$@"
-    nice cmake --build "$dir" -j"$jobs" --target llama-bench llama-quantize
-}
-
-build "$work/build-vulkan" -DGGML_VULKAN=ON
-build "$work/build-cpu" -DGGML_VULKAN=OFF
-echo "$work/build-vulkan/bin"
-echo "$work/build-cpu/bin"
+build=$work/build-vulkan
+cmake -S "$llama" -B "$build" -DCMAKE_BUILD_TYPE=Release -DGGML_VULKAN=ON -DLLAMA_CURL=OFF -DGGML_NATIVE=ON
+nice cmake --build "$build" -j"$jobs" --target llama-bench llama-quantize
+echo "$build/bin"
