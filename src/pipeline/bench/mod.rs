@@ -21,7 +21,8 @@ use crate::gpu::{GpuContext, WeightFormat};
 use crate::models::llama::{choose_format, LanguageModel, Llama};
 use crate::models::model_dir::ModelDir;
 use crate::models::var_builder::VarBuilder;
-use crate::models::vision::{VisionModel, VisionTower};
+use crate::models::video_features::VideoTokenBudget;
+use crate::models::vision::{VisionConfig, VisionModel, VisionTower};
 use crate::progress::Progress;
 use crate::weights::random::RandomWeights;
 use limits::Limits;
@@ -105,9 +106,10 @@ struct Loaded {
     rows_per_video: usize,
 }
 
-/// Rows per video at the default budget (CLS dropped, 2 x 2 pooling, 8 frames).
-fn default_rows_per_video(grid: usize) -> usize {
-    8 * (grid / 2) * (grid / 2)
+/// Rows per video of a tower at the default video-token budget (CLS dropped, 2 x 2
+/// pooling, all frames: 512 for ViT-L/14 at 224 px).
+fn default_rows_per_video(tower: &VisionConfig) -> Result<usize> {
+    Ok(VideoTokenBudget::default().layout(tower, tower.frames_per_video())?.rows_per_video())
 }
 
 fn load(ctx: &GpuContext, opts: &BenchOptions, format: WeightFormat, progress: &dyn Progress) -> Result<Loaded> {
@@ -118,15 +120,9 @@ fn load(ctx: &GpuContext, opts: &BenchOptions, format: WeightFormat, progress: &
             let lm = LanguageModel::load(ctx, &dir, format, progress)?;
             let load_s = start.elapsed().as_secs_f64();
             let tower = if opts.tower { Some(VisionModel::load(ctx, &dir, format)?.tower) } else { None };
-            // A plain LLaMA directory has no tower: Video-LLaVA-7B's 16 x 16 patch grid then.
-            let grid = dir.vision().map_or(ModelShape::SevenB.tower().grid(), |v| v.grid());
-            Ok(Loaded {
-                llama: lm.model,
-                tower,
-                load_s,
-                name: path.display().to_string(),
-                rows_per_video: default_rows_per_video(grid),
-            })
+            // A plain LLaMA directory has no tower: Video-LLaVA-7B's then.
+            let rows_per_video = default_rows_per_video(dir.vision().unwrap_or(&ModelShape::SevenB.tower()))?;
+            Ok(Loaded { llama: lm.model, tower, load_s, name: path.display().to_string(), rows_per_video })
         }
         BenchModel::Random { shape, layers } => {
             let cfg = shape.llama(*layers);
@@ -141,7 +137,7 @@ fn load(ctx: &GpuContext, opts: &BenchOptions, format: WeightFormat, progress: &
             let llama = llama?;
             let load_s = start.elapsed().as_secs_f64();
             let tower_cfg = shape.tower();
-            let rows_per_video = default_rows_per_video(tower_cfg.grid());
+            let rows_per_video = default_rows_per_video(&tower_cfg)?;
             let tower = if opts.tower {
                 let weights = RandomWeights::new(tower_tensors(&tower_cfg), 1)?;
                 Some(VisionTower::load(&VarBuilder::random(ctx, &weights, format), tower_cfg)?)
@@ -226,4 +222,18 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         topk: topk.transpose()?,
         ra_icl: ra_icl.transpose()?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The RA-ICL query's videos at the default budget: 512 rows per 7B video (8 frames of
+    /// an 8 x 8 pooled grid), 32 per demo video.
+    #[test]
+    fn rows_per_video_at_the_default_budget() {
+        assert_eq!(default_rows_per_video(&ModelShape::SevenB.tower()).unwrap(), 512);
+        assert_eq!(default_rows_per_video(&ModelShape::Tiny.tower()).unwrap(), 32);
+        assert_eq!(RaIclShape::rag_driver(512).positions(), 3 * 512 + 700 + 3 * (16 + 20));
+    }
 }
