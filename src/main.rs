@@ -9,7 +9,7 @@ use ragdrive_core::errln;
 mod cli;
 
 use cli::{
-    adapters, convert, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk, probe_vision,
+    adapters, bench, convert, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk, probe_vision,
     prompt, retriever, tokenize,
 };
 
@@ -29,6 +29,8 @@ enum Command {
     Adapters(adapters::AdaptersArgs),
     /// Rewrite a model directory with safetensors weights (from PyTorch .bin or resharded).
     Convert(convert::ConvertArgs),
+    /// Measure prefill, decode, tower and retrieval rates on this adapter (like llama-bench).
+    Bench(bench::BenchArgs),
     /// Run RA-ICL on the bundled tiny model and held-out clips of two domains (offline).
     Demo(demo::DemoArgs),
     /// Continue a prompt with a language model.
@@ -110,6 +112,7 @@ fn run(cli: Cli) -> Result<()> {
     match &cli.command {
         Command::Adapters(a) => adapters::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Bench(a) => bench::run_bench(a, adapter),
         Command::Demo(a) => demo::run(a, adapter),
         Command::Generate(a) => generate::run(a, adapter),
         Command::Infer(a) => infer::run(a, adapter),

@@ -7,6 +7,7 @@
 mod header;
 mod stored;
 mod torch_bin;
+pub mod random;
 
 use std::borrow::Cow;
 use std::collections::HashMap;

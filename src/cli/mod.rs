@@ -6,6 +6,7 @@
 pub mod adapters;
 pub mod args;
 pub mod convert;
+pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod generate;

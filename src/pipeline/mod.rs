@@ -10,7 +10,9 @@
 //!   [`encoder`] they share and a memory's [`sources`] (what it was built with).
 //! - Single models: [`generate`], [`probes`] and the [`video_input`] they read.
 //! - Model directories: [`inspect`], and [`convert`] to safetensors.
+//! - [`bench`]: what an adapter does with a model or a model shape (`ragdrive bench`).
 
+pub mod bench;
 pub mod convert;
 pub mod encoder;
 pub mod eval;
