@@ -38,6 +38,7 @@ impl ModelShape {
             tie_word_embeddings: false,
             bos_token_id: Some(1),
             eos_token_ids: vec![2],
+            defaulted: Vec::new(),
         }
     }
 
