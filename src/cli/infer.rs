@@ -38,6 +38,9 @@ pub fn run(args: &InferArgs, adapter: Option<&str>) -> Result<()> {
     print_opened(&ctx, &pipeline);
     let scheduler = pipeline.scheduler(&ctx)?;
     let q = Query::from_clip(&pipeline.model, &query.clip)?;
+    if let Some(note) = q.frames.note() {
+        errln!("note: {note}");
+    }
     let inference = scheduler.infer(&q)?;
     let truth = GroundTruth::of_clip(&query.clip, query.target_known);
     if args.json {

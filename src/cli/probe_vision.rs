@@ -45,6 +45,9 @@ pub fn run(args: &ProbeVisionArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
     let model = probe_model(&args.model, &args.tower, &args.weights, &args.budget);
     let probe = vision(&ctx, &model, &args.input.required()?)?;
+    if let Some(note) = &probe.note {
+        errln!("note: {note}");
+    }
     write_f32_tensors(&args.out, &probe.tensors())?;
     errln!(
         "{:?} tower: {} frames x {} tokens x {}{}; wrote {}",

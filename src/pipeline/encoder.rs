@@ -123,6 +123,7 @@ impl ClipEncoder {
                 let first = b * self.per_forward;
                 let refs: Vec<&Clip> = batch.iter().collect();
                 let pre = self.preprocess(&refs, |i| m.at(first + i))?;
+                forward_notes(&pre, progress);
                 inputs.extend(
                     self.retrieval_inputs(ctx, &pre, &refs)
                         .with_context(|| format!("encoding the clips of {}..", m.at(first)))?,
@@ -133,6 +134,13 @@ impl ClipEncoder {
         })();
         progress.finish();
         result
+    }
+}
+
+/// Passes the clips' decoding notes (a video decoded by ffmpeg) to `progress`.
+pub fn forward_notes(clips: &[PreprocessedClip], progress: &dyn Progress) {
+    for note in clips.iter().filter_map(|c| c.note()) {
+        progress.note(note);
     }
 }
 

@@ -26,7 +26,7 @@ use ragdrive_data::manifest::{read_clip_file, Clip, ClipSource};
 use ragdrive_memory::search::Hit;
 use ragdrive_memory::{AppendSummary, DuplicatePolicy, Frames, Memory, MemoryEntry, MemoryHeader};
 
-use super::encoder::{ClipEncoder, EncoderOptions};
+use super::encoder::{forward_notes, ClipEncoder, EncoderOptions};
 use super::manifest::ManifestClips;
 use super::sources::{absolute, MemorySources, Sources};
 use crate::gpu::{GpuContext, WeightFormat};
@@ -311,6 +311,7 @@ fn append_clips(
             let first = b * encoder.per_forward;
             let refs: Vec<&Clip> = batch.iter().collect();
             let pre = encoder.preprocess(&refs, |i| m.at(first + i))?;
+            forward_notes(&pre, progress);
             let inputs = encoder
                 .retrieval_inputs(ctx, &pre, &refs)
                 .with_context(|| format!("encoding the clips of {}..", m.at(first)))?;

@@ -90,6 +90,8 @@ pub struct VisionProbe {
     pub projected: Option<(Vec<usize>, Vec<f32>)>,
     /// [frames, C, S, S]: the preprocessed input (only for frames or a video).
     pub pixel_values: Option<(Vec<usize>, Vec<f32>)>,
+    /// How the video was decoded, when worth telling (`VideoPixels::note`).
+    pub note: Option<String>,
 }
 
 impl VisionProbe {
@@ -124,6 +126,7 @@ pub fn vision(ctx: &GpuContext, model: &ProbeModel, video: &VideoInput) -> Resul
         }
         _ => None,
     };
+    let note = input.note.clone();
     let pixel_values = input
         .preprocessed
         .then(|| (vec![input.frames, cfg.num_channels, cfg.image_size, cfg.image_size], input.pixels));
@@ -137,6 +140,7 @@ pub fn vision(ctx: &GpuContext, model: &ProbeModel, video: &VideoInput) -> Resul
         pooled_per_frame: out.pooled_frames,
         projected,
         pixel_values,
+        note,
     })
 }
 

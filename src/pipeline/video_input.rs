@@ -30,6 +30,8 @@ pub struct VideoPixels {
     pub frames: usize,
     /// Computed here from frames or a video (rather than read as given).
     pub preprocessed: bool,
+    /// How a video was decoded, when worth telling (by ffmpeg instead of in-process).
+    pub note: Option<String>,
 }
 
 impl VideoInput {
@@ -48,7 +50,7 @@ impl VideoInput {
                         cfg.image_size
                     );
                 }
-                return Ok(VideoPixels { pixels, frames, preprocessed: false });
+                return Ok(VideoPixels { pixels, frames, preprocessed: false, note: None });
             }
             VideoInput::Frames(files) => match files.as_slice() {
                 [] => bail!("no frames given"),
@@ -59,7 +61,8 @@ impl VideoInput {
         };
         cfg.check_rgb()?;
         let clip = load_clip(&source, &cfg.preprocess())?;
-        Ok(VideoPixels { pixels: clip.normalised(), frames: clip.num_frames(), preprocessed: true })
+        let note = clip.note().map(str::to_string);
+        Ok(VideoPixels { pixels: clip.normalised(), frames: clip.num_frames(), preprocessed: true, note })
     }
 }
 

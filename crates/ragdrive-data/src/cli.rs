@@ -25,8 +25,8 @@ pub struct ImportBddxArgs {
     /// Directory of per-video info JSON files ({video}.json).
     #[arg(long)]
     pub info: PathBuf,
-    /// Directory of the videos ({video}.mov or .mp4). ragdrive cannot decode H.264: use
-    /// --frames for clips that `infer`, `eval` and `memory build` can read.
+    /// Directory of the videos ({video}.mov or .mp4): H.264 is decoded in-process, B-frames
+    /// and other codecs need ffmpeg (on PATH or in RAGDRIVE_FFMPEG), else use --frames.
     #[arg(long, required_unless_present = "frames", conflicts_with = "frames")]
     pub videos: Option<PathBuf>,
     /// Directory of frames extracted per video, `{DIR}/{video}/` (e.g. `ffmpeg -i

@@ -7,12 +7,13 @@
 //!   (`Conversation::try_new(query, examples)`, `turn_prefix(turn)`, `full_text(answers)`,
 //!   `control_answer`), with Python float formatting from [`pyfmt`]; texts holding a
 //!   reserved marker are refused (`Conversation::try_new`).
-//! - [`frames`]: picking T frames (`linspace`), decoding PNG/JPEG (complete files within
+//! - [`frames`]: picking T frames (`linspace`), decoding PNG/JPEG/WebP (complete files within
 //!   the size limits only; `probe_frame` reads a header alone), short-side bilinear
 //!   scale + centre crop + normalisation like LanguageBind (`load_clip`,
 //!   `PreprocessConfig`, `PreprocessedClip::{normalised, frames_u8, from_u8}`).
-//! - [`video`]: MP4/MOV probing; decoding H.264 is not available (clear error saying how
-//!   to extract frames), other codecs are named in the error.
+//! - [`video`]: MP4/MOV demuxing, H.264 decoding with OpenH264, YUV -> RGB as ffmpeg
+//!   converts, an `ffmpeg` fallback for other streams (`decode_frames`, `probe_video`;
+//!   docs/video.md).
 //! - [`bddx`]: BDD-X CSV + info JSON import (`import_bddx`).
 //! - [`cli`]: the `ragdrive data` subcommands:
 //!   - `data import-bddx --csv ANNOTATIONS.csv --info INFO_DIR --videos VIDEO_DIR --out MANIFEST.jsonl [--verbose]`

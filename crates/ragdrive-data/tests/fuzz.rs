@@ -1,6 +1,6 @@
 //! Bounded mutation fuzzing of every parser of untrusted bytes in this crate: clip
 //! manifests and clip files, PNG and JPEG frames, the BDD-X annotation CSV and info JSON,
-//! and the MP4/MOV probe. Each target starts from valid files (written by this crate or
+//! the MP4/MOV probe and the video decoder (demuxer, H.264 headers, OpenH264). Each target starts from valid files (written by this crate or
 //! the `image` encoders, or the repository's fixtures), mutates them, and parses the
 //! result. The property: an error, or a value that keeps the parser's promises; never a
 //! panic, and never more than 64 MiB plus 16 bytes per input byte allocated at once (a
@@ -14,7 +14,7 @@ use ragdrive_data::bddx::annotations::read_annotations;
 use ragdrive_data::bddx::track::read_track;
 use ragdrive_data::frames::decode::{decode_frame, probe_frame, MAX_FRAME_PIXELS, MAX_FRAME_SIDE};
 use ragdrive_data::manifest::{read_clip_file, read_manifest, Clip};
-use ragdrive_data::video::probe_video;
+use ragdrive_data::video::{decode_frames_with, probe_video};
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
@@ -291,6 +291,48 @@ fn fuzz_mp4_probe() {
             Err(format!("duration {}", info.duration_s))
         }
     });
+}
+
+/// Offsets of the box sizes and table entry counts the decoder reads, besides the
+/// probe's fields.
+fn mp4_decode_fields(mp4: &[u8]) -> Vec<usize> {
+    let tables: [&[u8; 4]; 8] = [b"stsz", b"stco", b"stsc", b"stts", b"ctts", b"stss", b"avcC", b"mdat"];
+    let mut fields = mp4_fields(mp4);
+    for i in (4..mp4.len().saturating_sub(4)).filter(|&i| tables.iter().any(|k| &mp4[i..i + 4] == *k)) {
+        fields.push(i - 4);
+        // Full boxes: version/flags, then the entry count (stsz: sample size, count).
+        fields.extend([i + 8, i + 12].into_iter().filter(|&f| f + 4 <= mp4.len()));
+    }
+    fields
+}
+
+#[test]
+fn fuzz_mp4_decode() {
+    let dir = tempfile::tempdir().unwrap();
+    let bases: Vec<(Vec<u8>, Vec<usize>)> =
+        ["video/h264/baseline.mov", "video/h264/high.mp4", "video/h264/high_bframes.mp4"]
+            .iter()
+            .map(|p| fixture(p))
+            .map(|b| (b.clone(), mp4_decode_fields(&b)))
+            .collect();
+    // Decoding runs OpenH264 over up to 30 frames per case: fewer cases than the parsers.
+    let target = Target { name: "mp4-decode", default_iterations: CASES / 10, bound: &default_bound };
+    let no_ffmpeg = || Err("fuzzing without ffmpeg".to_string());
+    fuzz_file(
+        target,
+        &dir.path().join("v.mp4"),
+        &bases,
+        |p| decode_frames_with(p, None, Some(1.5), 8, no_ffmpeg()),
+        |video| {
+            if video.frames.len() != 8 {
+                return Err(format!("{} frames", video.frames.len()));
+            }
+            match video.frames.iter().find(|f| f.rgb.len() != f.width * f.height * 3 || f.width == 0 || f.height == 0) {
+                Some(f) => Err(format!("a {}x{} frame of {} bytes", f.width, f.height, f.rgb.len())),
+                None => Ok(()),
+            }
+        },
+    );
 }
 
 /// A frame whose header declares 13000 x 13000 pixels is refused from its header, before

@@ -43,7 +43,7 @@ pub struct BddxPaths {
 /// Where each video's pictures are.
 #[derive(Debug, Clone)]
 pub enum Media {
-    /// `{video}.mov` / `.mp4` files (clips cut by time; ragdrive cannot decode H.264 itself).
+    /// `{video}.mov` / `.mp4` files (clips cut by time, decoded as docs/video.md says).
     Videos(PathBuf),
     /// Frames extracted beforehand at `fps` frames per second, one directory per video
     /// (`{dir}/{video}/`, natural name order, frame i shown at i / fps seconds, as

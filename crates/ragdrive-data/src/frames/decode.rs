@@ -6,7 +6,7 @@
 //! allocation. Decoding then holds at most about 11 bytes per pixel at once (a 16-bit
 //! RGBA PNG and its RGB copy).
 
-use super::structure::{jpeg_problem, png_problem};
+use super::structure::{jpeg_problem, png_problem, webp_problem};
 use anyhow::{bail, Context, Result};
 use image::{DynamicImage, ImageDecoder, ImageFormat, ImageReader};
 use std::io::Cursor;
@@ -30,6 +30,7 @@ pub struct RgbFrame {
 pub enum FrameFormat {
     Png,
     Jpeg,
+    WebP,
 }
 
 /// What a frame's header says, read without decoding pixels.
@@ -49,7 +50,7 @@ pub fn probe_frame(path: &Path) -> Result<FrameInfo> {
     Ok(info)
 }
 
-/// Decodes a PNG or JPEG file (format as [`probe_frame`] finds it) into RGB.
+/// Decodes a PNG, JPEG or WebP file (format as [`probe_frame`] finds it) into RGB.
 /// Grey frames are expanded to RGB, alpha is dropped and 16-bit samples are reduced to
 /// 8 bits, as PIL's `convert("RGB")` does.
 pub fn decode_frame(path: &Path) -> Result<RgbFrame> {
@@ -70,7 +71,8 @@ fn open<'a>(bytes: &'a [u8], path: &Path) -> Result<(FrameInfo, impl ImageDecode
     let (format, image_format, problem) = match image_format {
         Ok(f @ ImageFormat::Png) => (FrameFormat::Png, f, png_problem(bytes)),
         Ok(f @ ImageFormat::Jpeg) => (FrameFormat::Jpeg, f, jpeg_problem(bytes)),
-        _ => bail!("frame {} is not a PNG or JPEG image", path.display()),
+        Ok(f @ ImageFormat::WebP) => (FrameFormat::WebP, f, webp_problem(bytes)),
+        _ => bail!("frame {} is not a PNG, JPEG or WebP image", path.display()),
     };
     let decoder = ImageReader::with_format(Cursor::new(bytes), image_format)
         .into_decoder()

@@ -5,16 +5,16 @@ use std::cmp::Ordering;
 use std::path::{Path, PathBuf};
 
 /// File extensions (lower case) taken as frames.
-const FRAME_EXTENSIONS: [&str; 3] = ["png", "jpg", "jpeg"];
+const FRAME_EXTENSIONS: [&str; 4] = ["png", "jpg", "jpeg", "webp"];
 
-/// Whether `path` has a PNG/JPEG extension (case-insensitive).
+/// Whether `path` has a PNG/JPEG/WebP extension (case-insensitive).
 pub fn is_frame_file(path: &Path) -> bool {
     path.extension()
         .and_then(|e| e.to_str())
         .is_some_and(|e| FRAME_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
 }
 
-/// The PNG/JPEG files directly inside `dir`, in natural order (`f2.png` before
+/// The PNG/JPEG/WebP files directly inside `dir`, in natural order (`f2.png` before
 /// `f10.png`). Other files and subdirectories are ignored; a directory without frames
 /// is an error.
 pub fn list_frame_dir(dir: &Path) -> Result<Vec<PathBuf>> {

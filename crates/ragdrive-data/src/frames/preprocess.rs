@@ -71,6 +71,8 @@ pub struct PreprocessedClip {
     frames_u8: Vec<u8>,
     /// `[T, S, S, 3]` unrounded values on the 0..255 scale.
     frames_f32: Vec<f32>,
+    /// How the frames were decoded, when worth telling (a video decoded by ffmpeg).
+    note: Option<String>,
 }
 
 impl PreprocessedClip {
@@ -83,6 +85,7 @@ impl PreprocessedClip {
             std: config.std,
             frames_u8,
             frames_f32,
+            note: None,
         }
     }
 
@@ -122,6 +125,12 @@ impl PreprocessedClip {
         &self.frames_f32
     }
 
+    /// A line on how the frames were decoded, for the caller's progress notes: set when
+    /// a video was decoded by ffmpeg instead of in-process (docs/video.md#fallback).
+    pub fn note(&self) -> Option<&str> {
+        self.note.as_deref()
+    }
+
     /// The video tower's `pixel_values` for this clip: `[T, 3, S, S]`,
     /// `(v / 255 - mean[c]) / std[c]`.
     pub fn normalised(&self) -> Vec<f32> {
@@ -159,14 +168,18 @@ pub fn preprocess_frames(frames: &[RgbFrame], config: &PreprocessConfig) -> Resu
 
 /// Loads and preprocesses a clip: lists its frames, picks T of them with
 /// `linspace(0, n - 1, T)` floored, decodes only those and checks they share one size.
+/// A video's frames are picked and decoded by [`crate::video::decode_frames`].
 pub fn load_clip(source: &ClipSource, config: &PreprocessConfig) -> Result<PreprocessedClip> {
     config.validate()?;
-    let frames = match source {
-        ClipSource::FrameDir(dir) => decode_picked(&list_frame_dir(dir)?, config.num_frames)?,
-        ClipSource::FrameFiles(files) => decode_picked(files, config.num_frames)?,
-        ClipSource::Video { path, start, end } => crate::video::decode_frames(path, *start, *end, config.num_frames)?,
+    let (frames, note) = match source {
+        ClipSource::FrameDir(dir) => (decode_picked(&list_frame_dir(dir)?, config.num_frames)?, None),
+        ClipSource::FrameFiles(files) => (decode_picked(files, config.num_frames)?, None),
+        ClipSource::Video { path, start, end } => {
+            let video = crate::video::decode_frames(path, *start, *end, config.num_frames)?;
+            (video.frames, video.note)
+        }
     };
-    preprocess_frames(&frames, config)
+    Ok(PreprocessedClip { note, ..preprocess_frames(&frames, config)? })
 }
 
 fn decode_picked(files: &[PathBuf], count: usize) -> Result<Vec<RgbFrame>> {
@@ -250,7 +263,7 @@ mod tests {
         let unknown = dir.path().join("e.bin");
         std::fs::write(&unknown, b"hello").unwrap();
         let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![unknown]), &config).unwrap_err());
-        assert!(err.contains("e.bin is not a PNG or JPEG"), "{err}");
+        assert!(err.contains("e.bin is not a PNG, JPEG or WebP image"), "{err}");
 
         let missing = dir.path().join("missing.png");
         let err = format!("{:#}", load_clip(&ClipSource::FrameFiles(vec![missing]), &config).unwrap_err());
@@ -261,6 +274,26 @@ mod tests {
 
         let bad_config = PreprocessConfig { num_frames: 0, ..Default::default() };
         assert!(load_clip(&ClipSource::FrameFiles(vec![a]), &bad_config).is_err());
+    }
+
+    #[test]
+    fn webp_frames_decode_and_truncated_ones_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let image = image::RgbImage::from_fn(20, 12, |x, y| image::Rgb([x as u8 * 12, y as u8 * 20, 200]));
+        let webp = dir.path().join("f.webp");
+        image.save_with_format(&webp, image::ImageFormat::WebP).unwrap();
+        // Lossless WebP: the exact pixels come back.
+        let frame = decode_frame(&webp).unwrap();
+        assert_eq!((frame.width, frame.height, frame.rgb), (20, 12, image.clone().into_raw()));
+        let config = PreprocessConfig { num_frames: 2, size: 8, ..Default::default() };
+        let clip = load_clip(&ClipSource::FrameDir(dir.path().to_path_buf()), &config).unwrap();
+        assert_eq!(clip.num_frames(), 2);
+
+        let bytes = std::fs::read(&webp).unwrap();
+        let cut = dir.path().join("cut.webp");
+        std::fs::write(&cut, &bytes[..bytes.len() - 5]).unwrap();
+        let err = format!("{:#}", decode_frame(&cut).unwrap_err());
+        assert!(err.contains("cut.webp is corrupt or unsupported") && err.contains("RIFF"), "{err}");
     }
 
     #[test]

@@ -1,8 +1,9 @@
-//! Byte-level completeness of PNG and JPEG files, checked before any pixel is decoded.
+//! Byte-level completeness of PNG, JPEG and WebP files, checked before any pixel is decoded.
 //! A JPEG decoder fills what a truncated file lacks with grey and reports success, so a
 //! cut-off frame would otherwise pass as a whole one; these checks walk the file's
 //! structure instead (PNG: the chunk list up to `IEND`; JPEG: the marker segments and
-//! scan data up to the end-of-image marker, ITU T.81 annex B), which costs no decoding.
+//! scan data up to the end-of-image marker, ITU T.81 annex B; WebP: the RIFF size and
+//! the chunk list it spans, RFC 9649), which costs no decoding.
 
 /// Why a PNG file is incomplete, if it is.
 pub(crate) fn png_problem(bytes: &[u8]) -> Option<String> {
@@ -93,6 +94,35 @@ pub(crate) fn jpeg_problem(bytes: &[u8]) -> Option<String> {
     }
 }
 
+/// Why a WebP file is incomplete, if it is: a RIFF size beyond the file's end, or a
+/// chunk running past the RIFF data, or no image chunk (`VP8 `, `VP8L`, or `VP8X`).
+pub(crate) fn webp_problem(bytes: &[u8]) -> Option<String> {
+    if bytes.len() < 12 || &bytes[..4] != b"RIFF" || &bytes[8..12] != b"WEBP" {
+        return Some("it does not start with a RIFF WEBP header".to_string());
+    }
+    let riff_size = u32::from_le_bytes(bytes[4..8].try_into().expect("4 bytes")) as usize;
+    let end = 8 + riff_size;
+    if end > bytes.len() {
+        return Some(format!("its RIFF header declares {end} bytes but the file has {}", bytes.len()));
+    }
+    let (mut at, mut image) = (12, false);
+    while at < end {
+        let Some(header) = bytes.get(at..at + 8).filter(|_| at + 8 <= end) else {
+            return Some(format!("it ends inside a chunk header at byte {at}"));
+        };
+        let kind = &header[..4];
+        let len = u32::from_le_bytes(header[4..].try_into().expect("4 bytes")) as usize;
+        // Chunk data is padded to an even length.
+        let next = at + 8 + len + len % 2;
+        if next > end {
+            return Some(format!("its {:?} chunk at byte {at} runs past the RIFF data", String::from_utf8_lossy(kind)));
+        }
+        image |= matches!(kind, b"VP8 " | b"VP8L" | b"VP8X");
+        at = next;
+    }
+    (!image).then(|| "it holds no image chunk".to_string())
+}
+
 /// SOF0..SOF15 except DHT (C4), JPG (C8) and DAC (CC).
 fn is_frame_header(code: u8) -> bool {
     (0xc0..=0xcf).contains(&code) && !matches!(code, 0xc4 | 0xc8 | 0xcc)
@@ -130,6 +160,11 @@ mod tests {
     fn whole_files_pass_and_every_cut_is_found() {
         let png = encoded(image::ImageFormat::Png);
         let jpeg = encoded(image::ImageFormat::Jpeg);
+        let webp = encoded(image::ImageFormat::WebP);
+        assert_eq!(webp_problem(&webp), None);
+        for keep in 0..webp.len() {
+            assert!(webp_problem(&webp[..keep]).is_some(), "WebP cut to {keep} bytes passes");
+        }
         assert_eq!(png_problem(&png), None);
         assert_eq!(jpeg_problem(&jpeg), None);
         for keep in 8..png.len() {
