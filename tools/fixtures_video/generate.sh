@@ -9,6 +9,7 @@
 #                   `moov` before `mdat` (the others have `mdat` first)
 #   high.mp4        High, no B-frames (-bf 0), 96x64
 #   high_bframes.mp4 High with B-frames (x264 defaults), 96x64
+#   high_bt709_full.mp4 High, no B-frames, 96x64, VUI: BT.709 matrix, full range
 # and beside each, in CLIP.expected/, the frames ffmpeg itself decodes and converts
 # (`ffmpeg -i CLIP %05d.png`, its default swscale yuv420p -> rgb24 conversion) at the
 # indices ragdrive samples (docs/video.md): 8 frames at linspace(0, n - 1, 8) over the
@@ -36,8 +37,10 @@ encode() { # name size x264-options...
 encode baseline.mov 100x60 -profile:v baseline -movflags +faststart
 encode high.mp4 96x64 -profile:v high -bf 0
 encode high_bframes.mp4 96x64 -profile:v high -bf 3
+encode high_bt709_full.mp4 96x64 -profile:v high -bf 0 -colorspace bt709 -color_primaries bt709 -color_trc bt709 \
+  -color_range pc
 
-for clip in baseline.mov high.mp4 high_bframes.mp4; do
+for clip in baseline.mov high.mp4 high_bframes.mp4 high_bt709_full.mp4; do
   dir="$OUT/$clip.expected"
   rm -rf "$dir" "$TMP/all"
   mkdir -p "$dir" "$TMP/all"
@@ -63,7 +66,7 @@ json.dump({"frames": frames, "fps": fps, "whole": whole,
           open(dst / "indices.json", "w"), indent=1)
 PY
 done
-for clip in baseline.mov high.mp4 high_bframes.mp4; do
+for clip in baseline.mov high.mp4 high_bframes.mp4 high_bt709_full.mp4; do
   ffprobe -v error -select_streams v:0 -show_entries stream=profile,has_b_frames,width,height,nb_frames \
     -of compact "$OUT/$clip"
 done

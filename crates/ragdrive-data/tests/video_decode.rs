@@ -51,7 +51,7 @@ fn compare(name: &str, got: &VideoFrames, indices: &[usize]) -> (u8, f64) {
 
 #[test]
 fn decodable_clips_match_ffmpeg_frames_over_the_whole_clip_and_a_segment() {
-    for name in ["baseline.mov", "high.mp4"] {
+    for name in ["baseline.mov", "high.mp4", "high_bt709_full.mp4"] {
         let (whole, segment, start, end) = expected_indices(name);
         let got = decode_frames_with(&clip(name), None, None, 8, no_ffmpeg()).unwrap();
         assert_eq!(got.note, None, "{name} decodes in-process");
