@@ -9,7 +9,8 @@
 #                   `moov` before `mdat` (the others have `mdat` first)
 #   high.mp4        High, no B-frames (-bf 0), 96x64
 #   high_bframes.mp4 High with B-frames (x264 defaults), 96x64
-#   high_bt709_full.mp4 High, no B-frames, 96x64, VUI: BT.709 matrix, full range
+#   high_bt709_full.mp4 High, no B-frames, 96x64, VUI: BT.709 matrix, full range, a sync
+#                   sample every 6 frames (decoding a segment starts at the one before it)
 # and beside each, in CLIP.expected/, the frames ffmpeg itself decodes and converts
 # (`ffmpeg -i CLIP %05d.png`, its default swscale yuv420p -> rgb24 conversion) at the
 # indices ragdrive samples (docs/video.md): 8 frames at linspace(0, n - 1, 8) over the
@@ -37,7 +38,7 @@ encode() { # name size x264-options...
 encode baseline.mov 100x60 -profile:v baseline -movflags +faststart
 encode high.mp4 96x64 -profile:v high -bf 0
 encode high_bframes.mp4 96x64 -profile:v high -bf 3
-encode high_bt709_full.mp4 96x64 -profile:v high -bf 0 -colorspace bt709 -color_primaries bt709 -color_trc bt709 \
+encode high_bt709_full.mp4 96x64 -profile:v high -bf 0 -g 6 -keyint_min 6 -sc_threshold 0 -colorspace bt709 -color_primaries bt709 -color_trc bt709 \
   -color_range pc
 
 for clip in baseline.mov high.mp4 high_bframes.mp4 high_bt709_full.mp4; do

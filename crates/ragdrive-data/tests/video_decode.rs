@@ -85,6 +85,18 @@ fn segment_sampling_picks_the_frames_of_the_time_range() {
 }
 
 #[test]
+fn decoding_a_segment_starts_at_the_sync_sample_before_it() {
+    let data = std::fs::read(clip("high_bt709_full.mp4")).unwrap();
+    let samples = first_video_track(&data).unwrap().samples;
+    assert_eq!(samples.sync, Some(vec![0, 6, 12, 18, 24]));
+    // The segment's first pick, 8, is decoded from sample 6 on (and matches ffmpeg above).
+    assert_eq!(samples.sync_at_or_before(8), 6);
+    assert_eq!(samples.sync_at_or_before(5), 0);
+    let data = std::fs::read(clip("high.mp4")).unwrap();
+    assert_eq!(first_video_track(&data).unwrap().samples.sync_at_or_before(25), 0);
+}
+
+#[test]
 fn b_frames_without_ffmpeg_are_refused_naming_profile_and_workaround() {
     let err = format!("{:#}", decode_frames_with(&clip("high_bframes.mp4"), None, None, 8, no_ffmpeg()).unwrap_err());
     assert!(err.contains("high_bframes.mp4 is H.264 High: B-frames"), "{err}");
