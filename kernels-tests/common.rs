@@ -1,9 +1,12 @@
 //! Shared helpers for the kernel tests: one GPU context, a deterministic RNG, plain-Rust
 //! reference implementations and tolerance checks.
 
+use ragdrive::gpu::WeightFormat;
+use ragdrive::kernels::quant;
+
 #[path = "../tests/common/mod.rs"]
 mod shared;
-pub use shared::{assert_close, ctx};
+pub use shared::{assert_close, ctx, fixture};
 
 /// xorshift64*: deterministic test data without a dependency.
 pub struct Rng(u64);
@@ -37,6 +40,21 @@ impl Rng {
 /// Values as the f16 weight path stores them (round to nearest f16).
 pub fn round_f16(v: &[f32]) -> Vec<f32> {
     v.iter().map(|x| half::f16::from_f32(*x).to_f32()).collect()
+}
+
+/// Every weight format, for the kernels that read weights through `w1` / `w4`.
+pub const FORMATS: [WeightFormat; 4] = [WeightFormat::F32, WeightFormat::F16, WeightFormat::Q8_0, WeightFormat::Q4_0];
+
+/// The values a [rows, cols] matrix holds once stored in `format`, computed on the CPU: f16
+/// rounding, or the quantised blocks dequantised (`kernels::quant`).
+pub fn stored(format: WeightFormat, w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+    match format {
+        WeightFormat::F32 => w.to_vec(),
+        WeightFormat::F16 => round_f16(w),
+        WeightFormat::Q8_0 | WeightFormat::Q4_0 => {
+            quant::dequantize_rows(format, &quant::pack_rows(format, w, rows, cols, 0).unwrap(), rows, cols)
+        }
+    }
 }
 
 /// y [m, n] = x [m, k] w[n, k]^T + b, accumulated in f64.

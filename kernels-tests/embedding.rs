@@ -5,7 +5,7 @@ use ragdrive::kernels::Matrix;
 use crate::common::*;
 
 #[test]
-fn embedding_gather_f32_f16_split() {
+fn embedding_gather_every_format_split() {
     let ctx = ctx();
     let mut rng = Rng::new(40);
     for (vocab, width, chunk_bytes) in
@@ -13,8 +13,8 @@ fn embedding_gather_f32_f16_split() {
     {
         let table = rng.vec(vocab * width, 1.0);
         let ids: Vec<u32> = (0..37).map(|_| rng.below(vocab) as u32).collect();
-        for format in [WeightFormat::F32, WeightFormat::F16] {
-            let stored = if format == WeightFormat::F16 { round_f16(&table) } else { table.clone() };
+        for format in FORMATS {
+            let stored = stored(format, &table, vocab, width);
             let m = Matrix::upload_split(ctx, &table, vocab, width, format, chunk_bytes).unwrap();
             let idb = ctx.upload(&ids).unwrap();
             let out = ctx.scratch(ids.len() * width).unwrap();

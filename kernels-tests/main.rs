@@ -12,6 +12,7 @@ mod matmul;
 mod misc;
 mod naga_validation;
 mod norm;
+mod quant;
 mod topk;
 mod train;
 mod video_rows;

@@ -27,8 +27,10 @@ fn gpu_linear(
 
 const FAMILIES: [KernelFamily; 2] = [KernelFamily::RegisterBlocked, KernelFamily::Tiled];
 
-/// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64), with and without bias,
-/// both weight formats, both kernel families, and both the M = 1 and general paths.
+/// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64) and of the 32-value blocks
+/// of q8_0 / q4_0 (K = 32, 33, 65, 4096 beside the odd ones), with and without bias, every
+/// weight format against its stored values, both kernel families, and both the M = 1 and
+/// general paths.
 #[test]
 fn matmul_awkward_shapes_all_variants() {
     let shapes = [
@@ -42,14 +44,20 @@ fn matmul_awkward_shapes_all_variants() {
         (65, 97, 31),
         (33, 130, 67),
         (129, 5, 257),
+        (1, 9, 32),
+        (3, 5, 33),
+        (1, 33, 65),
+        (6, 17, 65),
+        (1, 13, 4096),
+        (5, 7, 4096),
     ];
     let mut rng = Rng::new(1);
     for &(m, n, k) in &shapes {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 1.0);
         let b = rng.vec(n, 1.0);
-        for format in [WeightFormat::F32, WeightFormat::F16] {
-            let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
+        for format in FORMATS {
+            let w_stored = stored(format, &w, n, k);
             for bias in [None, Some(b.as_slice())] {
                 let want = linear(&x, &w_stored, bias, m, n, k);
                 for family in FAMILIES {
@@ -74,8 +82,8 @@ fn matmul_split_weights() {
     let x = rng.vec(m * k, 1.0);
     let w = rng.vec(n * k, 1.0);
     let b = rng.vec(n, 1.0);
-    for format in [WeightFormat::F32, WeightFormat::F16] {
-        let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
+    for format in FORMATS {
+        let w_stored = stored(format, &w, n, k);
         let want = linear(&x, &w_stored, Some(&b), m, n, k);
         for family in FAMILIES {
             for rows_m in [1, m] {
@@ -116,11 +124,15 @@ fn matmul_7b_shapes() {
         (4, 11008, 4096, WeightFormat::F16),
         (1, 4096, 11008, WeightFormat::F32),
         (1, 32000, 4096, WeightFormat::F16),
+        (1, 4096, 11008, WeightFormat::Q4_0),
+        (2, 11008, 4096, WeightFormat::Q4_0),
+        // 139 MB of q8_0 blocks: split like the f16 head.
+        (1, 32000, 4096, WeightFormat::Q8_0),
     ];
     for (m, n, k, format) in cases {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 0.05);
-        let w_stored = if format == WeightFormat::F16 { round_f16(&w) } else { w.clone() };
+        let w_stored = stored(format, &w, n, k);
         let want = linear(&x, &w_stored, None, m, n, k);
         let got = gpu_linear(ctx.policy.family, format, &x, &w, None, (m, n, k), u64::MAX);
         assert_close(&format!("7B matmul {m}x{n}x{k} {format:?}"), &got, &want, 1e-5);

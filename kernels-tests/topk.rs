@@ -49,20 +49,25 @@ fn topk_exact_against_f64_brute_force() {
             normalise(&mut db, dim);
             let mut q = rng.vec(3 * dim, 1.0);
             normalise(&mut q, dim);
-            let m = Matrix::upload(ctx, &db, n, dim, WeightFormat::F32).unwrap();
-            let k = 5.min(n);
-            let hits = topk(ctx, &m, &q, k, &[]).unwrap();
-            for (qi, h) in hits.iter().enumerate() {
-                let idx: Vec<usize> = h.iter().map(|x| x.index).collect();
-                check(
-                    (&db, dim),
-                    &q[qi * dim..(qi + 1) * dim],
-                    k,
-                    &idx,
-                    &[],
-                    1e-6,
-                    &format!("topk n={n} d={dim} q={qi}"),
-                );
+            // The kernel reads rows through every weight loader (the memory stores f32).
+            let formats = if n * dim <= 1_000_000 { &FORMATS[..] } else { &FORMATS[..1] };
+            for &format in formats {
+                let m = Matrix::upload(ctx, &db, n, dim, format).unwrap();
+                let rows = stored(format, &db, n, dim);
+                let k = 5.min(n);
+                let hits = topk(ctx, &m, &q, k, &[]).unwrap();
+                for (qi, h) in hits.iter().enumerate() {
+                    let idx: Vec<usize> = h.iter().map(|x| x.index).collect();
+                    check(
+                        (&rows, dim),
+                        &q[qi * dim..(qi + 1) * dim],
+                        k,
+                        &idx,
+                        &[],
+                        1e-6,
+                        &format!("topk n={n} d={dim} {format:?} q={qi}"),
+                    );
+                }
             }
         }
     }

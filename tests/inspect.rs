@@ -42,6 +42,10 @@ fn llama_decoder_alone() {
     assert_eq!(r["memory_bytes"]["f32"], 4 * 102420);
     let f16 = r["memory_bytes"]["f16"].as_u64().unwrap();
     assert!(f16 < 4 * 102420 && f16 > 2 * 102420, "matrices in f16, vectors in f32: {f16}");
+    let (q8, q4) = (r["memory_bytes"]["q8_0"].as_u64().unwrap(), r["memory_bytes"]["q4_0"].as_u64().unwrap());
+    // Rows of 60 and 97 values pad to 64 and 128 (whole blocks of 32), so each q format
+    // takes more than its 8.5 / 4.5 bits here, and still less than the format above it.
+    assert!(q4 < q8 && q8 < f16, "q8_0 {q8}, q4_0 {q4}, f16 {f16}");
     assert!(warnings(&r).is_empty(), "{:?}", warnings(&r));
 }
 

@@ -15,6 +15,10 @@ use ragdrive::retrieval::RetrievalKey;
 pub enum WeightsArg {
     F32,
     F16,
+    #[value(name = "q8_0")]
+    Q8_0,
+    #[value(name = "q4_0")]
+    Q4_0,
 }
 
 impl From<WeightsArg> for WeightFormat {
@@ -22,6 +26,8 @@ impl From<WeightsArg> for WeightFormat {
         match w {
             WeightsArg::F32 => WeightFormat::F32,
             WeightsArg::F16 => WeightFormat::F16,
+            WeightsArg::Q8_0 => WeightFormat::Q8_0,
+            WeightsArg::Q4_0 => WeightFormat::Q4_0,
         }
     }
 }
@@ -32,7 +38,9 @@ pub struct WeightsArgs {
     /// Weight storage on the GPU [default: f16 where the adapter can unpack it, else f32].
     /// `memory build` records its video tower's format in MEM/sources.json; the commands
     /// that encode clips for that memory later (add, search --clip, prompt, infer, eval,
-    /// demo) load the tower in that format, whatever this says.
+    /// demo) load the tower in that format, whatever this says. q8_0 and q4_0 are ggml's
+    /// block formats for the decoder (every Linear, the LM head and the embedding table);
+    /// the tower takes q8_0 for either, and memories are built with f32 or f16 only.
     #[arg(long, value_enum)]
     pub weights: Option<WeightsArg>,
 }

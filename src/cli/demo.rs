@@ -25,6 +25,7 @@ use ragdrive_core::outln;
 use ragdrive_data::manifest::{read_manifest, Clip};
 use serde::Deserialize;
 
+use super::args::WeightsArgs;
 use super::print::{print_inference, print_opened};
 use super::progress::Bars;
 use super::values::at_least_one;
@@ -46,6 +47,8 @@ pub struct DemoArgs {
     /// Most tokens per answer.
     #[arg(long, default_value_t = 40, value_parser = at_least_one)]
     pub max_new_tokens: usize,
+    #[command(flatten)]
+    pub weights: WeightsArgs,
 }
 
 #[derive(Deserialize)]
@@ -112,6 +115,7 @@ pub fn run(args: &DemoArgs, adapter: Option<&str>) -> Result<()> {
     let options = PipelineOptions {
         memory: Some(assets.join("memory")),
         sources: MemorySources { model: Some(assets.join("model")), ..Default::default() },
+        weights: args.weights.format(),
         run: Options { k: args.k, max_new_tokens: args.max_new_tokens, ..Default::default() },
         ..Default::default()
     };

@@ -87,14 +87,59 @@ pub enum WeightFormat {
     F32,
     /// f16 pairs packed into u32 words; rows padded to an even length.
     F16,
+    /// ggml's q8_0: blocks of 32 values of a row, one f16 scale and 32 i8 quants each
+    /// (layout in docs/kernels.md, quantiser in `kernels::quant`).
+    Q8_0,
+    /// ggml's q4_0: blocks of 32 values of a row, one f16 scale and 32 4-bit quants each.
+    Q4_0,
 }
 
 impl WeightFormat {
-    /// The name of this format's entry in [`WEIGHT_VARIANTS`].
+    /// The name of this format's entry in [`WEIGHT_VARIANTS`] (and on the command line).
     pub const fn variant_name(self) -> &'static str {
         match self {
             Self::F32 => "f32",
             Self::F16 => "f16",
+            Self::Q8_0 => "q8_0",
+            Self::Q4_0 => "q4_0",
+        }
+    }
+
+    /// Whether this is a block-quantised format.
+    pub const fn is_quantised(self) -> bool {
+        matches!(self, Self::Q8_0 | Self::Q4_0)
+    }
+
+    /// u32 words one row of `cols` values occupies: the row stride the loaders take.
+    /// Quantised rows hold ceil(cols / 32) blocks: their quants, then their f16 scales in
+    /// pairs (docs/kernels.md).
+    pub const fn row_words(self, cols: usize) -> usize {
+        let blocks = cols.div_ceil(32);
+        match self {
+            Self::F32 => cols,
+            Self::F16 => cols.div_ceil(2),
+            Self::Q8_0 => 8 * blocks + blocks.div_ceil(2),
+            Self::Q4_0 => 4 * blocks + blocks.div_ceil(2),
+        }
+    }
+
+    /// Storage bits per weight of a row whose length is a multiple of 32.
+    pub const fn bits_per_weight(self) -> f64 {
+        match self {
+            Self::F32 => 32.0,
+            Self::F16 => 16.0,
+            Self::Q8_0 => 8.5,
+            Self::Q4_0 => 4.5,
+        }
+    }
+
+    /// The format the video tower and projector take when the decoder takes `self`:
+    /// q4_0 would be a coarse approximation of features every token attends to, so the
+    /// tower stops at q8_0 (docs/checkpoints.md).
+    pub const fn for_tower(self) -> Self {
+        match self {
+            Self::Q4_0 => Self::Q8_0,
+            other => other,
         }
     }
 }
@@ -104,4 +149,6 @@ impl WeightFormat {
 pub const WEIGHT_VARIANTS: &[Variant] = &[
     Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl")]),
     Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl")]),
+    Variant::prelude(WeightFormat::Q8_0.variant_name(), &[wgsl!("weights_q8_0.wgsl")]),
+    Variant::prelude(WeightFormat::Q4_0.variant_name(), &[wgsl!("weights_q4_0.wgsl")]),
 ];

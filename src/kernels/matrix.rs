@@ -1,10 +1,12 @@
-//! Weight matrices on the GPU: [rows, cols] in f32 or packed f16, split by rows into chunks
-//! that each fit one storage binding (e.g. a 32000 x 4096 f16 embedding is 250 MiB, over
-//! lavapipe's 128 MiB binding limit). Kernels run once per chunk.
+//! Weight matrices on the GPU: [rows, cols] in f32, packed f16 or ggml's q8_0 / q4_0 blocks
+//! (`quant`), split by rows into chunks that each fit one storage binding (e.g. a
+//! 32000 x 4096 f16 embedding is 250 MiB, over lavapipe's 128 MiB binding limit). Kernels
+//! run once per chunk. Conversion happens on the CPU one chunk at a time.
 
 use anyhow::{bail, Result};
 use half::f16;
 
+use super::quant;
 use crate::gpu::{GpuBuffer, GpuContext, WeightFormat};
 
 pub struct MatrixChunk {
@@ -18,7 +20,7 @@ pub struct Matrix {
     pub rows: usize,
     pub cols: usize,
     pub format: WeightFormat,
-    /// Row stride in storage words: cols for f32, ceil(cols / 2) for packed f16.
+    /// Row stride in storage words ([`WeightFormat::row_words`]).
     pub stride: usize,
     pub chunks: Vec<MatrixChunk>,
 }
@@ -65,13 +67,14 @@ impl Matrix {
         if rows == 0 || cols == 0 {
             bail!("empty matrix {rows} x {cols}");
         }
-        if format == WeightFormat::F16 && !ctx.adapter.f16_weights {
-            bail!("adapter `{}` cannot unpack f16 weights; use --weights f32", ctx.adapter.name);
+        if format != WeightFormat::F32 && !ctx.adapter.f16_weights {
+            bail!(
+                "adapter `{}` cannot unpack f16 values, which {} weights hold; use --weights f32",
+                ctx.adapter.name,
+                format.variant_name()
+            );
         }
-        let stride = match format {
-            WeightFormat::F32 => cols,
-            WeightFormat::F16 => cols.div_ceil(2),
-        };
+        let stride = format.row_words(cols);
         let max_rows = (max_chunk_bytes.min(ctx.max_binding_bytes()) / (stride as u64 * 4)) as usize;
         if max_rows == 0 {
             bail!("one row of {cols} values exceeds the adapter's binding limit");
@@ -84,6 +87,9 @@ impl Matrix {
             let buf = match format {
                 WeightFormat::F32 => ctx.upload(part)?,
                 WeightFormat::F16 => ctx.upload(&pack_f16_rows(part, n, cols)?)?,
+                WeightFormat::Q8_0 | WeightFormat::Q4_0 => {
+                    ctx.upload(&quant::pack_rows(format, part, n, cols, row0)?)?
+                }
             };
             chunks.push(MatrixChunk { row0, rows: n, buf });
             row0 += n;

@@ -12,6 +12,7 @@ pub mod l2norm;
 pub mod matmul;
 pub mod matrix;
 pub mod norm;
+pub mod quant;
 pub mod rope;
 pub mod topk;
 pub mod train;

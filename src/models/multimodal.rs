@@ -75,9 +75,9 @@ pub struct LoadOptions<'a> {
 }
 
 impl LoadOptions<'static> {
-    /// Every weight matrix in `format`, silently.
+    /// The decoder's weight matrices in `format`, the tower's in `format.for_tower()`, silently.
     pub fn new(format: WeightFormat, budget: VideoTokenBudget) -> Self {
-        Self { decoder: format, tower: format, budget, progress: &Silent }
+        Self { decoder: format, tower: format.for_tower(), budget, progress: &Silent }
     }
 }
 

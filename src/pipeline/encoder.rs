@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use ragdrive_data::frames::{load_clip, PreprocessConfig, PreprocessedClip};
 use ragdrive_data::manifest::Clip;
 use ragdrive_memory::tfidf::sample_text;
@@ -45,6 +45,14 @@ pub struct ClipEncoder {
 impl ClipEncoder {
     pub fn open(ctx: &GpuContext, model_dir: &Path, options: &EncoderOptions) -> Result<Self> {
         let weights = choose_format(ctx, options.weights);
+        if weights.is_quantised() {
+            bail!(
+                "--weights {}: the video tower that encodes clips for a memory or for retriever training takes f32 or f16; \
+                 its outputs become the memory's keys and cached videos, which quantisation would shift for good. \
+                 Build with --weights f16 (queries can still run the decoder in {0} with infer/eval --weights {0})",
+                weights.variant_name()
+            );
+        }
         let model = VisionModel::open(ctx, model_dir, options.video_tower.as_deref(), weights)
             .with_context(|| format!("opening model {}", model_dir.display()))?;
         let preprocess = model.tower.cfg.preprocess();

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use serde::Serialize;
 
+use crate::gpu::WeightFormat;
 use crate::models::llama::model::decoder_tensor_names;
 use crate::models::model_dir::{Layout, ModelDir};
 use crate::models::video_features::VideoTokenBudget;
@@ -21,9 +22,11 @@ pub struct PartSummary {
     pub parameters: u64,
     /// Stored element types (`F32`, `BF16`, ...).
     pub dtypes: BTreeSet<String>,
-    /// Bytes on the GPU with the weight matrices in f32, and in f16.
+    /// Bytes on the GPU with the weight matrices in each format (vectors stay f32).
     pub bytes_f32: u64,
     pub bytes_f16: u64,
+    pub bytes_q8_0: u64,
+    pub bytes_q4_0: u64,
 }
 
 /// The parts a directory has; `None` where it has none.
@@ -45,11 +48,14 @@ pub struct VideoRows {
     pub upstream_rows: usize,
 }
 
-/// Weight memory of the parts found, per weight format.
+/// Weight memory of the parts found, per `--weights` format: the decoder's matrices in it,
+/// the tower's and projector's in its `for_tower()` (q4_0 runs the tower in q8_0).
 #[derive(Debug, Serialize, PartialEq)]
 pub struct Memory {
     pub f32: u64,
     pub f16: u64,
+    pub q8_0: u64,
+    pub q4_0: u64,
 }
 
 #[derive(Debug, Serialize, PartialEq)]
@@ -89,8 +95,27 @@ impl PartSummary {
         if let Some(dtype) = store.dtype(name) {
             self.dtypes.insert(format!("{dtype:?}"));
         }
-        self.bytes_f32 += 4 * n;
-        self.bytes_f16 += if is_matrix(name, &shape) { 2 * n } else { 4 * n };
+        let bytes = |format: WeightFormat| match shape.split_first() {
+            // Rows of the flattened remaining dimensions, as `VarBuilder::matrix` uploads them.
+            Some((&rows, rest)) if is_matrix(name, &shape) => {
+                4 * rows as u64 * format.row_words(rest.iter().product()) as u64
+            }
+            _ => 4 * n,
+        };
+        self.bytes_f32 += bytes(WeightFormat::F32);
+        self.bytes_f16 += bytes(WeightFormat::F16);
+        self.bytes_q8_0 += bytes(WeightFormat::Q8_0);
+        self.bytes_q4_0 += bytes(WeightFormat::Q4_0);
+    }
+
+    /// [`PartSummary::bytes_f32`] and its siblings by format.
+    fn bytes(&self, format: WeightFormat) -> u64 {
+        match format {
+            WeightFormat::F32 => self.bytes_f32,
+            WeightFormat::F16 => self.bytes_f16,
+            WeightFormat::Q8_0 => self.bytes_q8_0,
+            WeightFormat::Q4_0 => self.bytes_q4_0,
+        }
     }
 }
 
@@ -216,10 +241,16 @@ pub fn inspect(dir: &Path, video_tower: Option<&Path>) -> Result<Inspection> {
     };
     let [decoder, tower, projector] = summaries;
     let parts = Parts { decoder, tower, projector, tokenizer };
-    let found = [&parts.decoder, &parts.tower, &parts.projector];
+    let total = |format: WeightFormat| {
+        let decoder = parts.decoder.as_ref().map_or(0, |p| p.bytes(format));
+        let rest = [&parts.tower, &parts.projector];
+        decoder + rest.iter().filter_map(|p| p.as_ref()).map(|p| p.bytes(format.for_tower())).sum::<u64>()
+    };
     let memory_bytes = Memory {
-        f32: found.iter().filter_map(|p| p.as_ref()).map(|p| p.bytes_f32).sum(),
-        f16: found.iter().filter_map(|p| p.as_ref()).map(|p| p.bytes_f16).sum(),
+        f32: total(WeightFormat::F32),
+        f16: total(WeightFormat::F16),
+        q8_0: total(WeightFormat::Q8_0),
+        q4_0: total(WeightFormat::Q4_0),
     };
     Ok(Inspection {
         model: dir.to_path_buf(),
@@ -265,9 +296,11 @@ impl Inspection {
             ));
         }
         lines.push(format!(
-            "  weight memory: {} in f32, {} in f16",
+            "  weight memory: {} in f32, {} in f16, {} in q8_0, {} in q4_0 (tower in q8_0)",
             mib(self.memory_bytes.f32),
-            mib(self.memory_bytes.f16)
+            mib(self.memory_bytes.f16),
+            mib(self.memory_bytes.q8_0),
+            mib(self.memory_bytes.q4_0)
         ));
         lines.extend(self.warnings.iter().map(|w| format!("warning: {w}")));
         lines

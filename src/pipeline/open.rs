@@ -27,7 +27,8 @@ pub struct PipelineOptions {
     pub key: RetrievalKey,
     /// Storage of the weights on the GPU (default: f16 where the adapter can unpack it).
     /// The video tower of a run with a memory is loaded in the memory's recorded format
-    /// instead, so that query keys are computed as the memory's were.
+    /// instead, so that query keys are computed as the memory's were; without a memory the
+    /// tower takes `for_tower()` of this (q4_0 becomes q8_0).
     pub weights: Option<WeightFormat>,
     pub budget: VideoTokenBudget,
     /// KV-cache positions (default: the model's max_position_embeddings).
@@ -67,7 +68,7 @@ impl Pipeline {
         let weights = choose_format(ctx, options.weights);
         let tower_weights = match &memory {
             Some(memory) => memory_weights(memory.dir())?,
-            None => weights,
+            None => weights.for_tower(),
         };
         let load = LoadOptions { decoder: weights, tower: tower_weights, budget: options.budget, progress };
         let model = MultimodalModel::open(ctx, &model_dir, video_tower.as_deref(), &load)

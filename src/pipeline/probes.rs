@@ -112,7 +112,8 @@ impl VisionProbe {
 
 /// `probe vision`: the video tower (and the projector, where the model has one) on one video.
 pub fn vision(ctx: &GpuContext, model: &ProbeModel, video: &VideoInput) -> Result<VisionProbe> {
-    let vm = VisionModel::open(ctx, &model.dir, model.video_tower.as_deref(), choose_format(ctx, model.weights))?;
+    let format = choose_format(ctx, model.weights).for_tower();
+    let vm = VisionModel::open(ctx, &model.dir, model.video_tower.as_deref(), format)?;
     let cfg = &vm.tower.cfg;
     let input = video.load(cfg)?;
     let tokens = vm.projector.as_ref().map(|_| model.budget.layout(cfg, input.frames)).transpose()?;
@@ -167,6 +168,13 @@ pub fn topk(
     k: usize,
     storage: WeightFormat,
 ) -> Result<TopkResult> {
+    if storage.is_quantised() {
+        bail!(
+            "--storage {}: top-k searches embeddings in f32 or f16, as the memory database stores them; \
+             block quantisation is for model weights",
+            storage.variant_name()
+        );
+    }
     let (db, n, dim) = read_unit_rows(db_file, "db")?;
     let (queries, _, q_dim) = read_unit_rows(queries_file, "queries")?;
     if q_dim != dim {

@@ -45,6 +45,8 @@ struct SourcesFile {
 enum WeightsName {
     F32,
     F16,
+    Q8_0,
+    Q4_0,
 }
 
 impl WeightsName {
@@ -58,6 +60,8 @@ impl From<WeightsName> for WeightFormat {
         match w {
             WeightsName::F32 => WeightFormat::F32,
             WeightsName::F16 => WeightFormat::F16,
+            WeightsName::Q8_0 => WeightFormat::Q8_0,
+            WeightsName::Q4_0 => WeightFormat::Q4_0,
         }
     }
 }
@@ -67,6 +71,8 @@ impl From<WeightFormat> for WeightsName {
         match w {
             WeightFormat::F32 => WeightsName::F32,
             WeightFormat::F16 => WeightsName::F16,
+            WeightFormat::Q8_0 => WeightsName::Q8_0,
+            WeightFormat::Q4_0 => WeightsName::Q4_0,
         }
     }
 }

@@ -1,0 +1,36 @@
+// Weight loader for ggml q4_0 storage (docs/kernels.md): a row of K values is
+// nb = ceil(K / 32) blocks, stored as nb * 4 words of quants in ggml's byte order (byte j of
+// a block holds value j in its low nibble and value j + 16 in its high nibble), then
+// ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for even b), so
+// `stride` = 4 nb + ceil(nb / 2) and nb = 2 stride / 9. A value is (q - 8) * d.
+// Composed in front of a kernel that reads weights through w1/w4 (`WEIGHT_VARIANTS` in
+// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1).
+@group(0) @binding(1) var<storage, read> w: array<u32>;
+
+// The f16 scale of the block holding value k of the row starting at word `base`.
+fn q4_scale(base: u32, stride: u32, k: u32) -> f32 {
+    let blocks = (2u * stride) / 9u;
+    let pair = unpack2x16float(w[base + 4u * blocks + k / 64u]);
+    return select(pair.x, pair.y, ((k >> 5u) & 1u) == 1u);
+}
+
+// The word holding value k's nibble, shifted so that it sits in bits 0..3 (values k + 1,
+// k + 2, k + 3 of the same 4-value group follow in bits 8, 16, 24).
+fn q4_word(base: u32, k: u32) -> u32 {
+    let word = w[base + (k >> 5u) * 4u + ((k & 15u) >> 2u)];
+    return word >> (((k >> 4u) & 1u) * 4u);
+}
+
+fn w1(row: u32, stride: u32, k: u32) -> f32 {
+    let base = row * stride;
+    let q = (q4_word(base, k) >> (8u * (k & 3u))) & 15u;
+    return (f32(q) - 8.0) * q4_scale(base, stride, k);
+}
+
+// Four consecutive values starting at k, a multiple of 4 (so inside one block and one word).
+fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
+    let base = row * stride;
+    let v = q4_word(base, k);
+    let q = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u) & vec4<u32>(15u);
+    return (vec4<f32>(q) - vec4<f32>(8.0)) * q4_scale(base, stride, k);
+}

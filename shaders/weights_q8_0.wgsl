@@ -1,0 +1,28 @@
+// Weight loader for ggml q8_0 storage (docs/kernels.md): a row of K values is
+// nb = ceil(K / 32) blocks, stored as nb * 8 words of i8 quants (value k in byte k % 4 of
+// word k / 4), then ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for
+// even b), so `stride` = 8 nb + ceil(nb / 2) and nb = 2 stride / 17. A value is q * d.
+// Composed in front of a kernel that reads weights through w1/w4 (`WEIGHT_VARIANTS` in
+// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1).
+@group(0) @binding(1) var<storage, read> w: array<u32>;
+
+// The f16 scale of the block holding value k of the row starting at word `base`.
+fn q8_scale(base: u32, stride: u32, k: u32) -> f32 {
+    let blocks = (2u * stride) / 17u;
+    let pair = unpack2x16float(w[base + 8u * blocks + k / 64u]);
+    return select(pair.x, pair.y, ((k >> 5u) & 1u) == 1u);
+}
+
+fn w1(row: u32, stride: u32, k: u32) -> f32 {
+    let base = row * stride;
+    let q = extractBits(bitcast<i32>(w[base + k / 4u]), 8u * (k & 3u), 8u);
+    return f32(q) * q8_scale(base, stride, k);
+}
+
+// Four consecutive values starting at k, a multiple of 4 (so inside one block and one word).
+fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
+    let base = row * stride;
+    let q = bitcast<i32>(w[base + k / 4u]);
+    let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
+    return vec4<f32>(v) * q8_scale(base, stride, k);
+}
