@@ -15,7 +15,9 @@ fn q8_scale(base: u32, stride: u32, k: u32) -> f32 {
 
 fn w1(row: u32, stride: u32, k: u32) -> f32 {
     let base = row * stride;
-    let q = extractBits(bitcast<i32>(w[base + k / 4u]), 8u * (k & 3u), 8u);
+    // Byte k % 4 moved to the top, then sign-extended back down (no extractBits: MSL 1.x
+    // lacks it).
+    let q = (bitcast<i32>(w[base + k / 4u]) << (24u - 8u * (k & 3u))) >> 24u;
     return f32(q) * q8_scale(base, stride, k);
 }
 
