@@ -1,6 +1,6 @@
 // Embedding gather: out[t, :] = table[ids[ids_offset + t], :] for the ids that fall in this dispatch's
 // row-chunk [row0, row0 + rows) of a table that may be split over several buffers.
-// The table loader (w1, binding 1) comes from weights_f32.wgsl or weights_f16.wgsl.
+// The table loader (w1, binding 1) is the weight format's (weights_*.wgsl).
 struct Params {
     tokens: u32,
     width: u32,

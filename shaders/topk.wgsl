@@ -1,5 +1,5 @@
 // Exact cosine top-k over a matrix of unit-norm embeddings, in two phases.
-// The row loader (w1/w4, binding 1) comes from weights_f32.wgsl or weights_f16.wgsl.
+// The row loader (w1/w4, binding 1) is the storage format's (weights_*.wgsl).
 // Order: higher score first; equal scores: lower global index first.
 // Phase 1 (topk_candidates): each invocation scans `rows_per_thread` rows of one chunk for
 // one query (wg.y = query) and writes its own top-k into the candidate buffer at

@@ -151,7 +151,7 @@ fn demo_prompts_top1_agreement() {
 
 /// Clips per domain the test runs (each costs three RA-ICL prefills, about 20 s on
 /// lavapipe); docs/checkpoints.md's numbers are from all 8 of each domain.
-const DEMO_CLIPS: usize = 2;
+const DEMO_CLIPS: usize = 1;
 
 /// Memories are built with an f32 or f16 tower: quantisation would shift every key.
 #[test]

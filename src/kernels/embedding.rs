@@ -1,4 +1,4 @@
-//! Embedding gather from a (possibly row-split) f32 or f16 table.
+//! Embedding gather from a (possibly row-split) table in any weight format.
 
 use anyhow::{bail, Result};
 

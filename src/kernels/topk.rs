@@ -1,5 +1,6 @@
-//! Exact cosine top-k over a matrix of unit-norm embeddings (f32 or f16 storage), chunked
-//! over the binding limit, for a batch of queries, with optional excluded ids.
+//! Exact cosine top-k over a matrix of unit-norm embeddings (stored in any weight format; the
+//! memory uses f32), chunked over the binding limit, for a batch of queries, with optional
+//! excluded ids.
 
 use anyhow::{bail, Result};
 
