@@ -1,9 +1,12 @@
 //! Shared helpers for the kernel tests: one GPU context, a deterministic RNG, plain-Rust
 //! reference implementations and tolerance checks.
 
+use ragdrive::gpu::WeightFormat;
+use ragdrive::kernels::quant;
+
 #[path = "../tests/common/mod.rs"]
 mod shared;
-pub use shared::{assert_close, ctx};
+pub use shared::{assert_close, ctx, fixture};
 
 /// xorshift64*: deterministic test data without a dependency.
 pub struct Rng(u64);
@@ -39,11 +42,15 @@ pub fn round_f16(v: &[f32]) -> Vec<f32> {
     v.iter().map(|x| half::f16::from_f32(*x).to_f32()).collect()
 }
 
-/// The values a matrix in `format` holds for `w` (the reference's weights).
-pub fn stored(format: ragdrive::gpu::WeightFormat, w: &[f32]) -> Vec<f32> {
+/// The values a [rows, cols] matrix holds once stored in `format`, computed on the CPU: f16
+/// rounding, or the quantised blocks dequantised (`kernels::quant`).
+pub fn stored(format: WeightFormat, w: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     match format {
-        ragdrive::gpu::WeightFormat::F32 => w.to_vec(),
-        ragdrive::gpu::WeightFormat::F16 => round_f16(w),
+        WeightFormat::F32 => w.to_vec(),
+        WeightFormat::F16 => round_f16(w),
+        WeightFormat::Q8_0 | WeightFormat::Q4_0 => {
+            quant::dequantize_rows(format, &quant::pack_rows(format, w, rows, cols, 0).unwrap(), rows, cols)
+        }
     }
 }
 

@@ -44,7 +44,7 @@ impl Case<'_> {
     /// The CPU reference of the whole y buffer after the run.
     fn want(&self) -> Vec<f32> {
         let (m, n, k) = self.shape;
-        let yv = linear(self.x, &stored(self.format, self.w), self.bias, m, n, k);
+        let yv = linear(self.x, &stored(self.format, self.w, n, k), self.bias, m, n, k);
         let mut want = self.y0.to_vec();
         for i in 0..m {
             for j in 0..n {
@@ -114,9 +114,10 @@ fn every_weight_variant_is_a_tested_format() {
     assert_eq!(formats, variants);
 }
 
-/// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64), with and without bias,
-/// every weight format, kernel family and matrix-vector reduction, both the M = 1 and
-/// general paths.
+/// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64) and of the 32-value blocks
+/// of q8_0 / q4_0 (K = 32, 33, 65, 4096 beside the odd ones), with and without bias, every
+/// weight format against its stored values, kernel family and matrix-vector reduction, both
+/// the M = 1 and general paths.
 #[test]
 fn matmul_awkward_shapes_all_variants() {
     let shapes = [
@@ -130,6 +131,12 @@ fn matmul_awkward_shapes_all_variants() {
         (65, 97, 31),
         (33, 130, 67),
         (129, 5, 257),
+        (1, 9, 32),
+        (3, 5, 33),
+        (1, 33, 65),
+        (6, 17, 65),
+        (1, 13, 4096),
+        (5, 7, 4096),
     ];
     let mut rng = Rng::new(1);
     for &(m, n, k) in &shapes {
@@ -231,8 +238,8 @@ fn matmul_f16_against_f32_weights() {
 }
 
 /// The real 7B shapes (release mode): q/k/v/o 4096x4096, MLP 11008x4096 and 4096x11008,
-/// and the 32000x4096 f16 LM head, which exceeds lavapipe's 128 MiB binding and is split,
-/// under the context's own policy.
+/// the 32000x4096 f16 LM head, which exceeds lavapipe's 128 MiB binding and is split, and
+/// q4_0 / q8_0 at those shapes, under the context's own policy.
 #[test]
 fn matmul_7b_shapes() {
     let mut rng = Rng::new(4);
@@ -241,6 +248,10 @@ fn matmul_7b_shapes() {
         (4, 11008, 4096, WeightFormat::F16),
         (1, 4096, 11008, WeightFormat::F32),
         (1, 32000, 4096, WeightFormat::F16),
+        (1, 4096, 11008, WeightFormat::Q4_0),
+        (2, 11008, 4096, WeightFormat::Q4_0),
+        // 139 MB of q8_0 blocks: split like the f16 head.
+        (1, 32000, 4096, WeightFormat::Q8_0),
     ];
     for (m, n, k, format) in cases {
         let x = rng.vec(m * k, 1.0);
