@@ -4,7 +4,7 @@
 //! layout holding the same values ggml's blocks decode to.
 
 use half::f16;
-use ragdrive::gpu::{KernelFamily, Recorder, WeightFormat};
+use ragdrive::gpu::{Recorder, WeightFormat};
 use ragdrive::kernels::matmul::linear_with;
 use ragdrive::kernels::quant::{block_value, dequantize_rows, ggml_blocks, pack_rows, quant_bytes, BLOCK};
 use ragdrive::kernels::{Matrix, Rows};
@@ -84,8 +84,7 @@ fn quantised_against_f32_weights() {
         let xb = ctx.upload(&x).unwrap();
         let y = ctx.scratch(m * n).unwrap();
         let mut rec = Recorder::new(ctx);
-        linear_with(&mut rec, KernelFamily::RegisterBlocked, Rows::dense(&xb, m, k), &wm, None, Rows::dense(&y, m, n))
-            .unwrap();
+        linear_with(&mut rec, &ctx.policy, Rows::dense(&xb, m, k), &wm, None, Rows::dense(&y, m, n), false).unwrap();
         rec.submit().unwrap();
         assert_close(&format!("{format:?} vs f32 weights"), &ctx.read(&y, 0, m * n).unwrap(), &want, rel);
         assert_eq!(wm.bytes(), (n * format.row_words(k) * 4) as u64, "{format:?}: 8.5 / 4.5 bits per weight");

@@ -9,8 +9,8 @@ use ragdrive_core::errln;
 mod cli;
 
 use cli::{
-    adapters, bench, convert, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk, probe_vision,
-    prompt, retriever, tokenize,
+    adapters, bench, convert, demo, eval, generate, infer, inspect, memory, probe_lm, probe_mllm, probe_topk,
+    probe_vision, prompt, retriever, tokenize,
 };
 
 #[derive(Parser)]

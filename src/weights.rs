@@ -5,9 +5,9 @@
 //! tensor shape checked by name.
 
 mod header;
+pub mod random;
 mod stored;
 mod torch_bin;
-pub mod random;
 
 use std::borrow::Cow;
 use std::collections::HashMap;

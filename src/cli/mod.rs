@@ -5,8 +5,8 @@
 
 pub mod adapters;
 pub mod args;
-pub mod convert;
 pub mod bench;
+pub mod convert;
 pub mod demo;
 pub mod eval;
 pub mod generate;
