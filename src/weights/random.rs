@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 
 use anyhow::{anyhow, bail, Result};
+use ragdrive_core::fnv::fnv1a64;
 use ragdrive_core::rng::SplitMix64;
 
 /// Values generated per worker task (each from its own seed, so threads do not change them).
@@ -16,11 +17,6 @@ const CHUNK: usize = 1 << 20;
 pub struct RandomWeights {
     shapes: HashMap<String, Vec<usize>>,
     seed: u64,
-}
-
-/// FNV-1a of a name: the per-tensor part of the seed.
-fn name_hash(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
 }
 
 impl RandomWeights {
@@ -64,7 +60,8 @@ impl RandomWeights {
             [_, rest @ ..] => (0.0, (3.0 / rest.iter().product::<usize>() as f64).sqrt()),
             [] => unreachable!("shapes are checked non-empty"),
         };
-        let seed = self.seed ^ name_hash(name);
+        // FNV-1a of the name: the per-tensor part of the seed.
+        let seed = self.seed ^ fnv1a64(name.as_bytes());
         let mut out = vec![0.0f32; n];
         let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
         let chunks: Vec<(usize, &mut [f32])> = out.chunks_mut(CHUNK).enumerate().collect();

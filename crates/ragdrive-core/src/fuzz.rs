@@ -15,6 +15,7 @@
 //! A failing case is written to the temporary directory and named in the panic message,
 //! with the seed and case number that reproduce it.
 
+use crate::fnv::fnv1a64;
 use crate::rng::{mix64, SplitMix64};
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -314,7 +315,8 @@ impl Target<'_> {
     ) -> Report {
         let iterations = std::env::var(ITERS_ENV).ok().and_then(|v| v.parse().ok()).unwrap_or(self.default_iterations);
         let base_seed = std::env::var(SEED_ENV).ok().and_then(|v| parse_seed(&v)).unwrap_or(0x5eed);
-        let seed = mix64(base_seed ^ name_hash(self.name));
+        // FNV-1a of the target's name: each target draws its own cases from one base seed.
+        let seed = mix64(base_seed ^ fnv1a64(self.name.as_bytes()));
         let mut mutator = Mutator::new(seed);
         let mut report =
             Report { target: self.name.to_string(), iterations, seed, accepted: 0, refused: 0, max_peak: 0 };
@@ -375,11 +377,6 @@ fn parse_seed(text: &str) -> Option<u64> {
         Some(hex) => u64::from_str_radix(hex, 16).ok(),
         None => text.parse().ok(),
     }
-}
-
-/// FNV-1a of the target's name, so each target draws its own cases from one base seed.
-fn name_hash(name: &str) -> u64 {
-    name.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3))
 }
 
 fn panic_message(payload: &Box<dyn std::any::Any + Send>) -> String {
