@@ -1,3 +1,4 @@
+use ragdrive::gpu::policy::BROADCAST_MIN_SUBGROUP;
 use ragdrive::gpu::shaders::WEIGHT_VARIANTS;
 use ragdrive::gpu::{KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::matmul::linear_with;
@@ -96,14 +97,33 @@ fn reductions() -> Vec<MatvecReduction> {
     r
 }
 
+/// The kernel families this adapter runs: register-blocked and tiled everywhere, and the
+/// broadcast one where subgroups have enough lanes (lavapipe's have 8).
+fn families() -> Vec<KernelFamily> {
+    let mut f = vec![KernelFamily::RegisterBlocked, KernelFamily::Tiled];
+    let adapter = &ctx().adapter;
+    if adapter.subgroup && adapter.subgroup_min_size >= BROADCAST_MIN_SUBGROUP {
+        f.push(KernelFamily::Broadcast);
+    }
+    f
+}
+
 /// Every family with every matrix-vector reduction.
 fn policies() -> Vec<KernelPolicy> {
     let base = ctx().policy;
-    let families = [KernelFamily::RegisterBlocked, KernelFamily::Tiled];
-    families
+    families()
         .iter()
         .flat_map(|&family| reductions().into_iter().map(move |matvec| KernelPolicy { family, matvec, ..base }))
         .collect()
+}
+
+/// CI runs on lavapipe, whose subgroups have 8 lanes: the broadcast family must be among the
+/// tested ones there rather than skipped.
+#[test]
+fn lavapipe_tests_the_broadcast_family() {
+    if ctx().adapter.name.contains("llvmpipe") {
+        assert!(families().contains(&KernelFamily::Broadcast), "adapter {:?}", ctx().adapter);
+    }
 }
 
 /// The formats the tests run are exactly the weight variants the kernels are compiled in.
@@ -137,6 +157,10 @@ fn matmul_awkward_shapes_all_variants() {
         (6, 17, 65),
         (1, 13, 4096),
         (5, 7, 4096),
+        // Past one broadcast workgroup (16 rows x 512 columns) in both directions, K off its
+        // 8-value steps.
+        (17, 1030, 21),
+        (35, 515, 8),
     ];
     let mut rng = Rng::new(1);
     for &(m, n, k) in &shapes {

@@ -27,6 +27,8 @@ pub struct AdapterSummary {
     /// `unpack2x16float` is available (DownlevelFlags::SHADER_F16_IN_F32): packed f16 weights.
     pub f16_weights: bool,
     pub subgroup: bool,
+    /// The fewest lanes a subgroup may have on this adapter (meaningful with `subgroup`).
+    pub subgroup_min_size: u32,
     pub timestamp_query: bool,
 }
 
@@ -50,6 +52,7 @@ impl AdapterSummary {
             shader_f16: features.contains(wgpu::Features::SHADER_F16),
             f16_weights: adapter.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::SHADER_F16_IN_F32),
             subgroup: features.contains(wgpu::Features::SUBGROUP),
+            subgroup_min_size: info.subgroup_min_size,
             timestamp_query: features.contains(wgpu::Features::TIMESTAMP_QUERY),
         }
     }
@@ -165,7 +168,7 @@ impl GpuContext {
         let offered = adapter.features();
         // Weights are stored as f16 packed in u32 and unpacked with `unpack2x16float`, which is
         // core WGSL, so SHADER_F16 is not required; SUBGROUP, where offered, serves the
-        // matrix-vector reduction (policy.rs).
+        // matrix-vector reduction and the broadcast matmul (policy.rs).
         let features = offered & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ragdrive"),
@@ -176,8 +179,8 @@ impl GpuContext {
             trace: wgpu::Trace::Off,
         }))
         .with_context(|| format!("creating a device on adapter `{}`", summary.name))?;
-        let policy =
-            KernelPolicy::from_env(adapter.get_info().device_type, features.contains(wgpu::Features::SUBGROUP))?;
+        let subgroup_min_size = features.contains(wgpu::Features::SUBGROUP).then_some(summary.subgroup_min_size);
+        let policy = KernelPolicy::from_env(adapter.get_info().device_type, subgroup_min_size)?;
         let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY)
             && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
         Ok(Self {

@@ -6,15 +6,24 @@
 use anyhow::{bail, Result};
 
 /// Which kernel family to run. Measured on lavapipe: register blocking without barriers is
-/// about 3x faster than shared-memory tiling; on real GPUs shared-memory tiling wins
+/// about 3x faster than shared-memory tiling, and register blocks that share their X values
+/// through subgroup shuffles are 4-5x faster again; on real GPUs shared-memory tiling wins
 /// (docs/lavapipe.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum KernelFamily {
     /// No workgroup memory, no barriers: each invocation computes a register block.
     RegisterBlocked,
+    /// [`KernelFamily::RegisterBlocked`], with the matmul's X values loaded once per subgroup
+    /// and shared by shuffles (needs subgroups of at least [`BROADCAST_MIN_SUBGROUP`] lanes);
+    /// kernels with no such variant run their register-blocked one.
+    Broadcast,
     /// Shared-memory (workgroup) tiles with barriers.
     Tiled,
 }
+
+/// The fewest subgroup lanes the broadcast matmul takes its X values from
+/// (`BC_STEP` in shaders/matmul_broadcast.wgsl).
+pub const BROADCAST_MIN_SUBGROUP: u32 = 8;
 
 /// How the matrix-vector kernel (one-row matmuls: decode) reduces its partial sums across
 /// the workgroup.
@@ -61,29 +70,39 @@ pub struct KernelPolicy {
 }
 
 impl KernelPolicy {
-    /// The policy for a device type, with or without subgroups, with the overrides of the
-    /// environment: `RAGDRIVE_KERNELS=register|tiled`, `RAGDRIVE_MATVEC=subgroup|tree` and
-    /// `RAGDRIVE_ATTENTION=per-query|tiled`.
-    pub fn from_env(device_type: wgpu::DeviceType, subgroups: bool) -> Result<Self> {
+    /// The policy for a device type and its smallest subgroup size (None: no subgroups), with
+    /// the overrides of the environment: `RAGDRIVE_KERNELS=broadcast|register|tiled`,
+    /// `RAGDRIVE_MATVEC=subgroup|tree` and `RAGDRIVE_ATTENTION=per-query|tiled`.
+    pub fn from_env(device_type: wgpu::DeviceType, subgroup_min_size: Option<u32>) -> Result<Self> {
         let var = |name| std::env::var(name).ok();
         let overrides = Overrides {
             kernels: var("RAGDRIVE_KERNELS"),
             matvec: var("RAGDRIVE_MATVEC"),
             attention: var("RAGDRIVE_ATTENTION"),
         };
-        Self::new(device_type, subgroups, &overrides)
+        Self::new(device_type, subgroup_min_size, &overrides)
     }
 
     /// The policy for a device type with the given override values (an unknown one is an
-    /// error): register-blocked kernels on CPU adapters, shared-memory tiling elsewhere; the
-    /// subgroup matrix-vector reduction where the device has subgroups, the tree elsewhere.
-    pub fn new(device_type: wgpu::DeviceType, subgroups: bool, overrides: &Overrides) -> Result<Self> {
+    /// error): on CPU adapters the broadcast family where subgroups have at least
+    /// [`BROADCAST_MIN_SUBGROUP`] lanes and register-blocked kernels otherwise, shared-memory
+    /// tiling elsewhere; the subgroup matrix-vector reduction where the device has
+    /// subgroups, the tree elsewhere.
+    pub fn new(device_type: wgpu::DeviceType, subgroup_min_size: Option<u32>, overrides: &Overrides) -> Result<Self> {
         let Overrides { kernels, matvec, attention } = overrides;
         let (kernels, matvec, attention) = (kernels.as_deref(), matvec.as_deref(), attention.as_deref());
+        let subgroups = subgroup_min_size.is_some();
+        let broadcast_ok = subgroup_min_size.is_some_and(|s| s >= BROADCAST_MIN_SUBGROUP);
         let family = match kernels {
+            Some("broadcast") if broadcast_ok => KernelFamily::Broadcast,
+            Some("broadcast") => bail!(
+                "RAGDRIVE_KERNELS=broadcast needs subgroups of at least {BROADCAST_MIN_SUBGROUP} lanes; this adapter's smallest is {}: use `register`",
+                subgroup_min_size.map_or("none (no subgroup operations)".to_string(), |s| s.to_string())
+            ),
             Some("register") => KernelFamily::RegisterBlocked,
             Some("tiled") => KernelFamily::Tiled,
-            Some(other) => bail!("RAGDRIVE_KERNELS must be `register` or `tiled`, got `{other}`"),
+            Some(other) => bail!("RAGDRIVE_KERNELS must be `broadcast`, `register` or `tiled`, got `{other}`"),
+            None if device_type == wgpu::DeviceType::Cpu && broadcast_ok => KernelFamily::Broadcast,
             None if device_type == wgpu::DeviceType::Cpu => KernelFamily::RegisterBlocked,
             None => KernelFamily::Tiled,
         };
@@ -129,12 +148,16 @@ mod tests {
     #[test]
     fn defaults_follow_the_device_type_and_features() {
         let none = Overrides::default();
-        let cpu = KernelPolicy::new(DeviceType::Cpu, true, &none).unwrap();
-        assert_eq!(cpu.family, KernelFamily::RegisterBlocked);
+        let cpu = KernelPolicy::new(DeviceType::Cpu, Some(8), &none).unwrap();
+        assert_eq!(cpu.family, KernelFamily::Broadcast);
         assert_eq!(cpu.matvec, MatvecReduction::Subgroup);
-        assert_eq!(KernelPolicy::new(DeviceType::Cpu, false, &none).unwrap().matvec, MatvecReduction::Tree);
+        // Subgroups narrower than the broadcast step, or none: register blocks.
+        let narrow = KernelPolicy::new(DeviceType::Cpu, Some(4), &none).unwrap();
+        assert_eq!((narrow.family, narrow.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Subgroup));
+        let bare = KernelPolicy::new(DeviceType::Cpu, None, &none).unwrap();
+        assert_eq!((bare.family, bare.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Tree));
         for gpu in [DeviceType::DiscreteGpu, DeviceType::IntegratedGpu, DeviceType::VirtualGpu] {
-            assert_eq!(KernelPolicy::new(gpu, true, &none).unwrap().family, KernelFamily::Tiled);
+            assert_eq!(KernelPolicy::new(gpu, Some(32), &none).unwrap().family, KernelFamily::Tiled);
         }
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES - 1), AttentionKernel::PerQuery);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES), AttentionKernel::QueryTiled);
@@ -142,24 +165,34 @@ mod tests {
 
     #[test]
     fn overrides_win_and_unknown_values_are_errors() {
-        let p = KernelPolicy::new(DeviceType::Cpu, true, &set(Some("tiled"), Some("tree"), Some("per-query"))).unwrap();
+        let p =
+            KernelPolicy::new(DeviceType::Cpu, Some(8), &set(Some("tiled"), Some("tree"), Some("per-query"))).unwrap();
         assert_eq!(p.family, KernelFamily::Tiled);
         assert_eq!(p.matvec, MatvecReduction::Tree);
         assert_eq!(p.attention_kernel(4096), AttentionKernel::PerQuery);
-        let p =
-            KernelPolicy::new(DeviceType::DiscreteGpu, true, &set(Some("register"), Some("subgroup"), Some("tiled")))
-                .unwrap();
+        let p = KernelPolicy::new(
+            DeviceType::DiscreteGpu,
+            Some(32),
+            &set(Some("register"), Some("subgroup"), Some("tiled")),
+        )
+        .unwrap();
         assert_eq!(p.family, KernelFamily::RegisterBlocked);
         assert_eq!(p.matvec, MatvecReduction::Subgroup);
         assert_eq!(p.attention_kernel(1), AttentionKernel::QueryTiled);
+        let p = KernelPolicy::new(DeviceType::DiscreteGpu, Some(32), &set(Some("broadcast"), None, None)).unwrap();
+        assert_eq!(p.family, KernelFamily::Broadcast);
         let err = |device, subgroups, o: Overrides| KernelPolicy::new(device, subgroups, &o).unwrap_err().to_string();
-        let e = err(DeviceType::Cpu, true, set(Some("fast"), None, None));
+        let e = err(DeviceType::Cpu, Some(8), set(Some("fast"), None, None));
         assert!(e.contains("RAGDRIVE_KERNELS") && e.contains("`fast`"), "{e}");
-        let e = err(DeviceType::Cpu, true, set(None, None, Some("flash")));
+        let e = err(DeviceType::Cpu, Some(8), set(None, None, Some("flash")));
         assert!(e.contains("RAGDRIVE_ATTENTION") && e.contains("`flash`"), "{e}");
-        let e = err(DeviceType::Cpu, true, set(None, Some("warp"), None));
+        let e = err(DeviceType::Cpu, Some(8), set(None, Some("warp"), None));
         assert!(e.contains("RAGDRIVE_MATVEC") && e.contains("`warp`"), "{e}");
-        let e = err(DeviceType::DiscreteGpu, false, set(None, Some("subgroup"), None));
+        let e = err(DeviceType::DiscreteGpu, None, set(None, Some("subgroup"), None));
         assert!(e.contains("no subgroup operations") && e.contains("`tree`"), "{e}");
+        for (smallest, says) in [(Some(4), "smallest is 4"), (None, "no subgroup operations")] {
+            let e = err(DeviceType::Cpu, smallest, set(Some("broadcast"), None, None));
+            assert!(e.contains("at least 8 lanes") && e.contains(says) && e.contains("`register`"), "{e}");
+        }
     }
 }

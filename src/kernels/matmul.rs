@@ -1,4 +1,4 @@
-//! `Y = X W^T + b` (PyTorch Linear): tiled / register-blocked matmul and a coalesced
+//! `Y = X W^T + b` (PyTorch Linear): tiled / register-blocked / broadcast matmul and a coalesced
 //! matrix-vector kernel for one-row decode, run once per row-chunk of W; optionally added
 //! to Y (a residual add fused into the store).
 
@@ -50,6 +50,18 @@ pub const MATMUL: Kernel = Kernel {
     variants: WEIGHT_VARIANTS,
 };
 
+/// [`MATMUL`]'s register blocks with X shared across subgroup lanes by shuffles
+/// (matmul_broadcast.wgsl): the broadcast family's kernel, for CPU adapters.
+pub const MATMUL_BROADCAST: Kernel = Kernel {
+    name: "matmul_broadcast",
+    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matmul_broadcast.wgsl")],
+    params: Params::LAYOUT,
+    bindings: BINDINGS,
+    // 64 invocations, 16 rows x 8 columns each (one block of 16 rows per workgroup).
+    entries: &[Entry::planar("mm_broadcast", [64, 1, 1], [512, 16], OPERANDS)],
+    variants: WEIGHT_VARIANTS,
+};
+
 /// Output rows one matrix-vector workgroup computes (`MV_ROWS` in matvec.wgsl).
 const MATVEC_ROWS: u32 = 8;
 
@@ -80,6 +92,7 @@ fn entry_point(policy: &KernelPolicy, m: usize) -> (&'static Kernel, &'static st
         (true, MatvecReduction::Subgroup, _) => (&MATVEC_SUBGROUP, "matvec"),
         (true, MatvecReduction::Tree, _) => (&MATVEC_TREE, "matvec"),
         (false, _, KernelFamily::RegisterBlocked) => (&MATMUL, "mm_register"),
+        (false, _, KernelFamily::Broadcast) => (&MATMUL_BROADCAST, "mm_broadcast"),
         (false, _, KernelFamily::Tiled) => (&MATMUL, "mm_tiled"),
     }
 }

@@ -37,6 +37,7 @@ pub const ALL: &[&Kernel] = &[
     &im2col::IM2COL,
     &l2norm::L2NORM,
     &matmul::MATMUL,
+    &matmul::MATMUL_BROADCAST,
     &matmul::MATVEC_SUBGROUP,
     &matmul::MATVEC_TREE,
     &norm::NORM,

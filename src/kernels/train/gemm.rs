@@ -38,13 +38,13 @@ pub const GEMM: Kernel = Kernel {
     variants: Variant::ONLY,
 };
 
-/// The entry point for a kernel family. Both families run the register-blocked kernel:
+/// The entry point for a kernel family. Every family runs the register-blocked kernel:
 /// it is the only strided gemm, it needs no workgroup memory so it runs on every adapter,
 /// and training is off the inference path the families were measured on. A shared-memory
 /// variant is one more entry in [`GEMM`] and one arm here, as in `matmul::entry_point`.
 fn entry_point(family: KernelFamily) -> &'static str {
     match family {
-        KernelFamily::RegisterBlocked | KernelFamily::Tiled => "gemm_register",
+        KernelFamily::RegisterBlocked | KernelFamily::Broadcast | KernelFamily::Tiled => "gemm_register",
     }
 }
 
