@@ -34,3 +34,20 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let q = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u) & vec4<u32>(15u);
     return (vec4<f32>(q) - vec4<f32>(8.0)) * q4_scale(base, stride, k);
 }
+
+// The 32 values k .. k + 31 of a row (k a multiple of 32: one block), as 8 groups of 4,
+// with the block's scale loaded once: word i of the block holds values 4i .. 4i + 3 in its
+// low nibbles and 16 + 4i .. 16 + 4i + 3 in its high ones.
+fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
+    let base = row * stride;
+    let d = q4_scale(base, stride, k);
+    let first = base + (k >> 5u) * 4u;
+    var out: array<vec4<f32>, 8>;
+    for (var i = 0u; i < 4u; i++) {
+        let v = w[first + i];
+        let bytes = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u);
+        out[i] = (vec4<f32>(bytes & vec4<u32>(15u)) - vec4<f32>(8.0)) * d;
+        out[i + 4u] = (vec4<f32>((bytes >> vec4<u32>(4u)) & vec4<u32>(15u)) - vec4<f32>(8.0)) * d;
+    }
+    return out;
+}

@@ -28,3 +28,17 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
     return vec4<f32>(v) * q8_scale(base, stride, k);
 }
+
+// The 32 values k .. k + 31 of a row (k a multiple of 32: one block), as 8 groups of 4,
+// with the block's scale loaded once.
+fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
+    let base = row * stride;
+    let d = q8_scale(base, stride, k);
+    var out: array<vec4<f32>, 8>;
+    for (var g = 0u; g < 8u; g++) {
+        let q = bitcast<i32>(w[base + k / 4u + g]);
+        let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
+        out[g] = vec4<f32>(v) * d;
+    }
+    return out;
+}
