@@ -12,6 +12,7 @@ mod torch_bin;
 use std::borrow::Cow;
 use std::collections::HashMap;
 use std::fs::File;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use anyhow::{anyhow, bail, Context, Result};
@@ -194,39 +195,78 @@ impl WeightStore {
         self.shards[*self.index.get(name)?].tensors.get(name)
     }
 
-    /// The stored metadata and row-major bytes of a tensor, with the file it lives in; the
-    /// bytes are borrowed from the mapped file unless the tensor is a strided view.
-    fn raw(&self, name: &str) -> Result<(&StoredTensor, Cow<'_, [u8]>, &Path)> {
+    /// The stored metadata of a tensor and the shard it lives in.
+    fn located(&self, name: &str) -> Result<(&StoredTensor, &Shard)> {
         let shard_index =
             *self.index.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the checkpoint"))?;
         let shard = &self.shards[shard_index];
-        let info = &shard.tensors[name];
-        Ok((info, info.bytes(&shard.map), &shard.path))
+        Ok((&shard.tensors[name], shard))
+    }
+
+    /// The stored metadata and row-major bytes of a tensor; the bytes are borrowed from the
+    /// mapped file unless the tensor is a strided view.
+    fn raw(&self, name: &str) -> Result<(&StoredTensor, Cow<'_, [u8]>)> {
+        let (info, shard) = self.located(name)?;
+        Ok((info, info.bytes(&shard.map)))
+    }
+
+    /// The stored metadata of `name`, failing unless its shape is `shape`.
+    fn checked(&self, name: &str, shape: &[usize]) -> Result<(&StoredTensor, &Shard)> {
+        let (info, shard) = self.located(name)?;
+        if info.shape != shape {
+            bail!("tensor `{name}` has shape {:?}, expected {shape:?} ({})", info.shape, shard.path.display());
+        }
+        Ok((info, shard))
     }
 
     /// A tensor as stored: its dtype, shape and row-major bytes.
     pub fn bytes(&self, name: &str) -> Result<TensorBytes<'_>> {
-        let (info, bytes, _) = self.raw(name)?;
+        let (info, bytes) = self.raw(name)?;
         Ok(TensorBytes { dtype: info.dtype, shape: &info.shape, bytes })
     }
 
     /// Reads a tensor as f32 (from F32, F16 or BF16), checking its shape.
     pub fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
-        let (info, bytes, path) = self.raw(name)?;
-        if info.shape != shape {
-            bail!("tensor `{name}` has shape {:?}, expected {shape:?} ({})", info.shape, path.display());
+        let (info, shard) = self.checked(name, shape)?;
+        let mut out = vec![0.0f32; shape.iter().product()];
+        decode_f32(name, info.dtype, &info.bytes(&shard.map), &mut out)?;
+        Ok(out)
+    }
+
+    /// Reads rows `row0..` of `name` (rows along its first dimension) as f32 into `out`,
+    /// whose length is a whole number of rows, checking the shape: a piece of a large matrix
+    /// without the whole of it in memory.
+    pub fn rows(&self, name: &str, shape: &[usize], row0: usize, out: &mut [f32]) -> Result<()> {
+        let (info, shard) = self.checked(name, shape)?;
+        let row: usize = shape.get(1..).map_or(0, |rest| rest.iter().product());
+        let n = out.len() / row.max(1);
+        if row == 0 || n * row != out.len() || row0 + n > shape[0] {
+            bail!("tensor `{name}` {shape:?}: {} values from row {row0} are not whole rows of it", out.len());
         }
-        Ok(match info.dtype {
-            Dtype::F32 => bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
-            Dtype::F16 => bytes.chunks_exact(2).map(|b| f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
-            Dtype::BF16 => bytes.chunks_exact(2).map(|b| bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
-            other => bail!("tensor `{name}` has dtype {other:?}; supported: F32, F16, BF16"),
-        })
+        decode_f32(name, info.dtype, &info.row_bytes(&shard.map, row0, n), out)
+    }
+
+    /// Lets the OS take the mapped file pages of rows `rows` of `name` out of this process's
+    /// memory, once their values are on the GPU: touched pages of a file mapping count in the
+    /// resident set (and its peak, VmHWM) until unmapped, so without this a load keeps the
+    /// whole file resident besides its GPU copy. Pages touched again are read back from the
+    /// file. Advisory: where the OS refuses, the pages merely stay.
+    pub fn release(&self, name: &str, rows: Range<usize>) {
+        let Ok((info, shard)) = self.located(name) else { return };
+        let Some(range) = info.file_range_done(rows) else { return };
+        // SAFETY: MADV_DONTNEED on a read-only file mapping only unmaps its pages; any later
+        // read, through slices borrowed before or after, faults the same bytes back in from
+        // the file (the map is never written, so no private copy is lost).
+        #[cfg(unix)]
+        let _ =
+            unsafe { shard.map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, range.start, range.len()) };
+        #[cfg(not(unix))]
+        let _ = (shard, range);
     }
 
     /// Reads an integer tensor (I64 or I32) of any shape as i64 values, with its shape.
     pub fn ints(&self, name: &str) -> Result<(Vec<i64>, Vec<usize>)> {
-        let (info, bytes, _) = self.raw(name)?;
+        let (info, bytes) = self.raw(name)?;
         let values = match info.dtype {
             Dtype::I64 => bytes.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
             Dtype::I32 => {
@@ -235,6 +275,25 @@ impl WeightStore {
             other => bail!("tensor `{name}` has dtype {other:?}; expected I64 or I32"),
         };
         Ok((values, info.shape.clone()))
+    }
+}
+
+/// `bytes` of a tensor stored as `dtype` (F32, F16 or BF16) as f32 values into `out`, which
+/// holds as many values.
+fn decode_f32(name: &str, dtype: Dtype, bytes: &[u8], out: &mut [f32]) -> Result<()> {
+    match dtype {
+        Dtype::F32 => decode_each(bytes, out, f32::from_le_bytes),
+        Dtype::F16 => decode_each(bytes, out, |b| f16::from_le_bytes(b).to_f32()),
+        Dtype::BF16 => decode_each(bytes, out, |b| bf16::from_le_bytes(b).to_f32()),
+        other => bail!("tensor `{name}` has dtype {other:?}; supported: F32, F16, BF16"),
+    }
+    Ok(())
+}
+
+/// Each `N`-byte element of `bytes` through `value` into `out`.
+fn decode_each<const N: usize>(bytes: &[u8], out: &mut [f32], value: impl Fn([u8; N]) -> f32) {
+    for (o, b) in out.iter_mut().zip(bytes.chunks_exact(N)) {
+        *o = value(b.try_into().expect("chunks of N bytes"));
     }
 }
 

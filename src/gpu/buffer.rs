@@ -122,6 +122,20 @@ impl GpuContext {
         Ok(GpuBuffer { buffer: Some(buffer), pool: None, len: data.len() })
     }
 
+    /// A new, non-pooled buffer of `len` 4-byte values, to be filled in order, piece by
+    /// piece ([`StreamedUpload`]).
+    pub fn streamed_upload(&self, len: usize) -> Result<StreamedUpload<'_>> {
+        let bytes = (len.max(1) as u64) * 4;
+        self.check_size(bytes, "an upload")?;
+        let buffer = self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("streamed upload"),
+            size: bytes,
+            usage: STORAGE,
+            mapped_at_creation: false,
+        });
+        Ok(StreamedUpload { ctx: self, buffer, len, written: 0, staged: 0 })
+    }
+
     /// Overwrites the start of `dst` with `data` (ordered before the next submit).
     pub fn write<T: bytemuck::Pod>(&self, dst: &GpuBuffer, offset_elems: usize, data: &[T]) -> Result<()> {
         let bytes: &[u8] = bytemuck::cast_slice(data);
@@ -143,6 +157,60 @@ impl GpuContext {
         let back = ReadBack::record(self, &mut encoder, src, offset, len)?;
         let index = self.queue.submit([encoder.finish()]);
         back.wait(self, index)
+    }
+}
+
+/// Bytes [`StreamedUpload`] lets wgpu stage before it submits the copies and waits for them.
+const STAGED_BYTES: u64 = 64 << 20;
+
+/// A buffer being filled in order from pieces on the host ([`GpuContext::streamed_upload`]),
+/// so that a large weight matrix never needs a host copy of its own size. wgpu copies each
+/// `write_buffer` through a staging buffer that it frees only once a submission carrying the
+/// copy has completed, and nothing is submitted while a model loads: so the queue is flushed
+/// and waited for whenever [`STAGED_BYTES`] are staged, which bounds the staging memory.
+pub struct StreamedUpload<'a> {
+    ctx: &'a GpuContext,
+    buffer: wgpu::Buffer,
+    /// 4-byte values in the buffer, and those written so far.
+    len: usize,
+    written: usize,
+    /// Bytes written since the last flush.
+    staged: u64,
+}
+
+impl StreamedUpload<'_> {
+    /// Writes `values` after those already written.
+    pub fn push<T: bytemuck::Pod>(&mut self, values: &[T]) -> Result<()> {
+        if std::mem::size_of::<T>() != 4 {
+            bail!("upload expects 4-byte elements");
+        }
+        if self.written + values.len() > self.len {
+            bail!("{} values written after {} overflow an upload of {}", values.len(), self.written, self.len);
+        }
+        let bytes: &[u8] = bytemuck::cast_slice(values);
+        self.ctx.queue.write_buffer(&self.buffer, self.written as u64 * 4, bytes);
+        self.written += values.len();
+        self.staged += bytes.len() as u64;
+        if self.staged >= STAGED_BYTES {
+            self.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Submits the staged copies and waits for them, which frees their staging buffers.
+    fn flush(&mut self) -> Result<()> {
+        self.ctx.queue.submit([]);
+        self.staged = 0;
+        self.ctx.wait()
+    }
+
+    /// The buffer, once every value has been written (and copied: nothing stays staged).
+    pub fn finish(mut self) -> Result<GpuBuffer> {
+        if self.written != self.len {
+            bail!("an upload of {} values was finished after {}", self.len, self.written);
+        }
+        self.flush()?;
+        Ok(GpuBuffer { buffer: Some(self.buffer), pool: None, len: self.len })
     }
 }
 

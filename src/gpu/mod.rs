@@ -10,7 +10,7 @@ pub mod recorder;
 pub mod shaders;
 pub mod timer;
 
-pub use buffer::{GpuBuffer, ReadBack};
+pub use buffer::{GpuBuffer, ReadBack, StreamedUpload};
 pub use context::{AdapterSummary, GpuContext};
 pub use kernel::{Kernel, KernelModule};
 pub use policy::{AttentionKernel, KernelFamily, KernelPolicy, MatvecReduction};

@@ -1,7 +1,8 @@
 //! Weight matrices on the GPU: [rows, cols] in f32, packed f16 or ggml's q8_0 / q4_0 blocks
 //! (`quant`), split by rows into chunks that each fit one storage binding (e.g. a
 //! 32000 x 4096 f16 embedding is 250 MiB, over lavapipe's 128 MiB binding limit). Kernels
-//! run once per chunk. Conversion happens on the CPU one chunk at a time.
+//! run once per chunk. Values are read and converted on the CPU in pieces of rows and
+//! streamed into each chunk's buffer, so loading holds no host copy of a whole matrix.
 
 use anyhow::{bail, Result};
 use half::f16;
@@ -25,9 +26,14 @@ pub struct Matrix {
     pub chunks: Vec<MatrixChunk>,
 }
 
+/// f32 values the streamed upload reads and converts at once (16 MiB), or one row where a
+/// row is longer.
+const PIECE_VALUES: usize = 4 << 20;
+
 /// Packs f32 values as f16 pairs in u32 words (low half first), each row padded to even
-/// length. Fails if a value does not fit f16 (|x| > 65504), rather than storing inf.
-pub fn pack_f16_rows(data: &[f32], rows: usize, cols: usize) -> Result<Vec<u32>> {
+/// length. Fails if a value does not fit f16 (|x| > 65504), rather than storing inf; errors
+/// number the rows from `first_row` (the piece's place in its matrix).
+pub fn pack_f16_rows(data: &[f32], rows: usize, cols: usize, first_row: usize) -> Result<Vec<u32>> {
     let stride = cols.div_ceil(2);
     let mut out = vec![0u32; rows * stride];
     for r in 0..rows {
@@ -35,7 +41,7 @@ pub fn pack_f16_rows(data: &[f32], rows: usize, cols: usize) -> Result<Vec<u32>>
             let v = data[r * cols + c];
             let h = f16::from_f32(v);
             if h.is_infinite() && v.is_finite() {
-                bail!("value {v} at row {r}, column {c} overflows f16; use --weights f32");
+                bail!("value {v} at row {}, column {c} overflows f16; use --weights f32", first_row + r);
             }
             let word = &mut out[r * stride + c / 2];
             *word |= (h.to_bits() as u32) << (16 * (c % 2));
@@ -64,6 +70,24 @@ impl Matrix {
         if data.len() != rows * cols {
             bail!("matrix data has {} values, expected {rows} x {cols}", data.len());
         }
+        Self::stream(ctx, rows, cols, format, max_chunk_bytes, |row0, out| {
+            out.copy_from_slice(&data[row0 * cols..][..out.len()]);
+            Ok(())
+        })
+    }
+
+    /// Uploads a [rows, cols] matrix whose rows `read(row0, out)` puts into `out` (whole rows
+    /// from `row0`, at most [`PIECE_VALUES`] values or one row), converting each piece to
+    /// `format` and streaming it into its chunk's buffer, chunks of at most `max_chunk_bytes`
+    /// (and the binding limit). Host memory stays near one piece, whatever the matrix's size.
+    pub fn stream(
+        ctx: &GpuContext,
+        rows: usize,
+        cols: usize,
+        format: WeightFormat,
+        max_chunk_bytes: u64,
+        mut read: impl FnMut(usize, &mut [f32]) -> Result<()>,
+    ) -> Result<Self> {
         if rows == 0 || cols == 0 {
             bail!("empty matrix {rows} x {cols}");
         }
@@ -79,19 +103,26 @@ impl Matrix {
         if max_rows == 0 {
             bail!("one row of {cols} values exceeds the adapter's binding limit");
         }
+        let piece_rows = (PIECE_VALUES / cols).clamp(1, rows);
+        let mut piece = vec![0.0f32; piece_rows * cols];
         let mut chunks = Vec::new();
         let mut row0 = 0;
         while row0 < rows {
             let n = max_rows.min(rows - row0);
-            let part = &data[row0 * cols..(row0 + n) * cols];
-            let buf = match format {
-                WeightFormat::F32 => ctx.upload(part)?,
-                WeightFormat::F16 => ctx.upload(&pack_f16_rows(part, n, cols)?)?,
-                WeightFormat::Q8_0 | WeightFormat::Q4_0 => {
-                    ctx.upload(&quant::pack_rows(format, part, n, cols, row0)?)?
+            let mut upload = ctx.streamed_upload(n * stride)?;
+            for first in (row0..row0 + n).step_by(piece_rows) {
+                let k = piece_rows.min(row0 + n - first);
+                let values = &mut piece[..k * cols];
+                read(first, values)?;
+                match format {
+                    WeightFormat::F32 => upload.push(values)?,
+                    WeightFormat::F16 => upload.push(&pack_f16_rows(values, k, cols, first)?)?,
+                    WeightFormat::Q8_0 | WeightFormat::Q4_0 => {
+                        upload.push(&quant::pack_rows(format, values, k, cols, first)?)?
+                    }
                 }
-            };
-            chunks.push(MatrixChunk { row0, rows: n, buf });
+            }
+            chunks.push(MatrixChunk { row0, rows: n, buf: upload.finish()? });
             row0 += n;
         }
         Ok(Self { rows, cols, format, stride, chunks })

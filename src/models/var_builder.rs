@@ -140,7 +140,9 @@ impl<'a> VarBuilder<'a> {
                 if let Some(merged) = self.lora.map(|l| l.read(store, full_name, shape)).transpose()?.flatten() {
                     return Ok(merged);
                 }
-                store.f32(full_name, shape)
+                let values = store.f32(full_name, shape);
+                store.release(full_name, 0..shape.first().copied().unwrap_or(1));
+                values
             }
             Source::Random(random) => random.f32(full_name, shape),
         }
@@ -153,13 +155,36 @@ impl<'a> VarBuilder<'a> {
 
     /// Uploads the weight matrix `name` of shape `shape` in this builder's format, as
     /// `shape[0]` rows of the remaining dimensions flattened (a conv weight [D, C, P, P]
-    /// becomes [D, C*P*P]).
+    /// becomes [D, C*P*P]), streamed from the source in pieces of rows ([`Matrix::stream`]).
     pub fn matrix(&self, name: impl Display, shape: &[usize]) -> Result<Matrix> {
         let full = self.name(name);
-        let data = self.read(&full, shape)?;
         let rows = shape[0];
         let cols = shape[1..].iter().product();
-        Matrix::upload(self.ctx, &data, rows, cols, self.format).with_context(|| format!("uploading `{full}`"))
+        let stream = |read: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>| {
+            Matrix::stream(self.ctx, rows, cols, self.format, self.ctx.max_binding_bytes(), read)
+                .with_context(|| format!("uploading `{full}`"))
+        };
+        match self.source {
+            // A LoRA-adapted matrix is merged (W + scale B A) on the host as a whole and
+            // uploaded from that copy: only the video tower takes adapters, and its
+            // matrices are small.
+            Source::Store(_) if self.lora.is_some_and(|l| l.contains(&full)) => {
+                let data = self.read(&full, shape)?;
+                Matrix::upload(self.ctx, &data, rows, cols, self.format).with_context(|| format!("uploading `{full}`"))
+            }
+            Source::Store(store) => {
+                self.progress.advance(1, &full);
+                stream(&mut |row0, out| {
+                    store.rows(&full, shape, row0, out)?;
+                    store.release(&full, row0..row0 + out.len() / cols);
+                    Ok(())
+                })
+            }
+            Source::Random(random) => {
+                self.progress.advance(1, &full);
+                stream(&mut |row0, out| random.rows(&full, shape, row0, out))
+            }
+        }
     }
 
     /// PyTorch `nn.Linear(in_width, out_width, bias)` under `name`: `name.weight`

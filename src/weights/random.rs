@@ -49,12 +49,26 @@ impl RandomWeights {
 
     /// The values of `name`, which must have shape `shape`, made on all cores.
     pub fn f32(&self, name: &str, shape: &[usize]) -> Result<Vec<f32>> {
+        let mut out = vec![0.0f32; shape.iter().product()];
+        self.rows(name, shape, 0, &mut out)?;
+        Ok(out)
+    }
+
+    /// Rows `row0..` of `name` (shape `shape`, rows along its first dimension) into `out`,
+    /// whose length is a whole number of rows: the values [`RandomWeights::f32`] holds there,
+    /// made on all cores. Value `i` of a tensor is draw `i % CHUNK` of the generator seeded
+    /// for chunk `i / CHUNK`, so any range can be made on its own.
+    pub fn rows(&self, name: &str, shape: &[usize], row0: usize, out: &mut [f32]) -> Result<()> {
         let stored =
             self.shapes.get(name).ok_or_else(|| anyhow!("tensor `{name}` is missing from the random model"))?;
         if stored != shape {
             bail!("random tensor `{name}` has shape {stored:?}, expected {shape:?}");
         }
-        let n: usize = shape.iter().product();
+        let row: usize = shape[1..].iter().product();
+        let start = row0 * row;
+        if !out.len().is_multiple_of(row) || start + out.len() > shape.iter().product() {
+            bail!("random tensor `{name}` {shape:?}: {} values from row {row0} are not whole rows of it", out.len());
+        }
         let (center, half_width) = match shape {
             [_] => (1.0, 0.1),
             [_, rest @ ..] => (0.0, (3.0 / rest.iter().product::<usize>() as f64).sqrt()),
@@ -62,25 +76,85 @@ impl RandomWeights {
         };
         // FNV-1a of the name: the per-tensor part of the seed.
         let seed = self.seed ^ fnv1a64(name.as_bytes());
-        let mut out = vec![0.0f32; n];
+        // `out` cut where the generator's chunks start: (value index, values).
+        let mut pieces = Vec::new();
+        let (mut at, mut rest) = (start, out);
+        while !rest.is_empty() {
+            let len = (CHUNK - at % CHUNK).min(rest.len());
+            let (piece, tail) = rest.split_at_mut(len);
+            pieces.push((at, piece));
+            at += len;
+            rest = tail;
+        }
         let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
-        let chunks: Vec<(usize, &mut [f32])> = out.chunks_mut(CHUNK).enumerate().collect();
-        let per_thread = chunks.len().div_ceil(threads);
-        let mut chunks = chunks.into_iter();
+        let per_thread = pieces.len().div_ceil(threads);
+        let mut pieces = pieces.into_iter();
         std::thread::scope(|s| loop {
-            let mine: Vec<(usize, &mut [f32])> = chunks.by_ref().take(per_thread).collect();
+            let mine: Vec<(usize, &mut [f32])> = pieces.by_ref().take(per_thread).collect();
             if mine.is_empty() {
                 break;
             }
             s.spawn(move || {
-                for (c, values) in mine {
-                    let mut rng = SplitMix64::new(seed.wrapping_add(c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+                for (at, values) in mine {
+                    let c = (at / CHUNK) as u64;
+                    let mut rng = SplitMix64::new(seed.wrapping_add(c).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+                    rng.skip((at % CHUNK) as u64);
                     for v in values {
                         *v = (center + half_width * (2.0 * rng.uniform() - 1.0)) as f32;
                     }
                 }
             });
         });
-        Ok(out)
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The values of a [rows, 7] matrix drawn in one pass per chunk, without skipping.
+    fn drawn_in_order(seed: u64, name: &str, n: usize) -> Vec<f32> {
+        let seed = seed ^ fnv1a64(name.as_bytes());
+        let half_width = (3.0f64 / 7.0).sqrt();
+        let mut out = Vec::with_capacity(n);
+        for c in 0..n.div_ceil(CHUNK) {
+            let mut rng = SplitMix64::new(seed.wrapping_add(c as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            for _ in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                out.push((0.0 + half_width * (2.0 * rng.uniform() - 1.0)) as f32);
+            }
+        }
+        out
+    }
+
+    /// Rows made in pieces that straddle the generator's chunks hold the values drawn for the
+    /// whole tensor in order.
+    #[test]
+    fn row_ranges_match_the_whole_tensor() {
+        // Rows of 7 values, 3 chunks and a bit: chunk starts fall inside rows.
+        let shape = vec![3 * CHUNK / 7 + 5, 7];
+        let weights = RandomWeights::new([("w".to_string(), shape.clone()), ("b".to_string(), vec![9])], 5).unwrap();
+        let whole = weights.f32("w", &shape).unwrap();
+        let reference = drawn_in_order(5, "w", shape[0] * 7);
+        assert!(whole.iter().zip(&reference).all(|(a, b)| a.to_bits() == b.to_bits()), "whole tensor");
+        for piece_rows in [1, 1000, CHUNK / 7 + 3] {
+            let mut row0 = 0;
+            while row0 < shape[0] {
+                let n = piece_rows.min(shape[0] - row0);
+                let mut part = vec![0.0; n * 7];
+                weights.rows("w", &shape, row0, &mut part).unwrap();
+                assert!(
+                    part.iter().zip(&whole[row0 * 7..]).all(|(a, b)| a.to_bits() == b.to_bits()),
+                    "rows {row0}..{} by pieces of {piece_rows}",
+                    row0 + n
+                );
+                row0 += n;
+            }
+        }
+        let mut part = vec![0.0; 4];
+        weights.rows("b", &[9], 5, &mut part).unwrap();
+        assert_eq!(part, weights.f32("b", &[9]).unwrap()[5..]);
+        let err = weights.rows("w", &shape, shape[0], &mut [0.0; 7]).unwrap_err();
+        assert!(format!("{err:#}").contains("not whole rows"), "{err:#}");
     }
 }

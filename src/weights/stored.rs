@@ -40,6 +40,40 @@ impl StoredTensor {
         }
     }
 
+    /// The row-major bytes of rows `row0..row0 + n` along the first dimension (which the
+    /// shape has): borrowed from `file` where they are contiguous.
+    pub fn row_bytes<'m>(&self, file: &'m [u8], row0: usize, n: usize) -> Cow<'m, [u8]> {
+        let elem = element_bytes(self.dtype);
+        match &self.place {
+            Place::Bytes(range) => {
+                let row_bytes = self.shape[1..].iter().product::<usize>() * elem;
+                Cow::Borrowed(&file[range.start + row0 * row_bytes..][..n * row_bytes])
+            }
+            Place::Strided { storage, offset, stride } => {
+                // The rows are the view with its first index shifted by row0 and n long.
+                let mut shape = self.shape.clone();
+                shape[0] = n;
+                Cow::Owned(gather(&file[storage.clone()], elem, offset + row0 * stride[0], &shape, stride))
+            }
+        }
+    }
+
+    /// The bytes of the file that hold rows `rows` (along the first dimension), once no
+    /// later row needs them: exactly those rows' bytes of a contiguous tensor; a strided
+    /// view's rows spread over its whole storage, which is done with only after its last row
+    /// (None before).
+    pub fn file_range_done(&self, rows: Range<usize>) -> Option<Range<usize>> {
+        let all = self.shape.first().copied().unwrap_or(1);
+        match &self.place {
+            Place::Bytes(range) if rows.start == 0 && rows.end >= all => Some(range.clone()),
+            Place::Bytes(range) => {
+                let row_bytes = self.shape[1..].iter().product::<usize>() * element_bytes(self.dtype);
+                Some(range.start + rows.start * row_bytes..range.start + rows.end * row_bytes)
+            }
+            Place::Strided { storage, .. } => (rows.end >= all).then(|| storage.clone()),
+        }
+    }
+
     /// The bytes of the row-major tensor.
     pub fn byte_len(&self) -> usize {
         self.shape.iter().product::<usize>() * element_bytes(self.dtype)

@@ -25,6 +25,12 @@ impl SplitMix64 {
         mix64(self.0)
     }
 
+    /// Skips `draws` draws at once (the state is the seed plus draws x gamma), so that a
+    /// generator can start anywhere in its sequence.
+    pub fn skip(&mut self, draws: u64) {
+        self.0 = self.0.wrapping_add(draws.wrapping_mul(GOLDEN_GAMMA));
+    }
+
     /// Uniform in [0, 1) with 53 random bits.
     pub fn uniform(&mut self) -> f64 {
         (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
@@ -60,6 +66,16 @@ mod tests {
         let mut r = SplitMix64::new(0);
         assert_eq!(r.next_u64(), 0xe220_a839_7b1d_cdaf);
         assert_eq!(r.next_u64(), 0x6e78_9e6a_a1b9_65f4);
+    }
+
+    #[test]
+    fn skip_lands_where_drawing_does() {
+        let (mut drawn, mut skipped) = (SplitMix64::new(3), SplitMix64::new(3));
+        for _ in 0..1000 {
+            drawn.next_u64();
+        }
+        skipped.skip(1000);
+        assert_eq!(drawn.next_u64(), skipped.next_u64());
     }
 
     #[test]
