@@ -40,6 +40,8 @@ fn json_report_has_sane_fields() {
         "/load_s",
         "/load_gb_per_s",
         "/weight_bytes",
+        "/loaded_weight_bytes",
+        "/rss_limit_bytes",
         "/limits/copy_gb_per_s",
         "/limits/fma_gflops",
         "/pp_matmul_gflops",
@@ -52,8 +54,12 @@ fn json_report_has_sane_fields() {
     for path in ["/pp_stddev", "/tg_stddev"] {
         assert_eq!(v.pointer(path).and_then(Value::as_f64), Some(0.0), "{path}: one run has no spread");
     }
+    assert!(v["loaded_weight_bytes"].as_u64() > v["weight_bytes"].as_u64(), "the norms are loaded too");
     if cfg!(target_os = "linux") {
         positive(&v, "/peak_rss_bytes");
+        let loaded = positive(&v, "/load_peak_rss_bytes");
+        assert!(loaded <= positive(&v, "/peak_rss_bytes"), "a peak never falls");
+        positive(&v, "/load_rss_fraction_of_limit");
     }
     assert!(v["tower"].is_null() && v["topk"].is_null() && v["ra_icl"].is_null(), "only the asked-for tests");
 }
@@ -92,7 +98,7 @@ fn model_directory_with_its_tower() {
 fn table_names_the_adapter_and_tests() {
     let out = ragdrive_ok(&["bench", "--shape", "tiny", "-p", "8", "-n", "2", "--reps", "1"]);
     assert!(out.contains(&ctx().adapter.name), "{out}");
-    for needle in ["| pp8 |", "| tg2 |", "FMA peak", "buffer copy", "peak RSS"] {
+    for needle in ["| pp8 |", "| tg2 |", "FMA peak", "buffer copy", "peak RSS", "load limit"] {
         assert!(out.contains(needle), "`{needle}` missing from\n{out}");
     }
 }

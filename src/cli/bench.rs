@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueEnum};
 use ragdrive::gpu::GpuContext;
+use ragdrive::pipeline::bench::rss_limit::per_weight_byte;
 use ragdrive::pipeline::bench::shapes::ModelShape;
 use ragdrive::pipeline::bench::{run, BenchModel, BenchOptions, BenchReport};
 use ragdrive_core::{errln, outln};
@@ -116,13 +117,24 @@ fn gib(bytes: u64) -> String {
 fn print_table(r: &BenchReport) {
     outln!("adapter  {} ({}, {}), driver {}", r.adapter, r.backend, r.device_type, r.driver);
     outln!(
-        "model    {}, {} weights, {} of matrices, on the GPU in {:.2} s ({:.2} GB/s); peak RSS {}",
+        "model    {}, {} weights, {} of matrices ({} in all), on the GPU in {:.2} s ({:.2} GB/s)",
         r.model,
         r.weights,
         gib(r.weight_bytes),
+        gib(r.loaded_weight_bytes),
         r.load_s,
         r.load_gb_per_s,
-        r.peak_rss_bytes.map_or("unknown".to_string(), gib)
+    );
+    let rss = |b: Option<u64>| b.map_or("unknown".to_string(), gib);
+    let verdict = r
+        .load_rss_fraction_of_limit
+        .map_or(String::new(), |f| format!(": {f:.2} of it, {}", if f <= 1.0 { "within" } else { "over" }));
+    outln!(
+        "memory   peak RSS {} once loaded, {} at the end; load limit {} (weights x {} + 1 GB){verdict}",
+        rss(r.load_peak_rss_bytes),
+        rss(r.peak_rss_bytes),
+        gib(r.rss_limit_bytes),
+        per_weight_byte(&r.device_type),
     );
     outln!(
         "limits   buffer copy {:.2} GB/s (read + written), FMA peak {:.1} GFLOPS (f32)",

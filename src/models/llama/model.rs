@@ -36,6 +36,12 @@ struct Layer {
     down: Matrix,
 }
 
+impl Layer {
+    fn matrix_bytes(&self) -> u64 {
+        [&self.q, &self.k, &self.v, &self.o, &self.gate, &self.up, &self.down].iter().map(|m| m.bytes()).sum()
+    }
+}
+
 pub struct Llama {
     pub cfg: LlamaConfig,
     embed: Matrix,
@@ -181,16 +187,18 @@ impl Llama {
         Ok(KvCache { k, v, rope, len: 0, context })
     }
 
-    /// Bytes of weights on the GPU (for bandwidth estimates).
+    /// Bytes of the weights one decode step reads (for bandwidth estimates): every layer's
+    /// matrices and the head.
     pub fn weight_bytes(&self) -> u64 {
-        let l: u64 = self
-            .layers
-            .iter()
-            .map(|l| {
-                l.q.bytes() + l.k.bytes() + l.v.bytes() + l.o.bytes() + l.gate.bytes() + l.up.bytes() + l.down.bytes()
-            })
-            .sum();
-        l + self.lm_head.as_ref().unwrap_or(&self.embed).bytes()
+        self.layers.iter().map(Layer::matrix_bytes).sum::<u64>() + self.head().bytes()
+    }
+
+    /// Bytes of every weight the model holds on the GPU: [`Llama::weight_bytes`], the
+    /// embedding table where the head is not tied to it, and the norm vectors.
+    pub fn loaded_bytes(&self) -> u64 {
+        let norms: u64 = self.layers.iter().map(|l| l.attn_norm.bytes() + l.mlp_norm.bytes()).sum();
+        let embed = if self.lm_head.is_some() { self.embed.bytes() } else { 0 };
+        self.weight_bytes() + embed + norms + self.norm.bytes()
     }
 
     fn head(&self) -> &Matrix {

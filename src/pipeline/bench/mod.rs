@@ -8,6 +8,7 @@
 pub mod limits;
 pub mod llm;
 pub mod parts;
+pub mod rss_limit;
 pub mod shapes;
 pub mod stats;
 
@@ -71,10 +72,21 @@ pub struct BenchReport {
     pub hidden_size: usize,
     /// Bytes of decoder weight matrices on the GPU (what one decode step reads).
     pub weight_bytes: u64,
+    /// Bytes of every decoder weight on the GPU (`weight_bytes`, an untied embedding table,
+    /// the norms): what loading moves.
+    pub loaded_weight_bytes: u64,
     /// Seconds to build the decoder on the GPU (read a directory, or generate random weights).
     pub load_s: f64,
-    /// `weight_bytes / load_s`, in GB/s.
+    /// `loaded_weight_bytes / load_s`, in GB/s.
     pub load_gb_per_s: f64,
+    /// Peak resident memory of the process (VmHWM) once the decoder is loaded; null where
+    /// unknown.
+    pub load_peak_rss_bytes: Option<u64>,
+    /// What `load_peak_rss_bytes` should stay under: `loaded_weight_bytes` x 1.3 + 1 GB on
+    /// CPU and integrated adapters, x 0.3 + 1 GB on discrete ones (`rss_limit`).
+    pub rss_limit_bytes: u64,
+    /// `load_peak_rss_bytes / rss_limit_bytes` (over 1: over the limit).
+    pub load_rss_fraction_of_limit: Option<f64>,
     /// Peak resident memory of the process (VmHWM) at the end of the run; null where unknown.
     pub peak_rss_bytes: Option<u64>,
     pub reps: usize,
@@ -96,11 +108,13 @@ pub struct BenchReport {
     pub ra_icl: Option<RaIclTimes>,
 }
 
-/// The decoder and, when asked, the video tower, with the seconds the decoder took to build.
+/// The decoder and, when asked, the video tower, with the seconds the decoder took to build
+/// and the peak RSS then.
 struct Loaded {
     llama: Llama,
     tower: Option<VisionTower>,
     load_s: f64,
+    load_peak_rss: Option<u64>,
     name: String,
     /// Rows per video of the RA-ICL query at the default budget.
     rows_per_video: usize,
@@ -119,10 +133,12 @@ fn load(ctx: &GpuContext, opts: &BenchOptions, format: WeightFormat, progress: &
             let start = Instant::now();
             let lm = LanguageModel::load(ctx, &dir, format, progress)?;
             let load_s = start.elapsed().as_secs_f64();
+            let load_peak_rss = stats::peak_rss_bytes();
             let tower = if opts.tower { Some(VisionModel::load(ctx, &dir, format)?.tower) } else { None };
             // A plain LLaMA directory has no tower: Video-LLaVA-7B's then.
             let rows_per_video = default_rows_per_video(dir.vision().unwrap_or(&ModelShape::SevenB.tower()))?;
-            Ok(Loaded { llama: lm.model, tower, load_s, name: path.display().to_string(), rows_per_video })
+            let name = path.display().to_string();
+            Ok(Loaded { llama: lm.model, tower, load_s, load_peak_rss, name, rows_per_video })
         }
         BenchModel::Random { shape, layers } => {
             let cfg = shape.llama(*layers);
@@ -136,6 +152,7 @@ fn load(ctx: &GpuContext, opts: &BenchOptions, format: WeightFormat, progress: &
             progress.finish();
             let llama = llama?;
             let load_s = start.elapsed().as_secs_f64();
+            let load_peak_rss = stats::peak_rss_bytes();
             let tower_cfg = shape.tower();
             let rows_per_video = default_rows_per_video(&tower_cfg)?;
             let tower = if opts.tower {
@@ -145,7 +162,7 @@ fn load(ctx: &GpuContext, opts: &BenchOptions, format: WeightFormat, progress: &
                 None
             };
             let name = format!("random {shape:?} ({} layers)", llama.cfg.num_layers).to_lowercase();
-            Ok(Loaded { llama, tower, load_s, name, rows_per_video })
+            Ok(Loaded { llama, tower, load_s, load_peak_rss, name, rows_per_video })
         }
     }
 }
@@ -169,6 +186,8 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
     let model = &loaded.llama;
     let limits = stage(progress, "adapter limits", || limits::measure(ctx, opts.reps.max(3)))?;
     let weight_bytes = model.weight_bytes();
+    let loaded_weight_bytes = model.loaded_bytes();
+    let rss_limit_bytes = rss_limit::rss_limit_bytes(loaded_weight_bytes, &ctx.adapter.device_type);
     let pp = (opts.prompt_tokens > 0)
         .then(|| stage(progress, "prefill", || llm::prefill(ctx, model, opts.prompt_tokens, opts.reps)))
         .transpose()?;
@@ -203,8 +222,12 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         layers: model.cfg.num_layers,
         hidden_size: model.cfg.hidden_size,
         weight_bytes,
+        loaded_weight_bytes,
         load_s: loaded.load_s,
-        load_gb_per_s: weight_bytes as f64 / loaded.load_s / 1e9,
+        load_gb_per_s: loaded_weight_bytes as f64 / loaded.load_s / 1e9,
+        load_peak_rss_bytes: loaded.load_peak_rss,
+        rss_limit_bytes,
+        load_rss_fraction_of_limit: loaded.load_peak_rss.map(|b| b as f64 / rss_limit_bytes as f64),
         peak_rss_bytes: stats::peak_rss_bytes(),
         reps: opts.reps,
         limits,
