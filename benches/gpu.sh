@@ -87,7 +87,8 @@ for f in ("f16", "q8_0", "q4_0"):
     if r is None:
         print(f"| pp / tg | {f} | not available in this build | | | |")
         continue
-    load = f"{r['load_s']:.1f} s, peak RSS {r['peak_rss_bytes'] / 2**30:.1f} GiB" if r["peak_rss_bytes"] else f"{r['load_s']:.1f} s"
+    rss, frac = r["load_peak_rss_bytes"], r["load_rss_fraction_of_limit"]
+    load = f"{r['load_s']:.1f} s, peak RSS {rss / 2**30:.2f} GiB ({frac:.2f} of the limit)" if rss else f"{r['load_s']:.1f} s"
     print(f"| pp{r['pp_tokens']} | {f} | {r['pp_tokens_per_s']:.1f} ± {r['pp_stddev']:.1f} tokens/s | "
           f"{g(r['pp_matmul_gflops'])} GFLOPS | {g(r['pp_fraction_of_fma_peak'])} of FMA | {load} |")
     print(f"| tg{r['tg_tokens']} | {f} | {r['tg_tokens_per_s']:.2f} ± {r['tg_stddev']:.2f} tokens/s | "
