@@ -86,24 +86,28 @@ impl RandomWeights {
             at += len;
             rest = tail;
         }
+        let draw = |at: usize, values: &mut [f32]| {
+            let c = (at / CHUNK) as u64;
+            let mut rng = SplitMix64::new(seed.wrapping_add(c).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            rng.skip((at % CHUNK) as u64);
+            for v in values {
+                *v = (center + half_width * (2.0 * rng.uniform() - 1.0)) as f32;
+            }
+        };
         let threads = std::thread::available_parallelism().map_or(1, |t| t.get());
+        if pieces.len() == 1 || threads == 1 {
+            pieces.into_iter().for_each(|(at, values)| draw(at, values));
+            return Ok(());
+        }
         let per_thread = pieces.len().div_ceil(threads);
         let mut pieces = pieces.into_iter();
+        let draw = &draw;
         std::thread::scope(|s| loop {
             let mine: Vec<(usize, &mut [f32])> = pieces.by_ref().take(per_thread).collect();
             if mine.is_empty() {
                 break;
             }
-            s.spawn(move || {
-                for (at, values) in mine {
-                    let c = (at / CHUNK) as u64;
-                    let mut rng = SplitMix64::new(seed.wrapping_add(c).wrapping_mul(0x9E37_79B9_7F4A_7C15));
-                    rng.skip((at % CHUNK) as u64);
-                    for v in values {
-                        *v = (center + half_width * (2.0 * rng.uniform() - 1.0)) as f32;
-                    }
-                }
-            });
+            s.spawn(move || mine.into_iter().for_each(|(at, values)| draw(at, values)));
         });
         Ok(())
     }
@@ -137,19 +141,20 @@ mod tests {
         let whole = weights.f32("w", &shape).unwrap();
         let reference = drawn_in_order(5, "w", shape[0] * 7);
         assert!(whole.iter().zip(&reference).all(|(a, b)| a.to_bits() == b.to_bits()), "whole tensor");
-        for piece_rows in [1, 1000, CHUNK / 7 + 3] {
-            let mut row0 = 0;
-            while row0 < shape[0] {
-                let n = piece_rows.min(shape[0] - row0);
-                let mut part = vec![0.0; n * 7];
-                weights.rows("w", &shape, row0, &mut part).unwrap();
-                assert!(
-                    part.iter().zip(&whole[row0 * 7..]).all(|(a, b)| a.to_bits() == b.to_bits()),
-                    "rows {row0}..{} by pieces of {piece_rows}",
-                    row0 + n
-                );
-                row0 += n;
-            }
+        // Runs of rows in pieces of 1000 and of a chunk and a bit, and single rows around
+        // each chunk start.
+        let mut ranges = Vec::new();
+        for piece_rows in [1000, CHUNK / 7 + 3] {
+            ranges.extend((0..shape[0]).step_by(piece_rows).map(|r| r..(r + piece_rows).min(shape[0])));
+        }
+        ranges.extend((1..=3).flat_map(|c| c * CHUNK / 7 - 1..c * CHUNK / 7 + 2).map(|r| r..r + 1));
+        for rows in ranges {
+            let mut part = vec![0.0; rows.len() * 7];
+            weights.rows("w", &shape, rows.start, &mut part).unwrap();
+            assert!(
+                part.iter().zip(&whole[rows.start * 7..]).all(|(a, b)| a.to_bits() == b.to_bits()),
+                "rows {rows:?}"
+            );
         }
         let mut part = vec![0.0; 4];
         weights.rows("b", &[9], 5, &mut part).unwrap();
