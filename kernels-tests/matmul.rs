@@ -180,7 +180,8 @@ fn matmul_awkward_shapes_all_variants() {
 }
 
 /// The matrix-vector kernel (M = 1) over K around its 4-value groups and 64 invocations
-/// (1, 3, 4, 5, 63, 64, 65, 4096 + 4) and N around its rows per workgroup (1, 7, 64, 65,
+/// (1, 3, 4, 5, 63, 64, 65, 4096 + 4) and its switch to 32-value blocks (2047, 2048, 2079),
+/// and N around its rows per workgroup (1, 7, 64, 65,
 /// 11008), with and without bias, writing or adding to y, every reduction and format.
 #[test]
 fn matvec_awkward_shapes_every_reduction_and_format() {
@@ -188,6 +189,9 @@ fn matvec_awkward_shapes_every_reduction_and_format() {
     let small_k = [1, 3, 4, 5, 63, 64, 65];
     let mut shapes: Vec<(usize, usize)> = [1, 7, 64, 65].iter().flat_map(|&n| small_k.map(|k| (n, k))).collect();
     shapes.extend([(1, 4100), (7, 4100), (65, 4100), (11008, 1), (11008, 5), (11008, 65)]);
+    // Around the switch to 32-value blocks (K = 2048): just below, at it, and one block
+    // plus 7 groups of 4 plus 3 values past it.
+    shapes.extend([(9, 2047), (9, 2048), (9, 2048 + 31)]);
     for (case_no, &(n, k)) in shapes.iter().enumerate() {
         let x = rng.vec(k, 1.0);
         let w = rng.vec(n * k, 1.0);

@@ -65,31 +65,42 @@ pub const MATMUL_BROADCAST: Kernel = Kernel {
 /// Output rows one matrix-vector workgroup computes (`MV_ROWS` in matvec.wgsl).
 const MATVEC_ROWS: u32 = 8;
 
-/// The matrix-vector product (M = 1) over the extent N, reduced with subgroup operations
-/// (matvec.wgsl, docs/kernels.md).
-pub const MATVEC_SUBGROUP: Kernel = Kernel {
-    name: "matvec_subgroup",
-    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matvec.wgsl"), wgsl!("matvec_subgroup.wgsl")],
-    params: Params::LAYOUT,
-    bindings: BINDINGS,
-    entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
-    variants: WEIGHT_VARIANTS,
-};
+/// From this K on, every one of the matrix-vector workgroup's 64 invocations has at least one
+/// 32-value block to read, and the kernels step over K by blocks (matvec_blocks.wgsl);
+/// below it by 8 values (matvec_span.wgsl), which keeps the invocations busy.
+pub const MATVEC_BLOCKS_MIN_K: usize = 64 * 32;
 
-/// [`MATVEC_SUBGROUP`] with a workgroup-memory tree reduction instead.
-pub const MATVEC_TREE: Kernel = Kernel {
-    name: "matvec_tree",
-    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matvec.wgsl"), wgsl!("matvec_tree.wgsl")],
-    params: Params::LAYOUT,
-    bindings: BINDINGS,
-    entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
-    variants: WEIGHT_VARIANTS,
-};
+/// A matrix-vector kernel (M = 1) over the extent N: matvec.wgsl, a step file and a
+/// reduction file (docs/kernels.md).
+macro_rules! matvec_kernel {
+    ($name:literal, $step:literal, $reduction:literal) => {
+        Kernel {
+            name: $name,
+            sources: &[wgsl!("linear_io.wgsl"), wgsl!("matvec.wgsl"), wgsl!($step), wgsl!($reduction)],
+            params: Params::LAYOUT,
+            bindings: BINDINGS,
+            entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
+            variants: WEIGHT_VARIANTS,
+        }
+    };
+}
 
-/// The kernel and entry point of a matmul of `m` rows under `policy`.
-fn entry_point(policy: &KernelPolicy, m: usize) -> (&'static Kernel, &'static str) {
+/// Matrix-vector kernels reduced with subgroup operations, stepping by 8 values or by blocks.
+pub const MATVEC_SUBGROUP: Kernel = matvec_kernel!("matvec_subgroup", "matvec_span.wgsl", "matvec_subgroup.wgsl");
+pub const MATVEC_SUBGROUP_BLOCKS: Kernel =
+    matvec_kernel!("matvec_subgroup_blocks", "matvec_blocks.wgsl", "matvec_subgroup.wgsl");
+
+/// The same with a workgroup-memory tree reduction instead.
+pub const MATVEC_TREE: Kernel = matvec_kernel!("matvec_tree", "matvec_span.wgsl", "matvec_tree.wgsl");
+pub const MATVEC_TREE_BLOCKS: Kernel = matvec_kernel!("matvec_tree_blocks", "matvec_blocks.wgsl", "matvec_tree.wgsl");
+
+/// The kernel and entry point of a matmul of `m` rows and depth `k` under `policy`.
+fn entry_point(policy: &KernelPolicy, m: usize, k: usize) -> (&'static Kernel, &'static str) {
+    let blocks = k >= MATVEC_BLOCKS_MIN_K;
     match (m == 1, policy.matvec, policy.family) {
+        (true, MatvecReduction::Subgroup, _) if blocks => (&MATVEC_SUBGROUP_BLOCKS, "matvec"),
         (true, MatvecReduction::Subgroup, _) => (&MATVEC_SUBGROUP, "matvec"),
+        (true, MatvecReduction::Tree, _) if blocks => (&MATVEC_TREE_BLOCKS, "matvec"),
         (true, MatvecReduction::Tree, _) => (&MATVEC_TREE, "matvec"),
         (false, _, KernelFamily::RegisterBlocked) => (&MATMUL, "mm_register"),
         (false, _, KernelFamily::Broadcast) => (&MATMUL_BROADCAST, "mm_broadcast"),
@@ -131,7 +142,7 @@ pub fn linear_with(
         }
     }
     let dummy = rec.ctx().dummy();
-    let (kernel, entry) = entry_point(policy, x.rows);
+    let (kernel, entry) = entry_point(policy, x.rows, w.cols);
     let module = kernel.variant(w.format.variant_name());
     for chunk in &w.chunks {
         let n = chunk.rows;
