@@ -27,19 +27,10 @@ fn mv_rows(row0: u32) -> array<u32, MV_ROWS> {
     return rows;
 }
 
-// `acc` plus the values from k_done on (k_done a multiple of 4, fewer than 32 values left):
-// at most 7 groups of 4 (invocations 0..6), then at most 3 single values.
-fn mv_tail(acc: array<f32, MV_ROWS>, rows: array<u32, MV_ROWS>, k_done: u32, tid: u32) -> array<f32, MV_ROWS> {
+// `acc` plus the K % 4 values past the last group of 4 (at most 3: invocations 0..2).
+fn mv_tail(acc: array<f32, MV_ROWS>, rows: array<u32, MV_ROWS>, tid: u32) -> array<f32, MV_ROWS> {
     var out = acc;
-    let k4 = p.k & ~3u;
-    let kg = k_done + 4u * tid;
-    if (kg < k4) {
-        let a = x4(0u, kg);
-        for (var r = 0u; r < MV_ROWS; r++) {
-            out[r] += dot(a, w4(rows[r], p.w_stride, kg));
-        }
-    }
-    let k = k4 + tid;
+    let k = (p.k & ~3u) + tid;
     if (k < p.k) {
         let a = x1(0u, k);
         for (var r = 0u; r < MV_ROWS; r++) {

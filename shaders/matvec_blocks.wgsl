@@ -22,5 +22,14 @@ fn mv_partial(row0: u32, tid: u32) -> array<f32, MV_ROWS> {
             }
         }
     }
-    return mv_tail(acc, rows, k_blocks, tid);
+    // Fewer than 32 values remain: at most 7 groups of 4 (invocations 0..6), then the K % 4
+    // tail.
+    let kg = k_blocks + 4u * tid;
+    if (kg < (p.k & ~3u)) {
+        let a = x4(0u, kg);
+        for (var r = 0u; r < MV_ROWS; r++) {
+            acc[r] += dot(a, w4(rows[r], p.w_stride, kg));
+        }
+    }
+    return mv_tail(acc, rows, tid);
 }

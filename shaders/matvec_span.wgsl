@@ -20,5 +20,5 @@ fn mv_partial(row0: u32, tid: u32) -> array<f32, MV_ROWS> {
             }
         }
     }
-    return mv_tail(acc, rows, k4, tid);
+    return mv_tail(acc, rows, tid);
 }
