@@ -12,12 +12,3 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let i = row * stride + k;
     return vec4<f32>(w[i], w[i + 1u], w[i + 2u], w[i + 3u]);
 }
-
-// The 32 values k .. k + 31 of a row (k a multiple of 32), as 8 groups of 4.
-fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
-    var out: array<vec4<f32>, 8>;
-    for (var g = 0u; g < 8u; g++) {
-        out[g] = w4(row, stride, k + 4u * g);
-    }
-    return out;
-}

@@ -238,11 +238,7 @@ impl WeightStore {
     /// without the whole of it in memory.
     pub fn rows(&self, name: &str, shape: &[usize], row0: usize, out: &mut [f32]) -> Result<()> {
         let (info, shard) = self.checked(name, shape)?;
-        let row: usize = shape.get(1..).map_or(0, |rest| rest.iter().product());
-        let n = out.len() / row.max(1);
-        if row == 0 || n * row != out.len() || row0 + n > shape[0] {
-            bail!("tensor `{name}` {shape:?}: {} values from row {row0} are not whole rows of it", out.len());
-        }
+        let n = whole_rows(&format!("tensor `{name}`"), shape, row0, out.len())?;
         decode_f32(name, info.dtype, &info.row_bytes(&shard.map, row0, n), out)
     }
 
@@ -276,6 +272,17 @@ impl WeightStore {
         };
         Ok((values, info.shape.clone()))
     }
+}
+
+/// The number of rows (along the first dimension of `shape`) that `len` values from row
+/// `row0` cover, failing unless they are whole rows inside the tensor; `what` names it.
+pub(crate) fn whole_rows(what: &str, shape: &[usize], row0: usize, len: usize) -> Result<usize> {
+    let row: usize = shape.get(1..).map_or(0, |rest| rest.iter().product());
+    let n = len / row.max(1);
+    if row == 0 || n * row != len || row0 + n > shape[0] {
+        bail!("{what} {shape:?}: {len} values from row {row0} are not whole rows of it");
+    }
+    Ok(n)
 }
 
 /// `bytes` of a tensor stored as `dtype` (F32, F16 or BF16) as f32 values into `out`, which

@@ -150,8 +150,8 @@ impl WeightFormat {
 /// One variant per weight format, for every kernel that reads weights: the format's loader
 /// (`w1` / `w4` over the binding `w` at slot 1) composed in front of the kernel.
 pub const WEIGHT_VARIANTS: &[Variant] = &[
-    Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl")]),
-    Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl")]),
+    Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl"), wgsl!("weights_block_by_w4.wgsl")]),
+    Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl"), wgsl!("weights_block_by_w4.wgsl")]),
     Variant::prelude(WeightFormat::Q8_0.variant_name(), &[wgsl!("weights_q8_0.wgsl")]),
     Variant::prelude(WeightFormat::Q4_0.variant_name(), &[wgsl!("weights_q4_0.wgsl")]),
 ];

@@ -64,11 +64,8 @@ impl RandomWeights {
         if stored != shape {
             bail!("random tensor `{name}` has shape {stored:?}, expected {shape:?}");
         }
-        let row: usize = shape[1..].iter().product();
-        let start = row0 * row;
-        if !out.len().is_multiple_of(row) || start + out.len() > shape.iter().product() {
-            bail!("random tensor `{name}` {shape:?}: {} values from row {row0} are not whole rows of it", out.len());
-        }
+        super::whole_rows(&format!("random tensor `{name}`"), shape, row0, out.len())?;
+        let start = row0 * shape[1..].iter().product::<usize>();
         let (center, half_width) = match shape {
             [_] => (1.0, 0.1),
             [_, rest @ ..] => (0.0, (3.0 / rest.iter().product::<usize>() as f64).sqrt()),

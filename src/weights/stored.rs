@@ -65,10 +65,11 @@ impl StoredTensor {
     pub fn file_range_done(&self, rows: Range<usize>) -> Option<Range<usize>> {
         let all = self.shape.first().copied().unwrap_or(1);
         match &self.place {
-            Place::Bytes(range) if rows.start == 0 && rows.end >= all => Some(range.clone()),
             Place::Bytes(range) => {
-                let row_bytes = self.shape[1..].iter().product::<usize>() * element_bytes(self.dtype);
-                Some(range.start + rows.start * row_bytes..range.start + rows.end * row_bytes)
+                // A scalar (no dimensions) is one row of one element.
+                let row_values: usize = self.shape.get(1..).map_or(1, |rest| rest.iter().product());
+                let row_bytes = row_values * element_bytes(self.dtype);
+                Some(range.start + rows.start * row_bytes..range.start + rows.end.min(all) * row_bytes)
             }
             Place::Strided { storage, .. } => (rows.end >= all).then(|| storage.clone()),
         }
