@@ -4,6 +4,11 @@
 # format), one markdown table on stdout (docs/benchmarks.md). Not run in CI.
 #
 #   benches/peer/run.sh [--shapes tiny,7b-2l] [--formats f16,q8_0,q4_0] [-p 512] [-n 32] [--reps 3]
+#                       [--results DIR]
+#
+# --results keeps every engine's JSON in DIR (default: a temporary directory, removed at the
+# end); the table is printed from everything DIR holds, so runs of several shapes with
+# different --reps, one after the other, end in one table.
 #
 # Environment: RAGDRIVE_PEER_DIR (build.sh's directory, default /work/scratch-bench/peer),
 # RAGDRIVE_MODELS (generated models, default /work/scratch-bench/models), RAGDRIVE_BIN
@@ -16,7 +21,7 @@ root=$(cd "$here/../.." && pwd)
 peer=${RAGDRIVE_PEER_DIR:-/work/scratch-bench/peer}
 models=${RAGDRIVE_MODELS:-/work/scratch-bench/models}
 ragdrive=${RAGDRIVE_BIN:-$root/target/release/ragdrive}
-shapes=tiny,7b-2l formats=f16,q8_0,q4_0 p=512 n=32 reps=3
+shapes=tiny,7b-2l formats=f16,q8_0,q4_0 p=512 n=32 reps=3 results=
 while [ $# -gt 0 ]; do
     case $1 in
         --shapes) shapes=$2; shift 2 ;;
@@ -24,6 +29,7 @@ while [ $# -gt 0 ]; do
         -p) p=$2; shift 2 ;;
         -n) n=$2; shift 2 ;;
         --reps) reps=$2; shift 2 ;;
+        --results) results=$2; shift 2 ;;
         *) echo "run.sh: unknown argument $1 (see the header of $0)" >&2; exit 2 ;;
     esac
 done
@@ -37,17 +43,24 @@ if [ ! -x "$ragdrive" ]; then
     (cd "$root" && cargo build --release) >&2
 fi
 
-results=$(mktemp -d)
-trap 'rm -rf "$results"' EXIT
+if [ -z "$results" ]; then
+    results=$(mktemp -d)
+    trap 'rm -rf "$results"' EXIT
+else
+    mkdir -p "$results"
+fi
 adapter=$("$ragdrive" adapters --json | python3 -c 'import json, sys; print(json.load(sys.stdin)[0]["name"])')
 
 for shape in ${shapes//,/ }; do
     dir=$models/$shape
     [ -f "$dir/f16.gguf" ] || python3 "$here/make_models.py" --out "$models" --shapes "$shape" >&2
     for format in ${formats//,/ }; do
+        # --pure: every matrix in the format, as ragdrive stores it (by default llama-quantize
+        # keeps q4_0's output.weight in Q6_K, 11% more bytes per token at 7b-2l).
         gguf=$dir/$format.gguf
+        [ "$format" = f16 ] || gguf=$dir/$format-pure.gguf
         if [ ! -f "$gguf" ]; then
-            "$quantize" "$dir/f16.gguf" "$gguf.tmp" "${format^^}" > "$results/quantize.log" 2>&1 ||
+            "$quantize" --pure "$dir/f16.gguf" "$gguf.tmp" "${format^^}" > "$results/quantize.log" 2>&1 ||
                 { cat "$results/quantize.log" >&2; exit 1; }
             mv "$gguf.tmp" "$gguf"
         fi
