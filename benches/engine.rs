@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use ragdrive::gpu::{GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
-use ragdrive::kernels::elementwise::{add, silu_mul};
+use ragdrive::kernels::elementwise::{add, silu_mul_rows};
 use ragdrive::kernels::matmul::{linear, linear_with};
 use ragdrive::kernels::norm::rms_norm;
 use ragdrive::kernels::topk::topk;
@@ -131,6 +131,7 @@ fn bench_bandwidth(ctx: &GpuContext) {
     let (ab, bb, out) = (ctx.upload(&a).unwrap(), ctx.upload(&b).unwrap(), ctx.scratch(n).unwrap());
     let rows = n / 4096;
     let gamma = ctx.upload(&vec![1.0f32; 4096]).unwrap();
+    let gate_up = ctx.upload(&[a.as_slice(), b.as_slice()].concat()).unwrap();
     type Gpu<'a> = Box<dyn Fn(&mut Recorder) + 'a>;
     type Cpu<'a> = Box<dyn Fn() + 'a>;
     // (name, bytes read + written per value, GPU dispatch, CPU baseline)
@@ -146,7 +147,10 @@ fn bench_bandwidth(ctx: &GpuContext) {
         (
             "silu_mul",
             12.0,
-            Box::new(|r: &mut Recorder| silu_mul(r, n, Span::of(&ab), Span::of(&bb), Span::of(&out)).unwrap()),
+            // rows of [gate | up] as the decoder's stacked projection writes them
+            Box::new(|r: &mut Recorder| {
+                silu_mul_rows(r, Rows::dense(&gate_up, rows, 2 * 4096), 4096, Rows::dense(&out, rows, 4096)).unwrap()
+            }),
             Box::new(|| {
                 std::hint::black_box(cpu::silu_mul(&a, &b));
             }),

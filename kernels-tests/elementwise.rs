@@ -1,6 +1,6 @@
 use ragdrive::gpu::Recorder;
-use ragdrive::kernels::elementwise::{add, add_broadcast_inplace, add_inplace, scale, silu_mul, unary};
-use ragdrive::kernels::{Activation, Span};
+use ragdrive::kernels::elementwise::{add, add_broadcast_inplace, add_inplace, scale, silu_mul_rows, unary};
+use ragdrive::kernels::{Activation, Rows, Span};
 
 use crate::common::*;
 
@@ -34,6 +34,43 @@ fn activations_match_reference() {
     }
 }
 
+/// SwiGLU over rows of a stacked [gate | up] projection, with offsets and padded strides in
+/// and out, one row to many, widths around the workgroup size.
+#[test]
+fn silu_mul_rows_matches_reference() {
+    let ctx = ctx();
+    let mut rng = Rng::new(12);
+    for (rows, width, pad_in, pad_out) in
+        [(1, 1, 0, 0), (1, 70_001, 0, 0), (3, 7, 2, 0), (5, 255, 0, 3), (17, 257, 5, 1)]
+    {
+        let (in_stride, out_stride) = (2 * width + pad_in, width + pad_out);
+        let gu = rng.vec(3 + rows * in_stride, 6.0);
+        let gub = ctx.upload(&gu).unwrap();
+        let out = ctx.upload(&vec![-7.0f32; 1 + rows * out_stride]).unwrap();
+        let input = Rows { buf: &gub, offset: 3, rows, stride: in_stride };
+        run(|r| silu_mul_rows(r, input, width, Rows { buf: &out, offset: 1, rows, stride: out_stride }).unwrap());
+        let mut want = vec![-7.0f32; 1 + rows * out_stride];
+        for r in 0..rows {
+            for c in 0..width {
+                let (g, u) = (gu[3 + r * in_stride + c] as f64, gu[3 + r * in_stride + width + c] as f64);
+                want[1 + r * out_stride + c] = (g / (1.0 + (-g).exp()) * u) as f32;
+            }
+        }
+        // the padding between output rows stays untouched
+        assert_close(&format!("silu_mul {rows}x{width}"), &ctx.read(&out, 0, want.len()).unwrap(), &want, 1e-6);
+    }
+    let buf = ctx.scratch(16).unwrap();
+    let mut rec = Recorder::new(ctx);
+    assert!(
+        silu_mul_rows(&mut rec, Rows::dense(&buf, 2, 8), 4, Rows::dense(&buf, 3, 4)).is_err(),
+        "row counts must agree"
+    );
+    assert!(
+        silu_mul_rows(&mut rec, Rows::dense(&buf, 2, 6), 4, Rows::dense(&buf, 2, 4)).is_err(),
+        "a row holds 2 x width"
+    );
+}
+
 #[test]
 fn binary_ops_match_reference() {
     let ctx = ctx();
@@ -43,16 +80,6 @@ fn binary_ops_match_reference() {
         let b = rng.vec(n, 4.0);
         let (ab, bb) = (ctx.upload(&a).unwrap(), ctx.upload(&b).unwrap());
         let out = ctx.scratch(n).unwrap();
-        // views with offsets: a[2..]
-        run(|r| silu_mul(r, n, Span::at(&ab, 2), Span::of(&bb), Span::of(&out)).unwrap());
-        let want: Vec<f32> = (0..n)
-            .map(|i| {
-                let g = a[i + 2] as f64;
-                (g / (1.0 + (-g).exp()) * b[i] as f64) as f32
-            })
-            .collect();
-        assert_close(&format!("silu_mul n={n}"), &ctx.read(&out, 0, n).unwrap(), &want, 1e-6);
-
         run(|r| add(r, n, Span::at(&ab, 2), Span::of(&bb), Span::of(&out)).unwrap());
         let want: Vec<f32> = (0..n).map(|i| a[i + 2] + b[i]).collect();
         assert_close(&format!("add n={n}"), &ctx.read(&out, 0, n).unwrap(), &want, 0.0);

@@ -5,46 +5,78 @@ use ragdrive::kernels::argmax::{argmax, NON_FINITE};
 use ragdrive::kernels::fma_peak::{self, fma_peak, FmaPeak};
 use ragdrive::kernels::im2col::{im2col, PatchGeometry};
 use ragdrive::kernels::matmul::linear;
-use ragdrive::kernels::rope::{rope, rope_angles, RopeTable};
+use ragdrive::kernels::rope::{rope_angles, rope_qkv, QkvLayout, RopeTable};
 use ragdrive::kernels::{Matrix, Rows};
 
 use crate::common::*;
 
+/// Queries rotated in place, keys rotated into the key cache and values copied into the
+/// value cache at rows pos0.., against the rotate-half formula on the CPU: one head to 32,
+/// grouped-query layouts, padded rows with an offset, positions deep in the table.
 #[test]
-fn rope_matches_rotate_half_reference() {
+fn rope_qkv_matches_rotate_half_reference() {
     let ctx = ctx();
     let mut rng = Rng::new(30);
-    for (rows, heads, head_dim, pos0, theta) in
-        [(1, 1, 2, 0, 10000.0), (7, 3, 10, 5, 10000.0), (5, 4, 16, 100, 500000.0), (3, 32, 128, 4000, 10000.0)]
-    {
-        let stride = heads * head_dim + 6; // e.g. a fused row with K after Q
+    for (rows, heads, kv_heads, head_dim, pos0, theta) in [
+        (1, 1, 1, 2, 0, 10000.0),
+        (7, 3, 3, 10, 5, 10000.0),
+        (5, 4, 2, 16, 100, 500000.0),
+        (3, 32, 8, 128, 4000, 10000.0),
+        (2, 6, 1, 8, 0, 10000.0),
+    ] {
+        let (qw, kvw) = (heads * head_dim, kv_heads * head_dim);
+        let stride = qw + 2 * kvw + 6; // padded rows
         let x = rng.vec(rows * stride + 2, 1.0);
         let table = RopeTable::new(ctx, head_dim, theta, 4096).unwrap();
         let buf = ctx.upload(&x).unwrap();
+        let cache_len = (pos0 + rows + 1) * kvw;
+        let kc = ctx.upload(&vec![9.0f32; cache_len]).unwrap();
+        let vc = ctx.upload(&vec![9.0f32; cache_len]).unwrap();
         let mut rec = Recorder::new(ctx);
-        rope(&mut rec, &table, Rows { buf: &buf, offset: 2, rows, stride }, heads, pos0).unwrap();
+        let qkv = Rows { buf: &buf, offset: 2, rows, stride };
+        rope_qkv(&mut rec, &table, qkv, QkvLayout { heads, kv_heads }, &kc, &vc, pos0).unwrap();
         rec.submit().unwrap();
-        let got = ctx.read(&buf, 0, x.len()).unwrap();
         let (cos, sin) = rope_angles(head_dim, theta, 4096);
         let half = head_dim / 2;
-        let mut want = x.clone();
+        let rotate = |t: usize, v: &[f32], out: &mut [f32]| {
+            for i in 0..half {
+                let (c, s) = (cos[(pos0 + t) * half + i], sin[(pos0 + t) * half + i]);
+                out[i] = v[i] * c - v[i + half] * s;
+                out[i + half] = v[i + half] * c + v[i] * s;
+            }
+        };
+        let mut want_x = x.clone();
+        let mut want_k = vec![9.0f32; cache_len];
+        let mut want_v = vec![9.0f32; cache_len];
         for t in 0..rows {
+            let row = 2 + t * stride;
             for h in 0..heads {
-                let base = 2 + t * stride + h * head_dim;
-                for i in 0..half {
-                    let (c, s) = (cos[(pos0 + t) * half + i], sin[(pos0 + t) * half + i]);
-                    let (x1, x2) = (x[base + i], x[base + i + half]);
-                    want[base + i] = x1 * c - x2 * s;
-                    want[base + i + half] = x2 * c + x1 * s;
-                }
+                let base = row + h * head_dim;
+                rotate(t, &x[base..base + head_dim], &mut want_x[base..base + head_dim]);
+            }
+            for h in 0..kv_heads {
+                let (src, dst) = (row + qw + h * head_dim, (pos0 + t) * kvw + h * head_dim);
+                rotate(t, &x[src..src + head_dim], &mut want_k[dst..dst + head_dim]);
+                want_v[dst..dst + head_dim].copy_from_slice(&x[src + kvw..src + kvw + head_dim]);
             }
         }
-        assert_close(&format!("rope {rows}x{heads}x{head_dim}@{pos0}"), &got, &want, 1e-6);
+        let what = format!("rope {rows}x({heads}+{kv_heads})x{head_dim}@{pos0}");
+        assert_close(&format!("{what} q"), &ctx.read(&buf, 0, x.len()).unwrap(), &want_x, 1e-6);
+        assert_close(&format!("{what} k"), &ctx.read(&kc, 0, cache_len).unwrap(), &want_k, 1e-6);
+        assert_close(&format!("{what} v"), &ctx.read(&vc, 0, cache_len).unwrap(), &want_v, 0.0);
     }
     let mut rec = Recorder::new(ctx);
     let table = RopeTable::new(ctx, 4, 10000.0, 8).unwrap();
-    let buf = ctx.upload(&[0.0f32; 16]).unwrap();
-    assert!(rope(&mut rec, &table, Rows::dense(&buf, 4, 4), 1, 6).is_err(), "positions past the table are an error");
+    let buf = ctx.upload(&[0.0f32; 48]).unwrap();
+    let cache = ctx.upload(&[0.0f32; 64]).unwrap();
+    let layout = QkvLayout { heads: 1, kv_heads: 1 };
+    let qkv = Rows::dense(&buf, 4, 12);
+    assert!(
+        rope_qkv(&mut rec, &table, qkv, layout, &cache, &cache, 6).is_err(),
+        "positions past the table are an error"
+    );
+    let small = ctx.upload(&[0.0f32; 12]).unwrap();
+    assert!(rope_qkv(&mut rec, &table, qkv, layout, &small, &cache, 0).is_err(), "a cache too small is an error");
 }
 
 /// The table follows HF: inv_freq = 1 / theta^(2i/d), angle = pos * inv_freq (f32).

@@ -7,10 +7,11 @@ struct Params {
     b_offset: u32,
     out_offset: u32,
     scalar: f32,
-    // Row width for the broadcast kernels.
+    // Row width for the broadcast kernels and silu_mul.
     width: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // Row strides of a / b and of out for silu_mul.
+    in_stride: u32,
+    out_stride: u32,
 }
 
 @group(0) @binding(0) var<uniform> p: Params;
@@ -54,13 +55,17 @@ fn quick_gelu(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     }
 }
 
-// SwiGLU: silu(a) * b, with a = gate projection and b = up projection (LLaMA MLP).
+// SwiGLU: silu(a) * b, with a = gate projection and b = up projection (LLaMA MLP), over
+// rows of `width` values: value i is column i % width of row i / width, rows `in_stride`
+// apart in a and b (the two halves of one stacked projection) and `out_stride` in out.
 @compute @workgroup_size(256, 1, 1)
 fn silu_mul(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = index(gid, nwg);
     if (i < p.n) {
-        let g = a[p.a_offset + i];
-        out[p.out_offset + i] = g / (1.0 + exp(-g)) * b[p.b_offset + i];
+        let r = i / p.width;
+        let c = i % p.width;
+        let g = a[p.a_offset + r * p.in_stride + c];
+        out[p.out_offset + r * p.out_stride + c] = g / (1.0 + exp(-g)) * b[p.b_offset + r * p.in_stride + c];
     }
 }
 

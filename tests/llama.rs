@@ -100,6 +100,24 @@ fn kv_cache_decode_equals_full_sequence() {
     assert_eq!(got.len(), r.ids.len() * v);
 }
 
+/// A prompt that goes through the layers in blocks of rows (as long prompts do, so that
+/// every activation fits one binding) gives transformers' logits at every position, with
+/// blocks that divide the prompt, that do not, and of one row.
+#[test]
+fn prefill_in_row_blocks_matches_transformers() {
+    let dir = fixture("llama/f32-gqa");
+    let r = reference(&dir);
+    for rows in [1, 7, 20] {
+        let mut lm = LanguageModel::open(ctx(), &dir, WeightFormat::F32, &Silent).unwrap();
+        lm.model.block_rows = Some(rows);
+        let mut s = Session::new(ctx(), &lm.model, 64, Sampling::default()).unwrap();
+        s.prefill(&[Segment::Tokens(&r.ids)]).unwrap();
+        let got = s.logits(r.ids.len()).unwrap();
+        let (d, scale) = (max_diff(&got, &r.logits), max_abs(&r.logits));
+        assert!(d <= 1e-4 * scale, "blocks of {rows} rows: logits max |diff| {d} > 1e-4 x {scale}");
+    }
+}
+
 /// Greedy steps submitted ahead (each `next_token` submits the following step before it
 /// waits for its own id) give transformers' greedy tokens, and a step left in flight is
 /// harmless when the context is rewound, prefilled or generated from instead.

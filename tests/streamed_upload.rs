@@ -158,3 +158,23 @@ fn random_weights_stream_to_the_whole_tensors_words() {
         }
     }
 }
+
+/// Matrices stacked by rows (`VarBuilder::matrix_stacked`, the decoder's q/k/v and gate/up)
+/// hold the parts' words one after the other: wide rows read 3 at a time, so pieces start
+/// inside a part and straddle two (rows 0-2: part 0 and the first row of part 1), and narrow
+/// rows where one piece holds every part.
+#[test]
+fn stacked_matrices_stream_to_their_parts_words_in_order() {
+    for (rows, cols) in [(vec![2, 4, 3], WIDE), (vec![300, 5, 1], 61)] {
+        let names: Vec<String> = (0..rows.len()).map(|i| format!("p{i}")).collect();
+        let weights = RandomWeights::new(names.iter().zip(&rows).map(|(n, &r)| (n.clone(), vec![r, cols])), 5).unwrap();
+        let whole: Vec<f32> = names.iter().zip(&rows).flat_map(|(n, &r)| weights.f32(n, &[r, cols]).unwrap()).collect();
+        let parts: Vec<(&str, usize)> = names.iter().map(String::as_str).zip(rows.iter().copied()).collect();
+        let total = rows.iter().sum();
+        for &format in WeightFormat::ALL {
+            let m = VarBuilder::random(ctx(), &weights, format).matrix_stacked(&parts, cols).unwrap();
+            assert_eq!((m.rows, m.cols), (total, cols));
+            assert_holds(&m, &packed_whole(format, &whole, total, cols), &format!("{rows:?} x {cols} as {format:?}"));
+        }
+    }
+}

@@ -2,7 +2,7 @@
 
 use anyhow::{bail, Result};
 
-use super::views::u32_of;
+use super::views::{u32_of, Rows};
 use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams, Variant};
 use crate::gpu::shaders::wgsl;
 use crate::gpu::{GpuBuffer, Recorder};
@@ -15,10 +15,11 @@ kernel_params! {
         pub(crate) b_offset: u32,
         pub(crate) out_offset: u32,
         pub(crate) scalar: f32,
-        /// Row width for the broadcast kernels.
+        /// Row width for the broadcast kernels and `silu_mul`.
         pub(crate) width: u32,
-        pub(crate) _pad0: u32,
-        pub(crate) _pad1: u32,
+        /// Row strides of `a` / `b` and of `out` for `silu_mul`.
+        pub(crate) in_stride: u32,
+        pub(crate) out_stride: u32,
     }
 }
 
@@ -148,9 +149,30 @@ pub fn unary(rec: &mut Recorder, act: Activation, n: usize, a: Span, out: Span) 
     run(rec, Op::new(act.entry(), n, a, None, out))
 }
 
-/// out = silu(gate) * up
-pub fn silu_mul(rec: &mut Recorder, n: usize, gate: Span, up: Span, out: Span) -> Result<()> {
-    run(rec, Op::new("silu_mul", n, gate, Some(up), out))
+/// SwiGLU over rows of a stacked gate / up projection: row r of `out` (`width` values) is
+/// silu(gate) * up, where row r of `gate_up` holds the `width` gate values, then the
+/// `width` up values.
+pub fn silu_mul_rows(rec: &mut Recorder, gate_up: Rows, width: usize, out: Rows) -> Result<()> {
+    if width == 0 {
+        bail!("silu_mul: rows of zero width");
+    }
+    gate_up.check(2 * width, "silu_mul input")?;
+    out.check(width, "silu_mul output")?;
+    if gate_up.rows != out.rows {
+        bail!("silu_mul: {} input rows but {} output rows", gate_up.rows, out.rows);
+    }
+    let n = out.rows * width;
+    let params = Params {
+        n: u32_of(n, "n")?,
+        a_offset: u32_of(gate_up.offset, "offset")?,
+        b_offset: u32_of(gate_up.offset + width, "offset")?,
+        out_offset: u32_of(out.offset, "offset")?,
+        width: u32_of(width, "width")?,
+        in_stride: u32_of(gate_up.stride, "stride")?,
+        out_stride: u32_of(out.stride, "stride")?,
+        ..Default::default()
+    };
+    rec.dispatch(&ELEMENTWISE, "silu_mul", &params, &[("a", gate_up.buf), ("b", gate_up.buf), ("out", out.buf)], n)
 }
 
 /// out = a + b

@@ -1,4 +1,5 @@
-//! Rotary position embedding (HF rotate-half convention) with a host-computed cos/sin table.
+//! Rotary position embedding (HF rotate-half convention) with a host-computed cos/sin table,
+//! fused with the KV-cache write of the stacked q / k / v projection.
 
 use anyhow::{bail, Result};
 
@@ -11,22 +12,33 @@ kernel_params! {
     struct Params {
         rows: u32,
         heads: u32,
+        kv_heads: u32,
         head_dim: u32,
         stride: u32,
         x_offset: u32,
         pos0: u32,
         _pad0: u32,
-        _pad1: u32,
     }
 }
 
-/// One invocation per rotated pair, 64 per workgroup.
+/// One invocation per rotated (or copied) pair, 64 per workgroup.
 pub const ROPE: Kernel = Kernel {
     name: "rope",
     sources: &[wgsl!("rope.wgsl")],
     params: Params::LAYOUT,
-    bindings: &[Binding::read("cos_table", 1), Binding::read("sin_table", 2), Binding::read_write("x", 3)],
-    entries: &[Entry::linear("rope", [64, 1, 1], [64, 1], &["cos_table", "sin_table", "x"])],
+    bindings: &[
+        Binding::read("cos_table", 1),
+        Binding::read("sin_table", 2),
+        Binding::read_write("qkv", 3),
+        Binding::read_write("k_cache", 4),
+        Binding::read_write("v_cache", 5),
+    ],
+    entries: &[Entry::linear(
+        "rope_qkv",
+        [64, 1, 1],
+        [64, 1],
+        &["cos_table", "sin_table", "qkv", "k_cache", "v_cache"],
+    )],
     variants: Variant::ONLY,
 };
 
@@ -70,21 +82,55 @@ impl RopeTable {
     }
 }
 
-/// Rotates `x` in place: rows of `heads * head_dim` values, row t at position pos0 + t.
-pub fn rope(rec: &mut Recorder, table: &RopeTable, x: Rows, heads: usize, pos0: usize) -> Result<()> {
-    x.check(heads * table.head_dim, "rope")?;
-    if pos0 + x.rows > table.max_positions {
-        bail!("rope: positions up to {} exceed the table of {}", pos0 + x.rows, table.max_positions);
+/// The heads of a row of a stacked q / k / v projection: `heads` query heads, then
+/// `kv_heads` key heads and as many value heads.
+#[derive(Clone, Copy, Debug)]
+pub struct QkvLayout {
+    pub heads: usize,
+    pub kv_heads: usize,
+}
+
+/// For rows of a stacked projection `qkv` (row t at position pos0 + t): rotates the queries
+/// in place, and writes the rotated keys and the values into rows pos0.. of the caches
+/// (rows of `kv_heads * head_dim` values).
+pub fn rope_qkv(
+    rec: &mut Recorder,
+    table: &RopeTable,
+    qkv: Rows,
+    layout: QkvLayout,
+    k_cache: &GpuBuffer,
+    v_cache: &GpuBuffer,
+    pos0: usize,
+) -> Result<()> {
+    let QkvLayout { heads, kv_heads } = layout;
+    let head_dim = table.head_dim;
+    qkv.check((heads + 2 * kv_heads) * head_dim, "rope")?;
+    let end = pos0 + qkv.rows;
+    if end > table.max_positions {
+        bail!("rope: positions up to {end} exceed the table of {}", table.max_positions);
+    }
+    for (cache, what) in [(k_cache, "key"), (v_cache, "value")] {
+        if end * kv_heads * head_dim > cache.len {
+            bail!("rope: {what} cache of {} values cannot hold positions up to {end}", cache.len);
+        }
     }
     let params = Params {
-        rows: u32_of(x.rows, "rows")?,
+        rows: u32_of(qkv.rows, "rows")?,
         heads: u32_of(heads, "heads")?,
-        head_dim: u32_of(table.head_dim, "head_dim")?,
-        stride: u32_of(x.stride, "stride")?,
-        x_offset: u32_of(x.offset, "offset")?,
+        kv_heads: u32_of(kv_heads, "kv_heads")?,
+        head_dim: u32_of(head_dim, "head_dim")?,
+        stride: u32_of(qkv.stride, "stride")?,
+        x_offset: u32_of(qkv.offset, "offset")?,
         pos0: u32_of(pos0, "pos0")?,
         ..Default::default()
     };
-    let pairs = x.rows * heads * table.head_dim / 2;
-    rec.dispatch(&ROPE, "rope", &params, &[("cos_table", &table.cos), ("sin_table", &table.sin), ("x", x.buf)], pairs)
+    let pairs = qkv.rows * (heads + 2 * kv_heads) * head_dim / 2;
+    let bindings = [
+        ("cos_table", &table.cos),
+        ("sin_table", &table.sin),
+        ("qkv", qkv.buf),
+        ("k_cache", k_cache),
+        ("v_cache", v_cache),
+    ];
+    rec.dispatch(&ROPE, "rope_qkv", &params, &bindings, pairs)
 }

@@ -160,30 +160,64 @@ impl<'a> VarBuilder<'a> {
         let full = self.name(name);
         let rows = shape[0];
         let cols = shape[1..].iter().product();
-        let stream = |read: &mut dyn FnMut(usize, &mut [f32]) -> Result<()>| {
-            Matrix::stream(self.ctx, rows, cols, self.format, self.ctx.max_binding_bytes(), read)
-                .with_context(|| format!("uploading `{full}`"))
-        };
+        // A LoRA-adapted matrix is merged (W + scale B A) on the host as a whole and uploaded
+        // from that copy: only the video tower takes adapters, and its matrices are small.
+        if matches!(self.source, Source::Store(_)) && self.lora.is_some_and(|l| l.contains(&full)) {
+            let data = self.read(&full, shape)?;
+            return Matrix::upload(self.ctx, &data, rows, cols, self.format)
+                .with_context(|| format!("uploading `{full}`"));
+        }
+        self.progress.advance(1, &full);
+        Matrix::stream(self.ctx, rows, cols, self.format, self.ctx.max_binding_bytes(), |row0, out| {
+            self.source_rows(&full, shape, row0, out)
+        })
+        .with_context(|| format!("uploading `{full}`"))
+    }
+
+    /// Uploads the matrices `names` (each `[rows, cols]`, the rows given per name, the same
+    /// `cols` for all) as one matrix, their rows stacked in order: one matmul then computes
+    /// all their outputs side by side (the decoder's q/k/v and gate/up projections). None
+    /// may take a LoRA adapter.
+    pub fn matrix_stacked(&self, names: &[(&str, usize)], cols: usize) -> Result<Matrix> {
+        let parts: Vec<(String, [usize; 2])> = names.iter().map(|&(n, rows)| (self.name(n), [rows, cols])).collect();
+        if let Some((full, _)) = parts.iter().find(|(full, _)| self.lora.is_some_and(|l| l.contains(full))) {
+            bail!("`{full}` takes a LoRA adapter, which a stacked matrix cannot merge");
+        }
+        for (full, _) in &parts {
+            self.progress.advance(1, full);
+        }
+        let rows = parts.iter().map(|(_, shape)| shape[0]).sum();
+        let listed = || parts.iter().map(|(full, _)| format!("`{full}`")).collect::<Vec<_>>().join(", ");
+        Matrix::stream(self.ctx, rows, cols, self.format, self.ctx.max_binding_bytes(), |row0, out| {
+            // `out` holds whole rows from `row0` of the stack; fill them part by part.
+            let (mut first, mut done) = (0, 0);
+            for (full, shape) in &parts {
+                let (start, end) = (first, first + shape[0]);
+                first = end;
+                let at = row0 + done / cols;
+                if at >= end || done == out.len() {
+                    continue;
+                }
+                let n = (end - at).min((out.len() - done) / cols);
+                self.source_rows(full, shape, at - start, &mut out[done..done + n * cols])?;
+                done += n * cols;
+            }
+            Ok(())
+        })
+        .with_context(|| format!("uploading {} stacked", listed()))
+    }
+
+    /// Rows `row0..` of the tensor `full` into `out` (whole rows), from the checkpoint (then
+    /// released from memory) or the random source.
+    fn source_rows(&self, full: &str, shape: &[usize], row0: usize, out: &mut [f32]) -> Result<()> {
         match self.source {
-            // A LoRA-adapted matrix is merged (W + scale B A) on the host as a whole and
-            // uploaded from that copy: only the video tower takes adapters, and its
-            // matrices are small.
-            Source::Store(_) if self.lora.is_some_and(|l| l.contains(&full)) => {
-                let data = self.read(&full, shape)?;
-                Matrix::upload(self.ctx, &data, rows, cols, self.format).with_context(|| format!("uploading `{full}`"))
-            }
             Source::Store(store) => {
-                self.progress.advance(1, &full);
-                stream(&mut |row0, out| {
-                    store.rows(&full, shape, row0, out)?;
-                    store.release(&full, row0..row0 + out.len() / cols);
-                    Ok(())
-                })
+                store.rows(full, shape, row0, out)?;
+                let cols: usize = shape[1..].iter().product();
+                store.release(full, row0..row0 + out.len() / cols);
+                Ok(())
             }
-            Source::Random(random) => {
-                self.progress.advance(1, &full);
-                stream(&mut |row0, out| random.rows(&full, shape, row0, out))
-            }
+            Source::Random(random) => random.rows(full, shape, row0, out),
         }
     }
 

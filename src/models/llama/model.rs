@@ -2,43 +2,45 @@
 //!
 //! Per layer, for T new tokens at positions pos0..pos0+T (shapes in f32 elements):
 //!   h = rms_norm(x)                         [T, hidden]
-//!   q = h Wq^T                              [T, heads * head_dim]
-//!   K[pos0..] = h Wk^T, V[pos0..] = h Wv^T  written straight into the cache [ctx, kv_heads * head_dim]
-//!   rope(q), rope(K[pos0..])                rotate-half, positions pos0 + t
+//!   [q | k | v] = h [Wq; Wk; Wv]^T          one matmul over the stacked weights,
+//!                                           [T, (heads + 2 kv_heads) * head_dim]
+//!   rope(q) in place; K[pos0..] = rope(k), V[pos0..] = v
+//!                                           one dispatch; the cache is [ctx, kv_heads * head_dim]
 //!   a = attention(q, K[..pos0+T], V)        causal, grouped-query
 //!   x += a Wo^T                             the add fused into the matmul's store
-//!   h = rms_norm(x); x += Wd^T (silu(h Wg^T) * (h Wu^T))   (likewise)
-//! then logits = rms_norm(x) Wlm^T for the rows that are asked for.
+//!   h = rms_norm(x); [g | u] = h [Wg; Wu]^T; x += Wd^T (silu(g) * u)   (likewise)
+//! then logits = rms_norm(x) Wlm^T for the rows that are asked for. Stacking the
+//! projections that read the same input saves dispatches (what bounds decode on small
+//! models and, per token, on fast GPUs) and computes exactly the same dot products.
 
 use anyhow::{bail, Context, Result};
 
 use super::config::LlamaConfig;
 use crate::gpu::{GpuBuffer, GpuContext, Recorder};
 use crate::kernels::attention::{attention, Attention, Strided};
-use crate::kernels::elementwise::silu_mul;
+use crate::kernels::elementwise::silu_mul_rows;
 use crate::kernels::embedding::embedding;
 use crate::kernels::matmul::{linear, linear_add};
 use crate::kernels::norm::rms_norm;
-use crate::kernels::rope::{rope, RopeTable};
-use crate::kernels::{Matrix, Rows, Span};
+use crate::kernels::rope::{rope_qkv, QkvLayout, RopeTable};
+use crate::kernels::{Matrix, Rows};
 use crate::models::var_builder::VarBuilder;
 use crate::weights::WeightStore;
 
 struct Layer {
     attn_norm: GpuBuffer,
-    q: Matrix,
-    k: Matrix,
-    v: Matrix,
+    /// [Wq; Wk; Wv]: [(heads + 2 kv_heads) * head_dim, hidden].
+    qkv: Matrix,
     o: Matrix,
     mlp_norm: GpuBuffer,
-    gate: Matrix,
-    up: Matrix,
+    /// [Wg; Wu]: [2 intermediate, hidden].
+    gate_up: Matrix,
     down: Matrix,
 }
 
 impl Layer {
     fn matrix_bytes(&self) -> u64 {
-        [&self.q, &self.k, &self.v, &self.o, &self.gate, &self.up, &self.down].iter().map(|m| m.bytes()).sum()
+        [&self.qkv, &self.o, &self.gate_up, &self.down].iter().map(|m| m.bytes()).sum()
     }
 }
 
@@ -49,6 +51,9 @@ pub struct Llama {
     norm: GpuBuffer,
     /// None when the head is tied to the embedding table.
     lm_head: Option<Matrix>,
+    /// At most this many rows go through the layers in one block (see
+    /// [`Llama::record_layers`]); None: as many as the binding limit allows.
+    pub block_rows: Option<usize>,
 }
 
 /// Keys and values of every layer for positions 0..len, capacity `context` positions, with
@@ -72,11 +77,25 @@ impl KvCache {
 /// Scratch activations for a forward over up to `rows` tokens.
 struct Scratch {
     h: GpuBuffer,
-    q: GpuBuffer,
+    /// [rows, q | k | v]
+    qkv: GpuBuffer,
     attn: GpuBuffer,
-    gate: GpuBuffer,
-    up: GpuBuffer,
+    /// [rows, gate | up]
+    gate_up: GpuBuffer,
     act: GpuBuffer,
+}
+
+impl Scratch {
+    fn new(ctx: &GpuContext, cfg: &LlamaConfig, rows: usize) -> Result<Self> {
+        let (qw, i) = (cfg.q_width(), cfg.intermediate_size);
+        Ok(Self {
+            h: ctx.scratch(rows * cfg.hidden_size)?,
+            qkv: ctx.scratch(rows * (qw + 2 * cfg.kv_width()))?,
+            attn: ctx.scratch(rows * qw)?,
+            gate_up: ctx.scratch(rows * 2 * i)?,
+            act: ctx.scratch(rows * i)?,
+        })
+    }
 }
 
 /// Where the language-model tensors live: plain `model.*` + `lm_head`, the HF port's
@@ -134,13 +153,17 @@ impl Llama {
             let (attn, mlp) = (layer.pp("self_attn"), layer.pp("mlp"));
             layers.push(Layer {
                 attn_norm: layer.tensor("input_layernorm.weight", &[h])?,
-                q: attn.matrix("q_proj.weight", &[cfg.q_width(), h])?,
-                k: attn.matrix("k_proj.weight", &[cfg.kv_width(), h])?,
-                v: attn.matrix("v_proj.weight", &[cfg.kv_width(), h])?,
+                qkv: attn.matrix_stacked(
+                    &[
+                        ("q_proj.weight", cfg.q_width()),
+                        ("k_proj.weight", cfg.kv_width()),
+                        ("v_proj.weight", cfg.kv_width()),
+                    ],
+                    h,
+                )?,
                 o: attn.matrix("o_proj.weight", &[h, cfg.q_width()])?,
                 mlp_norm: layer.tensor("post_attention_layernorm.weight", &[h])?,
-                gate: mlp.matrix("gate_proj.weight", &[i, h])?,
-                up: mlp.matrix("up_proj.weight", &[i, h])?,
+                gate_up: mlp.matrix_stacked(&[("gate_proj.weight", i), ("up_proj.weight", i)], h)?,
                 down: mlp.matrix("down_proj.weight", &[h, i])?,
             });
         }
@@ -152,7 +175,7 @@ impl Llama {
         } else {
             bail!("tensor `{}` is missing and `tie_word_embeddings` is false", names.lm_head);
         };
-        Ok(Self { cfg, embed, layers, norm, lm_head })
+        Ok(Self { cfg, embed, layers, norm, lm_head, block_rows: None })
     }
 
     /// An empty cache for up to `context` positions (at most max_position_embeddings). Each
@@ -228,6 +251,11 @@ impl Llama {
     /// Records the decoder over `n` new rows of input embeddings `x` [n, hidden] (modified in
     /// place: on return it holds the final hidden states before the last norm), appending
     /// their keys and values to the cache. Errors if the cache would overflow.
+    ///
+    /// Rows go through in blocks small enough for every scratch activation to fit one
+    /// binding (at 7B shapes 1,524 rows: [rows, 2 x 11008] f32 under 128 MiB); each block
+    /// attends to the cache the blocks before it filled, so the result is the same as in
+    /// one pass.
     pub fn record_layers(
         &self,
         ctx: &GpuContext,
@@ -241,30 +269,41 @@ impl Llama {
         if pos0 + n > cache.context {
             bail!("the prompt needs {} positions but the context holds {}", pos0 + n, cache.context);
         }
-        let (h, qw, kvw) = (cfg.hidden_size, cfg.q_width(), cfg.kv_width());
-        let s = Scratch {
-            h: ctx.scratch(n * h)?,
-            q: ctx.scratch(n * qw)?,
-            attn: ctx.scratch(n * qw)?,
-            gate: ctx.scratch(n * cfg.intermediate_size)?,
-            up: ctx.scratch(n * cfg.intermediate_size)?,
-            act: ctx.scratch(n * cfg.intermediate_size)?,
-        };
+        let h = cfg.hidden_size;
+        let widest = [h, cfg.q_width() + 2 * cfg.kv_width(), 2 * cfg.intermediate_size].into_iter().max().unwrap_or(h);
+        let fits = (ctx.max_binding_bytes() / 4) as usize / widest;
+        if fits == 0 {
+            bail!("one row of {widest} activations exceeds the adapter's binding limit");
+        }
+        let block = self.block_rows.map_or(fits, |rows| rows.clamp(1, fits));
+        let s = Scratch::new(ctx, cfg, n.min(block))?;
+        for r0 in (0..n).step_by(block) {
+            let rows = block.min(n - r0);
+            self.record_block(rec, &s, Rows { buf: x, offset: r0 * h, rows, stride: h }, cache, pos0 + r0)?;
+        }
+        cache.len = pos0 + n;
+        Ok(())
+    }
+
+    /// Records every layer over the rows `x` (at positions pos0..), whose keys and values
+    /// go into the cache rows pos0..; `s` holds at least `x.rows` rows.
+    fn record_block(&self, rec: &mut Recorder, s: &Scratch, x: Rows, cache: &KvCache, pos0: usize) -> Result<()> {
+        let cfg = &self.cfg;
+        let n = x.rows;
+        let (h, qw, kvw, i) = (cfg.hidden_size, cfg.q_width(), cfg.kv_width(), cfg.intermediate_size);
+        let qkv_width = qw + 2 * kvw;
+        let hn = Rows::dense(&s.h, n, h);
         for (l, layer) in self.layers.iter().enumerate() {
             let (kc, vc) = (&cache.k[l], &cache.v[l]);
-            let new_kv = |buf| Rows { buf, offset: pos0 * kvw, rows: n, stride: kvw };
-            rms_norm(rec, Rows::dense(x, n, h), h, &layer.attn_norm, cfg.rms_norm_eps, &s.h)?;
-            let hn = Rows::dense(&s.h, n, h);
-            linear(rec, hn, &layer.q, None, Rows::dense(&s.q, n, qw))?;
-            linear(rec, hn, &layer.k, None, new_kv(kc))?;
-            linear(rec, hn, &layer.v, None, new_kv(vc))?;
-            rope(rec, &cache.rope, Rows::dense(&s.q, n, qw), cfg.num_heads, pos0)?;
-            rope(rec, &cache.rope, new_kv(kc), cfg.num_kv_heads, pos0)?;
+            rms_norm(rec, x, h, &layer.attn_norm, cfg.rms_norm_eps, &s.h)?;
+            linear(rec, hn, &layer.qkv, None, Rows::dense(&s.qkv, n, qkv_width))?;
+            let layout = QkvLayout { heads: cfg.num_heads, kv_heads: cfg.num_kv_heads };
+            rope_qkv(rec, &cache.rope, Rows::dense(&s.qkv, n, qkv_width), layout, kc, vc, pos0)?;
             let kv = |buf| Strided { buf, offset: 0, seq_stride: kvw, batch_stride: 0 };
             attention(
                 rec,
                 &Attention {
-                    q: Strided { buf: &s.q, offset: 0, seq_stride: qw, batch_stride: 0 },
+                    q: Strided { buf: &s.qkv, offset: 0, seq_stride: qkv_width, batch_stride: 0 },
                     k: kv(kc),
                     v: kv(vc),
                     out: Strided { buf: &s.attn, offset: 0, seq_stride: qw, batch_stride: 0 },
@@ -278,15 +317,12 @@ impl Llama {
                     scale: 1.0 / (cfg.head_dim as f32).sqrt(),
                 },
             )?;
-            linear_add(rec, Rows::dense(&s.attn, n, qw), &layer.o, None, Rows::dense(x, n, h))?;
-            rms_norm(rec, Rows::dense(x, n, h), h, &layer.mlp_norm, cfg.rms_norm_eps, &s.h)?;
-            let i = cfg.intermediate_size;
-            linear(rec, Rows::dense(&s.h, n, h), &layer.gate, None, Rows::dense(&s.gate, n, i))?;
-            linear(rec, Rows::dense(&s.h, n, h), &layer.up, None, Rows::dense(&s.up, n, i))?;
-            silu_mul(rec, n * i, Span::of(&s.gate), Span::of(&s.up), Span::of(&s.act))?;
-            linear_add(rec, Rows::dense(&s.act, n, i), &layer.down, None, Rows::dense(x, n, h))?;
+            linear_add(rec, Rows::dense(&s.attn, n, qw), &layer.o, None, x)?;
+            rms_norm(rec, x, h, &layer.mlp_norm, cfg.rms_norm_eps, &s.h)?;
+            linear(rec, hn, &layer.gate_up, None, Rows::dense(&s.gate_up, n, 2 * i))?;
+            silu_mul_rows(rec, Rows::dense(&s.gate_up, n, 2 * i), i, Rows::dense(&s.act, n, i))?;
+            linear_add(rec, Rows::dense(&s.act, n, i), &layer.down, None, x)?;
         }
-        cache.len = pos0 + n;
         Ok(())
     }
 
