@@ -266,4 +266,9 @@ impl LlamaConfig {
     pub fn kv_width(&self) -> usize {
         self.num_kv_heads * self.head_dim
     }
+
+    /// A row of the stacked q / k / v projection: the queries, then the keys and the values.
+    pub fn qkv_width(&self) -> usize {
+        self.q_width() + 2 * self.kv_width()
+    }
 }

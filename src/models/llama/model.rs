@@ -90,7 +90,7 @@ impl Scratch {
         let (qw, i) = (cfg.q_width(), cfg.intermediate_size);
         Ok(Self {
             h: ctx.scratch(rows * cfg.hidden_size)?,
-            qkv: ctx.scratch(rows * (qw + 2 * cfg.kv_width()))?,
+            qkv: ctx.scratch(rows * cfg.qkv_width())?,
             attn: ctx.scratch(rows * qw)?,
             gate_up: ctx.scratch(rows * 2 * i)?,
             act: ctx.scratch(rows * i)?,
@@ -270,7 +270,7 @@ impl Llama {
             bail!("the prompt needs {} positions but the context holds {}", pos0 + n, cache.context);
         }
         let h = cfg.hidden_size;
-        let widest = [h, cfg.q_width() + 2 * cfg.kv_width(), 2 * cfg.intermediate_size].into_iter().max().unwrap_or(h);
+        let widest = h.max(cfg.qkv_width()).max(2 * cfg.intermediate_size);
         let fits = (ctx.max_binding_bytes() / 4) as usize / widest;
         if fits == 0 {
             bail!("one row of {widest} activations exceeds the adapter's binding limit");
@@ -291,13 +291,13 @@ impl Llama {
         let cfg = &self.cfg;
         let n = x.rows;
         let (h, qw, kvw, i) = (cfg.hidden_size, cfg.q_width(), cfg.kv_width(), cfg.intermediate_size);
-        let qkv_width = qw + 2 * kvw;
+        let qkv_width = cfg.qkv_width();
+        let layout = QkvLayout { heads: cfg.num_heads, kv_heads: cfg.num_kv_heads };
         let hn = Rows::dense(&s.h, n, h);
         for (l, layer) in self.layers.iter().enumerate() {
             let (kc, vc) = (&cache.k[l], &cache.v[l]);
             rms_norm(rec, x, h, &layer.attn_norm, cfg.rms_norm_eps, &s.h)?;
             linear(rec, hn, &layer.qkv, None, Rows::dense(&s.qkv, n, qkv_width))?;
-            let layout = QkvLayout { heads: cfg.num_heads, kv_heads: cfg.num_kv_heads };
             rope_qkv(rec, &cache.rope, Rows::dense(&s.qkv, n, qkv_width), layout, kc, vc, pos0)?;
             let kv = |buf| Strided { buf, offset: 0, seq_stride: kvw, batch_stride: 0 };
             attention(
