@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use ragdrive::gpu::{GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
+use ragdrive::gpu::{F16Loads, GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul_rows};
 use ragdrive::kernels::matmul::{linear, linear_with};
@@ -81,19 +81,36 @@ fn bench_matmul(ctx: &GpuContext) {
     }
 }
 
-/// The one-row (decode) matmul under each matrix-vector reduction the adapter offers, the
-/// choices alternating over rounds in one run: medians of GB/s of weights read, beside the
-/// GPU copy bandwidth.
+/// The policies the matrix-vector benchmark alternates for `format`: each reduction the
+/// adapter offers and, for f16 weights on an adapter with shader-f16, both f16 loads.
+fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, KernelPolicy)> {
+    let mut reductions = vec![("tree", MatvecReduction::Tree)];
+    if ctx.adapter.subgroup {
+        reductions.insert(0, ("subgroup", MatvecReduction::Subgroup));
+    }
+    let mut loads = vec![("", ctx.policy.f16_loads)];
+    if format == WeightFormat::F16 && ctx.adapter.shader_f16 {
+        loads = vec![(" native", F16Loads::Native), (" unpack", F16Loads::Unpack)];
+    }
+    let mut choices = Vec::new();
+    for (reduction, matvec) in &reductions {
+        for (load, f16_loads) in &loads {
+            let policy = KernelPolicy { matvec: *matvec, f16_loads: *f16_loads, ..ctx.policy };
+            choices.push((format!("{reduction}{load}"), policy));
+        }
+    }
+    choices
+}
+
+/// The one-row (decode) matmul under each matrix-vector reduction the adapter offers (and
+/// both f16 loads where it has shader-f16), the choices alternating over rounds in one run:
+/// medians of GB/s of weights read, beside the GPU copy bandwidth.
 fn bench_matvec(ctx: &GpuContext) {
     let copy_gbs = probe::gpu_copy_gbs(ctx);
     println!("\n## matvec 1xNxK (GB/s of weights; medians of 5 alternating rounds; copy bandwidth {copy_gbs:.2} GB/s)");
-    let mut choices: Vec<(&str, KernelPolicy)> = Vec::new();
-    if ctx.adapter.subgroup {
-        choices.push(("subgroup", KernelPolicy { matvec: MatvecReduction::Subgroup, ..ctx.policy }));
-    }
-    choices.push(("tree", KernelPolicy { matvec: MatvecReduction::Tree, ..ctx.policy }));
     for (n, k) in [(4096, 4096), (11008, 4096)] {
         for format in [WeightFormat::F16, WeightFormat::F32] {
+            let choices = matvec_choices(ctx, format);
             let wm = Matrix::upload(ctx, &rand_vec(n * k, 2), n, k, format).unwrap();
             let xb = ctx.upload(&rand_vec(k, 1)).unwrap();
             let y = ctx.scratch(n).unwrap();

@@ -8,7 +8,8 @@
 # The set: Vicuna-7B (32 layers) pp512 / tg32 with f16, q8_0 and q4_0 weights (a format the
 # build does not offer is listed as such), the LanguageBind ViT-L/14 tower on one clip of 8
 # frames at 224 px, top-2 over 100k x 1024 embeddings, and a 7B RA-ICL query (3 videos x
-# 512 rows + 700 text tokens in one prefill, 3 answers of 20 tokens).
+# 512 rows + 700 text tokens in one prefill, 3 answers of 20 tokens); where the card has
+# shader-f16, also f16 pp / tg with RAGDRIVE_F16=unpack beside the default native f16 loads.
 # It refuses to run on a CPU or software adapter (lavapipe, SwiftShader) unless --allow-cpu.
 # --small (or RAGDRIVE_GPU_SH_SMALL=1) runs the same set on the tiny demo shape with short
 # tests, to check the script itself on such an adapter. RAGDRIVE_ADAPTER picks the adapter.
@@ -42,10 +43,10 @@ trap 'rm -rf "$results"' EXIT
 
 # The adapter ragdrive picks, from a run too short to cost anything.
 "$ragdrive" bench --shape tiny -p 1 -n 1 --reps 1 --json > "$results/probe.json"
-read -r device_type adapter < <(python3 -c '
+read -r device_type f16_loads adapter < <(python3 -c '
 import json, sys
 r = json.load(open(sys.argv[1]))
-print(r["device_type"], r["adapter"])' "$results/probe.json")
+print(r["device_type"], r["f16_loads"], r["adapter"])' "$results/probe.json")
 if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpipe ]]; then
     if [ "$allow_cpu" != 1 ]; then
         echo "gpu.sh: the adapter found is a CPU/software one ($adapter, $device_type): no GPU is visible." >&2
@@ -55,14 +56,19 @@ if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpip
     echo "gpu.sh: running on a CPU adapter ($adapter) as --allow-cpu asks" >&2
 fi
 
-for format in f16 q8_0 q4_0; do
-    extra=()
-    [ "$format" = f16 ] && extra=(--tower --topk "$topk" --ra-icl)
-    echo "== ${model[*]} $format ${tests[*]} ${extra[*]}" >&2
-    if ! "$ragdrive" bench "${model[@]}" --weights "$format" "${tests[@]}" --reps "$reps" "${extra[@]}" --json \
-        > "$results/$format.json" 2> "$results/$format.err"; then
-        echo "gpu.sh: $format: $(grep -m1 -i error "$results/$format.err" || tail -n 1 "$results/$format.err")" >&2
-        rm -f "$results/$format.json"
+# Where the policy reads f16 weights as f16 (shader-f16), f16 once more through
+# unpack2x16float: the A/B that decides the policy's default on this card (docs/kernels.md).
+runs="f16 q8_0 q4_0"
+[ "$f16_loads" = Native ] && runs="$runs f16-unpack"
+for run in $runs; do
+    format=${run%-unpack} extra=() env=()
+    [ "$run" = f16 ] && extra=(--tower --topk "$topk" --ra-icl)
+    [ "$run" = f16-unpack ] && env=(RAGDRIVE_F16=unpack)
+    echo "== ${env[*]} ${model[*]} $format ${tests[*]} ${extra[*]}" >&2
+    if ! env "${env[@]}" "$ragdrive" bench "${model[@]}" --weights "$format" "${tests[@]}" --reps "$reps" "${extra[@]}" \
+        --json > "$results/$run.json" 2> "$results/$run.err"; then
+        echo "gpu.sh: $run: $(grep -m1 -i error "$results/$run.err" || tail -n 1 "$results/$run.err")" >&2
+        rm -f "$results/$run.json"
     fi
 done
 total=$(( $(date +%s) - start ))
@@ -71,7 +77,8 @@ table=$(python3 - "$results" "$built" "$total" <<'PY'
 import json, sys
 from pathlib import Path
 d, built, total = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-runs = {f: json.loads((d / f"{f}.json").read_text()) for f in ("f16", "q8_0", "q4_0") if (d / f"{f}.json").exists()}
+names = ("f16", "q8_0", "q4_0", "f16-unpack")
+runs = {f: json.loads((d / f"{f}.json").read_text()) for f in names if (d / f"{f}.json").exists()}
 if not runs:
     sys.exit("gpu.sh: every run failed")
 first = next(iter(runs.values()))
@@ -82,11 +89,14 @@ print(f"model {first['model']}; buffer copy {g(lim['copy_gb_per_s'])} GB/s, FMA 
       f"build {built} s, whole script {total} s\n")
 print("| test | weights | rate | effective | fraction of limit | load |")
 print("| --- | --- | --- | --- | --- | --- |")
-for f in ("f16", "q8_0", "q4_0"):
+for f in names:
     r = runs.get(f)
     if r is None:
-        print(f"| pp / tg | {f} | not available in this build | | | |")
+        if f != "f16-unpack":
+            print(f"| pp / tg | {f} | not available in this build | | | |")
         continue
+    if r["weights"] == "f16":
+        f = f"f16, {r['f16_loads'].lower()} loads"
     rss, frac = r["load_peak_rss_bytes"], r["load_rss_fraction_of_limit"]
     load = f"{r['load_s']:.1f} s, peak RSS {rss / 2**30:.2f} GiB ({frac:.2f} of the limit)" if rss else f"{r['load_s']:.1f} s"
     print(f"| pp{r['pp_tokens']} | {f} | {r['pp_tokens_per_s']:.1f} ± {r['pp_stddev']:.1f} tokens/s | "

@@ -1,6 +1,6 @@
 use ragdrive::gpu::policy::BROADCAST_MIN_SUBGROUP;
-use ragdrive::gpu::shaders::WEIGHT_VARIANTS;
-use ragdrive::gpu::{KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
+use ragdrive::gpu::shaders::{MATMUL_WEIGHT_VARIANTS, WEIGHT_VARIANTS};
+use ragdrive::gpu::{F16Loads, KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
 use ragdrive::kernels::matmul::linear_with;
 use ragdrive::kernels::{Matrix, Rows};
 
@@ -117,21 +117,45 @@ fn policies() -> Vec<KernelPolicy> {
         .collect()
 }
 
-/// CI runs on lavapipe, whose subgroups have 8 lanes: the broadcast family must be among the
-/// tested ones there rather than skipped.
+/// The weight loaders this adapter runs, as (storage format, f16 loads) with the
+/// policy's choice of loader: every format (f16 through `unpack2x16float`), and f16 read as
+/// f16 where the device has SHADER_F16 (lavapipe offers it).
+fn loaders() -> Vec<(WeightFormat, F16Loads)> {
+    let mut l: Vec<_> = WeightFormat::ALL.iter().map(|&f| (f, F16Loads::Unpack)).collect();
+    if ctx().adapter.shader_f16 {
+        l.push((WeightFormat::F16, F16Loads::Native));
+    }
+    l
+}
+
+/// CI runs on lavapipe, whose subgroups have 8 lanes and which offers SHADER_F16: the
+/// broadcast family and the native f16 loader must be among the tested ones there rather
+/// than skipped.
 #[test]
-fn lavapipe_tests_the_broadcast_family() {
+fn lavapipe_tests_the_broadcast_family_and_native_f16() {
     if ctx().adapter.name.contains("llvmpipe") {
         assert!(families().contains(&KernelFamily::Broadcast), "adapter {:?}", ctx().adapter);
+        assert!(loaders().contains(&(WeightFormat::F16, F16Loads::Native)), "adapter {:?}", ctx().adapter);
     }
 }
 
-/// The formats the tests run are exactly the weight variants the kernels are compiled in.
+/// The formats the tests run are exactly the weight variants the kernels are compiled in,
+/// and on an adapter with SHADER_F16 the loaders they run are the matmuls' variants.
 #[test]
 fn every_weight_variant_is_a_tested_format() {
     let formats: Vec<&str> = WeightFormat::ALL.iter().map(|f| f.variant_name()).collect();
     let variants: Vec<&str> = WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
     assert_eq!(formats, variants);
+    if ctx().adapter.shader_f16 {
+        let mut run: Vec<&str> = loaders()
+            .iter()
+            .map(|&(format, f16_loads)| KernelPolicy { f16_loads, ..ctx().policy }.weight_variant(format))
+            .collect();
+        let mut compiled: Vec<&str> = MATMUL_WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
+        run.sort_unstable();
+        compiled.sort_unstable();
+        assert_eq!(run, compiled);
+    }
 }
 
 /// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64) and of the 32-value blocks
@@ -168,9 +192,10 @@ fn matmul_awkward_shapes_all_variants() {
         let w = rng.vec(n * k, 1.0);
         let b = rng.vec(n, 1.0);
         let y0 = vec![0.0; m * n];
-        for &format in WeightFormat::ALL {
+        for (format, f16_loads) in loaders() {
             for bias in [None, Some(b.as_slice())] {
                 for policy in policies() {
+                    let policy = KernelPolicy { f16_loads, ..policy };
                     let case = dense(policy, format, &x, &w, bias, (m, n, k), &y0);
                     case.check(&format!("matmul {m}x{n}x{k} bias={}", bias.is_some()));
                 }
@@ -198,10 +223,10 @@ fn matvec_awkward_shapes_every_reduction_and_format() {
         let b = rng.vec(n, 1.0);
         let y0 = rng.vec(n, 1.0);
         let accumulate = case_no % 2 == 1;
-        for &format in WeightFormat::ALL {
+        for (format, f16_loads) in loaders() {
             for bias in [None, Some(b.as_slice())] {
                 for matvec in reductions() {
-                    let policy = KernelPolicy { matvec, ..ctx().policy };
+                    let policy = KernelPolicy { matvec, f16_loads, ..ctx().policy };
                     let case = Case { accumulate, ..dense(policy, format, &x, &w, bias, (1, n, k), &y0) };
                     case.check(&format!("matvec 1x{n}x{k} bias={} add={accumulate}", bias.is_some()));
                 }
@@ -221,12 +246,12 @@ fn matmul_split_weights_and_offsets() {
     let b = rng.vec(n, 1.0);
     let (y_offset, y_stride) = (13, n + 9);
     let y0 = rng.vec(y_offset + m * y_stride, 1.0);
-    for &format in WeightFormat::ALL {
+    for (format, f16_loads) in loaders() {
         for policy in policies() {
             for rows_m in [1, m] {
                 for accumulate in [false, true] {
                     let case = Case {
-                        policy,
+                        policy: KernelPolicy { f16_loads, ..policy },
                         format,
                         x: &x[..rows_m * k],
                         w: &w,
@@ -259,8 +284,11 @@ fn matmul_f16_against_f32_weights() {
         let want = linear(&x, &w, None, m, n, k);
         let y0 = vec![0.0; m * n];
         for policy in policies() {
-            let got = dense(policy, WeightFormat::F16, &x, &w, None, (m, n, k), &y0).run();
-            assert_close(&format!("f16 vs f32 weights m={m} {policy:?}"), &got, &want, 2e-3);
+            for (_, f16_loads) in loaders().into_iter().filter(|&(f, _)| f == WeightFormat::F16) {
+                let policy = KernelPolicy { f16_loads, ..policy };
+                let got = dense(policy, WeightFormat::F16, &x, &w, None, (m, n, k), &y0).run();
+                assert_close(&format!("f16 vs f32 weights m={m} {policy:?}"), &got, &want, 2e-3);
+            }
         }
     }
 }
@@ -286,5 +314,29 @@ fn matmul_7b_shapes() {
         let w = rng.vec(n * k, 0.05);
         let y0 = vec![0.0; m * n];
         dense(ctx().policy, format, &x, &w, None, (m, n, k), &y0).check(&format!("7B matmul {m}x{n}x{k}"));
+    }
+}
+
+/// The two f16 loaders read the same words and convert them exactly, so every family and
+/// reduction gives the same bits through either: at a 7B decode shape, a block of prefill
+/// rows and an odd K (where a row's stride in words is odd).
+#[test]
+fn native_f16_loads_match_unpacked_bit_for_bit() {
+    if !ctx().adapter.shader_f16 {
+        return;
+    }
+    let mut rng = Rng::new(6);
+    for (m, n, k) in [(1, 4096, 4096), (19, 300, 4096), (3, 77, 301)] {
+        let x = rng.vec(m * k, 1.0);
+        let w = rng.vec(n * k, 0.05);
+        let y0 = vec![0.0; m * n];
+        for policy in policies() {
+            let run = |f16_loads| {
+                dense(KernelPolicy { f16_loads, ..policy }, WeightFormat::F16, &x, &w, None, (m, n, k), &y0).run()
+            };
+            let (native, unpack) = (run(F16Loads::Native), run(F16Loads::Unpack));
+            let same = native.iter().zip(&unpack).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "{m}x{n}x{k} {policy:?}: native and unpacked f16 loads differ");
+        }
     }
 }

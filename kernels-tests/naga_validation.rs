@@ -4,7 +4,7 @@
 
 use naga::back::{hlsl, msl, spv};
 use naga::valid::{Capabilities, ValidationFlags, Validator};
-use ragdrive::gpu::shaders::DEFINES_FILE;
+use ragdrive::gpu::shaders::{DEFINES_FILE, F16_NATIVE_VARIANT};
 use ragdrive::gpu::KernelModule;
 use ragdrive::kernels::ALL;
 
@@ -25,9 +25,11 @@ pub fn module_and_info(src: KernelModule) -> (naga::Module, naga::valid::ModuleI
     });
     // The capabilities beyond the WebGPU baseline: unpack2x16float for packed f16 weights
     // (wgpu DownlevelFlags::SHADER_F16_IN_F32, offered by Vulkan, Metal, DX12 and GL 4.2+),
-    // and subgroup arithmetic in compute shaders for the matrix-vector reduction where the
-    // adapter offers SUBGROUP (the policy runs the tree elsewhere).
-    let info = Validator::new(ValidationFlags::all(), Capabilities::SHADER_FLOAT16_IN_FLOAT32 | Capabilities::SUBGROUP)
+    // subgroup arithmetic in compute shaders for the matrix-vector reduction where the
+    // adapter offers SUBGROUP (the policy runs the tree elsewhere), and f16 values in shaders
+    // and storage for the native f16 loader where it offers SHADER_F16 (the same).
+    let capabilities = Capabilities::SHADER_FLOAT16_IN_FLOAT32 | Capabilities::SUBGROUP | Capabilities::SHADER_FLOAT16;
+    let info = Validator::new(ValidationFlags::all(), capabilities)
         .validate(&module)
         .unwrap_or_else(|e| panic!("{name}: validation failed: {}", e.emit_to_string(&text)));
     (module, info)
@@ -54,7 +56,10 @@ fn every_shader_translates_to_spirv_msl_hlsl() {
                 .unwrap_or_else(|e| panic!("{name} / {}: MSL: {e}", ep.name));
         }
         let mut out = String::new();
-        let options = hlsl::Options::default();
+        // f16 in HLSL needs shader model 6.2 (what wgpu's DX12 back end asks for SHADER_F16).
+        let shader_model =
+            if src.variant.enables.contains(&"f16") { hlsl::ShaderModel::V6_2 } else { hlsl::ShaderModel::V5_1 };
+        let options = hlsl::Options { shader_model, ..Default::default() };
         let pipeline_options = hlsl::PipelineOptions::default();
         let mut writer = hlsl::Writer::new(&mut out, &options, &pipeline_options);
         writer.write(&module, &info, None).unwrap_or_else(|e| panic!("{name}: HLSL: {e}"));
@@ -68,6 +73,11 @@ fn line_mapping_points_into_the_right_file() {
     let first_len = src.files[0].text.lines().count();
     assert_eq!(src.locate(1), (src.files[0].name, 1));
     assert_eq!(src.locate(first_len + 2), (src.files[1].name, 2));
+    // A variant with a WGSL extension: its `enable` line comes first, then the loader.
+    let src = ragdrive::kernels::matmul::MATMUL.variant(F16_NATIVE_VARIANT).composition();
+    assert!(src.text().starts_with("enable f16;\n"));
+    assert_eq!(src.locate(1), (DEFINES_FILE, 1));
+    assert_eq!(src.locate(2), (src.files[0].name, 1));
     // A define variant: the rendered defines come first.
     let src = ragdrive::kernels::attention::ATTENTION_TILED.variant("d64").composition();
     let defines = src.defines.len();

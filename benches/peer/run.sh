@@ -4,8 +4,11 @@
 # format), one markdown table on stdout (docs/benchmarks.md). Not run in CI.
 #
 #   benches/peer/run.sh [--shapes tiny,7b-2l] [--formats f16,q8_0,q4_0] [-p 512] [-n 32] [--reps 3]
-#                       [--results DIR]
+#                       [--results DIR] [--peer-no-warmup]
 #
+# --peer-no-warmup passes --no-warmup to the Vulkan llama-bench, whose warm-up is a whole
+# extra run of each test (an 8-layer 7B pp512 takes 5-16 minutes on lavapipe); ragdrive's
+# and the CPU column's warm-ups stay.
 # --results keeps every engine's JSON in DIR (default: a temporary directory, removed at the
 # end); the table is printed from everything DIR holds, so runs of several shapes with
 # different --reps, one after the other, end in one table.
@@ -21,7 +24,7 @@ root=$(cd "$here/../.." && pwd)
 peer=${RAGDRIVE_PEER_DIR:-/work/scratch-bench/peer}
 models=${RAGDRIVE_MODELS:-/work/scratch-bench/models}
 ragdrive=${RAGDRIVE_BIN:-$root/target/release/ragdrive}
-shapes=tiny,7b-2l formats=f16,q8_0,q4_0 p=512 n=32 reps=3 results=
+shapes=tiny,7b-2l formats=f16,q8_0,q4_0 p=512 n=32 reps=3 results= peer_args=()
 while [ $# -gt 0 ]; do
     case $1 in
         --shapes) shapes=$2; shift 2 ;;
@@ -30,6 +33,7 @@ while [ $# -gt 0 ]; do
         -n) n=$2; shift 2 ;;
         --reps) reps=$2; shift 2 ;;
         --results) results=$2; shift 2 ;;
+        --peer-no-warmup) peer_args=(--no-warmup); shift ;;
         *) echo "run.sh: unknown argument $1 (see the header of $0)" >&2; exit 2 ;;
     esac
 done
@@ -73,7 +77,7 @@ for shape in ${shapes//,/ }; do
         fi
         echo "== $shape $format: llama.cpp Vulkan (device 0)" >&2
         # Vulkan device 0 whatever its type: ggml skips CPU-type devices such as lavapipe by default.
-        GGML_VK_VISIBLE_DEVICES=0 "$bench" -m "$gguf" -p "$p" -n "$n" -r "$reps" -ngl 99 -o json \
+        GGML_VK_VISIBLE_DEVICES=0 "$bench" -m "$gguf" -p "$p" -n "$n" -r "$reps" -ngl 99 "${peer_args[@]}" -o json \
             > "$results/$tag.vulkan.json"
         echo "== $shape $format: llama.cpp CPU" >&2
         # No Vulkan device visible: the same binary runs on its CPU backend alone.

@@ -7,7 +7,7 @@
 use anyhow::{anyhow, bail, Context as _, Result};
 use serde::Serialize;
 
-use super::policy::KernelPolicy;
+use super::policy::{AdapterTraits, F16Loads, KernelPolicy};
 
 /// What one adapter offers, as printed by `ragdrive adapters`.
 #[derive(Debug, Clone, Serialize)]
@@ -167,9 +167,11 @@ impl GpuContext {
         let limits = adapter.limits();
         let offered = adapter.features();
         // Weights are stored as f16 packed in u32 and unpacked with `unpack2x16float`, which is
-        // core WGSL, so SHADER_F16 is not required; SUBGROUP, where offered, serves the
-        // matrix-vector reduction and the broadcast matmul (policy.rs).
-        let features = offered & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP);
+        // core WGSL, so SHADER_F16 is not required; where offered, it lets the matmuls read
+        // the same words as f16, and SUBGROUP serves the matrix-vector reduction and the
+        // broadcast matmul (policy.rs).
+        let wanted = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP | wgpu::Features::SHADER_F16;
+        let features = offered & wanted;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("ragdrive"),
             required_features: features,
@@ -180,7 +182,11 @@ impl GpuContext {
         }))
         .with_context(|| format!("creating a device on adapter `{}`", summary.name))?;
         let subgroup_min_size = features.contains(wgpu::Features::SUBGROUP).then_some(summary.subgroup_min_size);
-        let policy = KernelPolicy::from_env(adapter.get_info().device_type, subgroup_min_size)?;
+        let policy = KernelPolicy::from_env(AdapterTraits {
+            device_type: adapter.get_info().device_type,
+            subgroup_min_size,
+            shader_f16: features.contains(wgpu::Features::SHADER_F16),
+        })?;
         let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY)
             && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
         Ok(Self {
@@ -213,7 +219,11 @@ impl GpuContext {
             self.adapter.device_type,
             self.policy.family,
             self.policy.matvec,
-            if self.adapter.f16_weights { "packed, unpack2x16float" } else { "unavailable (f32 only)" },
+            match (self.adapter.f16_weights, self.policy.f16_loads) {
+                (false, _) => "unavailable (f32 only)",
+                (true, F16Loads::Unpack) => "packed, unpack2x16float",
+                (true, F16Loads::Native) => "packed, read as f16 (shader-f16)",
+            },
             if self.timestamps { "on" } else { "off" }
         )
     }

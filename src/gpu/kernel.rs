@@ -136,26 +136,39 @@ macro_rules! kernel_params {
 }
 pub(crate) use kernel_params;
 
-/// One compiled specialisation of a kernel: defines rendered in front, prelude files
-/// composed before the kernel's own files.
+/// One compiled specialisation of a kernel: WGSL `enable` directives first, then defines,
+/// then prelude files composed before the kernel's own files.
 #[derive(Debug)]
 pub struct Variant {
     /// Empty for a kernel's only variant; else appended to the module name (`matmul_f16`).
     pub name: &'static str,
+    /// Extensions the variant's files use (`f16`), rendered as `enable f16;` at the top of
+    /// the module; the device feature each needs is the policy's to check
+    /// ([`crate::gpu::KernelPolicy::weight_variant`]).
+    pub enables: &'static [&'static str],
     pub defines: &'static [Define],
     pub prelude: &'static [WgslFile],
 }
 
 impl Variant {
     /// The variant list of a kernel compiled one way.
-    pub const ONLY: &'static [Variant] = &[Variant { name: "", defines: &[], prelude: &[] }];
+    pub const ONLY: &'static [Variant] = &[Variant { name: "", enables: &[], defines: &[], prelude: &[] }];
 
     pub const fn defines(name: &'static str, defines: &'static [Define]) -> Self {
-        Self { name, defines, prelude: &[] }
+        Self { name, enables: &[], defines, prelude: &[] }
     }
 
     pub const fn prelude(name: &'static str, prelude: &'static [WgslFile]) -> Self {
-        Self { name, defines: &[], prelude }
+        Self { name, enables: &[], defines: &[], prelude }
+    }
+
+    /// A prelude variant whose files use WGSL extensions (`enable` directives).
+    pub const fn prelude_enabling(
+        name: &'static str,
+        enables: &'static [&'static str],
+        prelude: &'static [WgslFile],
+    ) -> Self {
+        Self { name, enables, defines: &[], prelude }
     }
 
     /// The value of one of the variant's defines.
@@ -231,7 +244,7 @@ impl KernelModule {
     /// The module's parts in composition order.
     pub fn composition(&self) -> Composition<'static> {
         let files = self.variant.prelude.iter().chain(self.kernel.sources).copied().collect();
-        Composition { defines: self.variant.defines, files }
+        Composition { enables: self.variant.enables, defines: self.variant.defines, files }
     }
 
     /// The composed WGSL text.

@@ -13,6 +13,6 @@ pub mod timer;
 pub use buffer::{GpuBuffer, ReadBack, StreamedUpload};
 pub use context::{AdapterSummary, GpuContext};
 pub use kernel::{Kernel, KernelModule};
-pub use policy::{AttentionKernel, KernelFamily, KernelPolicy, MatvecReduction};
+pub use policy::{AttentionKernel, F16Loads, KernelFamily, KernelPolicy, MatvecReduction};
 pub use recorder::Recorder;
 pub use shaders::WeightFormat;

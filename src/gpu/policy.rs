@@ -1,9 +1,12 @@
-//! Which kernel variants run on a context: the kernel family, the matrix-vector reduction
-//! and the attention kernel, chosen once when the context is created from the adapter's
-//! device type and features and the environment (`RAGDRIVE_KERNELS`, `RAGDRIVE_MATVEC`,
-//! `RAGDRIVE_ATTENTION`; docs/kernels.md).
+//! Which kernel variants run on a context: the kernel family, the matrix-vector reduction,
+//! how f16 weights are loaded and the attention kernel, chosen once when the context is
+//! created from the adapter's device type and features and the environment
+//! (`RAGDRIVE_KERNELS`, `RAGDRIVE_MATVEC`, `RAGDRIVE_F16`, `RAGDRIVE_ATTENTION`;
+//! docs/kernels.md).
 
 use anyhow::{bail, Result};
+
+use super::shaders::{WeightFormat, F16_NATIVE_VARIANT};
 
 /// Which kernel family to run. Measured on lavapipe: register blocking without barriers is
 /// about 3x faster than shared-memory tiling, and register blocks that share their X values
@@ -36,6 +39,16 @@ pub enum MatvecReduction {
     Tree,
 }
 
+/// How the matmul and matrix-vector kernels read f16 weights (the same packed words either
+/// way, so the results are bit for bit the same).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum F16Loads {
+    /// `array<u32>` words through `unpack2x16float` (core WGSL).
+    Unpack,
+    /// `array<vec2<f16>>` converted to f32 (WGSL `enable f16;`: the SHADER_F16 feature).
+    Native,
+}
+
 /// Which attention kernel runs a dispatch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum AttentionKernel {
@@ -55,7 +68,18 @@ pub const TILED_MIN_QUERIES: usize = 8;
 pub struct Overrides {
     pub kernels: Option<String>,
     pub matvec: Option<String>,
+    pub f16: Option<String>,
     pub attention: Option<String>,
+}
+
+/// What the policy needs to know of the adapter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AdapterTraits {
+    pub device_type: wgpu::DeviceType,
+    /// The smallest subgroup size, where the device has the SUBGROUP feature.
+    pub subgroup_min_size: Option<u32>,
+    /// Whether the device has the SHADER_F16 feature.
+    pub shader_f16: bool,
 }
 
 /// The kernel choices of one context.
@@ -63,6 +87,7 @@ pub struct Overrides {
 pub struct KernelPolicy {
     pub family: KernelFamily,
     pub matvec: MatvecReduction,
+    pub f16_loads: F16Loads,
     /// One attention kernel for every shape (`RAGDRIVE_ATTENTION`), else chosen by shape.
     pub forced_attention: Option<AttentionKernel>,
     /// From this many queries per sequence on, attention runs the query-tiled kernel.
@@ -70,27 +95,31 @@ pub struct KernelPolicy {
 }
 
 impl KernelPolicy {
-    /// The policy for a device type and its smallest subgroup size (None: no subgroups), with
-    /// the overrides of the environment: `RAGDRIVE_KERNELS=broadcast|register|tiled`,
-    /// `RAGDRIVE_MATVEC=subgroup|tree` and `RAGDRIVE_ATTENTION=per-query|tiled`.
-    pub fn from_env(device_type: wgpu::DeviceType, subgroup_min_size: Option<u32>) -> Result<Self> {
+    /// The policy for an adapter, with the overrides of the environment:
+    /// `RAGDRIVE_KERNELS=broadcast|register|tiled`, `RAGDRIVE_MATVEC=subgroup|tree`,
+    /// `RAGDRIVE_F16=native|unpack` and `RAGDRIVE_ATTENTION=per-query|tiled`.
+    pub fn from_env(adapter: AdapterTraits) -> Result<Self> {
         let var = |name| std::env::var(name).ok();
         let overrides = Overrides {
             kernels: var("RAGDRIVE_KERNELS"),
             matvec: var("RAGDRIVE_MATVEC"),
+            f16: var("RAGDRIVE_F16"),
             attention: var("RAGDRIVE_ATTENTION"),
         };
-        Self::new(device_type, subgroup_min_size, &overrides)
+        Self::new(adapter, &overrides)
     }
 
-    /// The policy for a device type with the given override values (an unknown one is an
+    /// The policy for an adapter with the given override values (an unknown one is an
     /// error): on CPU adapters the broadcast family where subgroups have at least
     /// [`BROADCAST_MIN_SUBGROUP`] lanes and register-blocked kernels otherwise, shared-memory
     /// tiling elsewhere; the subgroup matrix-vector reduction where the device has
-    /// subgroups, the tree elsewhere.
-    pub fn new(device_type: wgpu::DeviceType, subgroup_min_size: Option<u32>, overrides: &Overrides) -> Result<Self> {
-        let Overrides { kernels, matvec, attention } = overrides;
-        let (kernels, matvec, attention) = (kernels.as_deref(), matvec.as_deref(), attention.as_deref());
+    /// subgroups, the tree elsewhere; native f16 loads where a GPU has SHADER_F16, packed
+    /// words through `unpack2x16float` on CPU adapters and elsewhere.
+    pub fn new(adapter: AdapterTraits, overrides: &Overrides) -> Result<Self> {
+        let AdapterTraits { device_type, subgroup_min_size, shader_f16 } = adapter;
+        let Overrides { kernels, matvec, f16, attention } = overrides;
+        let (kernels, matvec, f16, attention) =
+            (kernels.as_deref(), matvec.as_deref(), f16.as_deref(), attention.as_deref());
         let subgroups = subgroup_min_size.is_some();
         let broadcast_ok = subgroup_min_size.is_some_and(|s| s >= BROADCAST_MIN_SUBGROUP);
         let family = match kernels {
@@ -116,13 +145,31 @@ impl KernelPolicy {
             None if subgroups => MatvecReduction::Subgroup,
             None => MatvecReduction::Tree,
         };
+        let f16_loads = match f16 {
+            Some("native") if shader_f16 => F16Loads::Native,
+            Some("native") => bail!("RAGDRIVE_F16=native, but this adapter offers no SHADER_F16 feature: use `unpack`"),
+            Some("unpack") => F16Loads::Unpack,
+            Some(other) => bail!("RAGDRIVE_F16 must be `native` or `unpack`, got `{other}`"),
+            // On lavapipe native loads are 0.67-0.72x unpack2x16float (matvec and the broadcast
+            // matmul, benches/README.md); on GPUs the default awaits benches/gpu.sh's A/B.
+            None if shader_f16 && device_type != wgpu::DeviceType::Cpu => F16Loads::Native,
+            None => F16Loads::Unpack,
+        };
         let forced_attention = match attention {
             Some("per-query") => Some(AttentionKernel::PerQuery),
             Some("tiled") => Some(AttentionKernel::QueryTiled),
             Some(other) => bail!("RAGDRIVE_ATTENTION must be `per-query` or `tiled`, got `{other}`"),
             None => None,
         };
-        Ok(Self { family, matvec, forced_attention, tiled_min_queries: TILED_MIN_QUERIES })
+        Ok(Self { family, matvec, f16_loads, forced_attention, tiled_min_queries: TILED_MIN_QUERIES })
+    }
+
+    /// The weight-loader variant the matmul and matrix-vector kernels run for `format`.
+    pub fn weight_variant(&self, format: WeightFormat) -> &'static str {
+        match (format, self.f16_loads) {
+            (WeightFormat::F16, F16Loads::Native) => F16_NATIVE_VARIANT,
+            _ => format.variant_name(),
+        }
     }
 
     /// The attention kernel for `n_q` queries per sequence.
@@ -142,54 +189,85 @@ mod tests {
 
     fn set(kernels: Option<&str>, matvec: Option<&str>, attention: Option<&str>) -> Overrides {
         let own = |v: Option<&str>| v.map(str::to_string);
-        Overrides { kernels: own(kernels), matvec: own(matvec), attention: own(attention) }
+        Overrides { kernels: own(kernels), matvec: own(matvec), f16: None, attention: own(attention) }
+    }
+
+    fn f16(value: &str) -> Overrides {
+        Overrides { f16: Some(value.to_string()), ..Default::default() }
+    }
+
+    /// An adapter of `device_type` with subgroups of `subgroup_min_size` lanes and SHADER_F16.
+    fn adapter(device_type: DeviceType, subgroup_min_size: Option<u32>) -> AdapterTraits {
+        AdapterTraits { device_type, subgroup_min_size, shader_f16: true }
+    }
+
+    fn policy(device_type: DeviceType, subgroups: Option<u32>, overrides: &Overrides) -> Result<KernelPolicy> {
+        KernelPolicy::new(adapter(device_type, subgroups), overrides)
     }
 
     #[test]
     fn defaults_follow_the_device_type_and_features() {
         let none = Overrides::default();
-        let cpu = KernelPolicy::new(DeviceType::Cpu, Some(8), &none).unwrap();
+        let cpu = policy(DeviceType::Cpu, Some(8), &none).unwrap();
         assert_eq!(cpu.family, KernelFamily::Broadcast);
         assert_eq!(cpu.matvec, MatvecReduction::Subgroup);
+        assert_eq!(cpu.f16_loads, F16Loads::Unpack);
         // Subgroups narrower than the broadcast step, or none: register blocks.
-        let narrow = KernelPolicy::new(DeviceType::Cpu, Some(4), &none).unwrap();
+        let narrow = policy(DeviceType::Cpu, Some(4), &none).unwrap();
         assert_eq!((narrow.family, narrow.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Subgroup));
-        let bare = KernelPolicy::new(DeviceType::Cpu, None, &none).unwrap();
+        let bare = policy(DeviceType::Cpu, None, &none).unwrap();
         assert_eq!((bare.family, bare.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Tree));
         for gpu in [DeviceType::DiscreteGpu, DeviceType::IntegratedGpu, DeviceType::VirtualGpu] {
-            assert_eq!(KernelPolicy::new(gpu, Some(32), &none).unwrap().family, KernelFamily::Tiled);
+            let p = policy(gpu, Some(32), &none).unwrap();
+            assert_eq!((p.family, p.f16_loads), (KernelFamily::Tiled, F16Loads::Native));
         }
+        let no_f16 = AdapterTraits { shader_f16: false, ..adapter(DeviceType::DiscreteGpu, Some(32)) };
+        assert_eq!(KernelPolicy::new(no_f16, &none).unwrap().f16_loads, F16Loads::Unpack);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES - 1), AttentionKernel::PerQuery);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES), AttentionKernel::QueryTiled);
     }
 
     #[test]
+    fn native_f16_loads_change_only_the_f16_loader() {
+        let native = policy(DeviceType::DiscreteGpu, Some(32), &f16("native")).unwrap();
+        let unpack = policy(DeviceType::DiscreteGpu, Some(32), &f16("unpack")).unwrap();
+        assert_eq!(native.weight_variant(WeightFormat::F16), F16_NATIVE_VARIANT);
+        assert_eq!(unpack.weight_variant(WeightFormat::F16), "f16");
+        for &format in WeightFormat::ALL.iter().filter(|&&f| f != WeightFormat::F16) {
+            assert_eq!(native.weight_variant(format), format.variant_name());
+            assert_eq!(unpack.weight_variant(format), format.variant_name());
+        }
+    }
+
+    #[test]
     fn overrides_win_and_unknown_values_are_errors() {
-        let p =
-            KernelPolicy::new(DeviceType::Cpu, Some(8), &set(Some("tiled"), Some("tree"), Some("per-query"))).unwrap();
+        let p = policy(DeviceType::Cpu, Some(8), &set(Some("tiled"), Some("tree"), Some("per-query"))).unwrap();
         assert_eq!(p.family, KernelFamily::Tiled);
         assert_eq!(p.matvec, MatvecReduction::Tree);
         assert_eq!(p.attention_kernel(4096), AttentionKernel::PerQuery);
-        let p = KernelPolicy::new(
-            DeviceType::DiscreteGpu,
-            Some(32),
-            &set(Some("register"), Some("subgroup"), Some("tiled")),
-        )
-        .unwrap();
+        let p =
+            policy(DeviceType::DiscreteGpu, Some(32), &set(Some("register"), Some("subgroup"), Some("tiled"))).unwrap();
         assert_eq!(p.family, KernelFamily::RegisterBlocked);
         assert_eq!(p.matvec, MatvecReduction::Subgroup);
         assert_eq!(p.attention_kernel(1), AttentionKernel::QueryTiled);
-        let p = KernelPolicy::new(DeviceType::DiscreteGpu, Some(32), &set(Some("broadcast"), None, None)).unwrap();
+        let p = policy(DeviceType::DiscreteGpu, Some(32), &set(Some("broadcast"), None, None)).unwrap();
         assert_eq!(p.family, KernelFamily::Broadcast);
-        let err = |device, subgroups, o: Overrides| KernelPolicy::new(device, subgroups, &o).unwrap_err().to_string();
+        assert_eq!(policy(DeviceType::Cpu, Some(8), &f16("native")).unwrap().f16_loads, F16Loads::Native);
+        assert_eq!(policy(DeviceType::DiscreteGpu, Some(32), &f16("unpack")).unwrap().f16_loads, F16Loads::Unpack);
+        let err = |device, subgroups, o: Overrides| policy(device, subgroups, &o).unwrap_err().to_string();
         let e = err(DeviceType::Cpu, Some(8), set(Some("fast"), None, None));
         assert!(e.contains("RAGDRIVE_KERNELS") && e.contains("`fast`"), "{e}");
         let e = err(DeviceType::Cpu, Some(8), set(None, None, Some("flash")));
         assert!(e.contains("RAGDRIVE_ATTENTION") && e.contains("`flash`"), "{e}");
         let e = err(DeviceType::Cpu, Some(8), set(None, Some("warp"), None));
         assert!(e.contains("RAGDRIVE_MATVEC") && e.contains("`warp`"), "{e}");
+        let e = err(DeviceType::Cpu, Some(8), f16("half"));
+        assert!(e.contains("RAGDRIVE_F16") && e.contains("`half`"), "{e}");
         let e = err(DeviceType::DiscreteGpu, None, set(None, Some("subgroup"), None));
         assert!(e.contains("no subgroup operations") && e.contains("`tree`"), "{e}");
+        let no_f16 = AdapterTraits { shader_f16: false, ..adapter(DeviceType::DiscreteGpu, Some(32)) };
+        let e = KernelPolicy::new(no_f16, &f16("native")).unwrap_err().to_string();
+        assert!(e.contains("SHADER_F16") && e.contains("`unpack`"), "{e}");
         for (smallest, says) in [(Some(4), "smallest is 4"), (None, "no subgroup operations")] {
             let e = err(DeviceType::Cpu, smallest, set(Some("broadcast"), None, None));
             assert!(e.contains("at least 8 lanes") && e.contains(says) && e.contains("`register`"), "{e}");

@@ -45,11 +45,13 @@ impl Define {
     }
 }
 
-/// What [`Composition::locate`] names the block of rendered defines.
+/// What [`Composition::locate`] names the block of rendered directives and defines.
 pub const DEFINES_FILE: &str = "<defines>";
 
 /// The parts of one shader module, in composition order.
 pub struct Composition<'a> {
+    /// WGSL extensions, rendered as `enable NAME;` (directives must precede declarations).
+    pub enables: &'a [&'static str],
     pub defines: &'a [Define],
     pub files: Vec<WgslFile>,
 }
@@ -57,19 +59,26 @@ pub struct Composition<'a> {
 impl Composition<'_> {
     /// The composed WGSL text.
     pub fn text(&self) -> String {
-        // Every file ends with a newline, so plain concatenation keeps line numbers simple.
-        let mut text: String = self.defines.iter().map(Define::render).collect();
+        // One line per directive and define, and every file ends with a newline, so plain
+        // concatenation keeps line numbers simple.
+        let mut text: String = self.enables.iter().map(|e| format!("enable {e};\n")).collect();
+        text.extend(self.defines.iter().map(Define::render));
         text.extend(self.files.iter().map(|f| f.text));
         text
+    }
+
+    /// Lines in front of the first file: one per directive and per define.
+    fn header_lines(&self) -> usize {
+        self.enables.len() + self.defines.len()
     }
 
     /// Maps a line of the composed text (from 1) back to (file, line) for error messages.
     pub fn locate(&self, composed_line: usize) -> (&'static str, usize) {
         let mut line = composed_line;
-        if line <= self.defines.len() {
+        if line <= self.header_lines() {
             return (DEFINES_FILE, line);
         }
-        line -= self.defines.len();
+        line -= self.header_lines();
         for file in &self.files {
             let n = file.text.lines().count();
             if line <= n {
@@ -147,11 +156,28 @@ impl WeightFormat {
     }
 }
 
-/// One variant per weight format, for every kernel that reads weights: the format's loader
-/// (`w1` / `w4` over the binding `w` at slot 1) composed in front of the kernel.
-pub const WEIGHT_VARIANTS: &[Variant] = &[
-    Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl"), wgsl!("weights_block_by_w4.wgsl")]),
-    Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl"), wgsl!("weights_block_by_w4.wgsl")]),
-    Variant::prelude(WeightFormat::Q8_0.variant_name(), &[wgsl!("weights_q8_0.wgsl")]),
-    Variant::prelude(WeightFormat::Q4_0.variant_name(), &[wgsl!("weights_q4_0.wgsl")]),
-];
+/// Each format's loader (`w1` / `w4` / `w_block` over the binding `w` at slot 1), composed
+/// in front of a kernel that reads weights.
+const F32_LOADER: Variant =
+    Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl"), wgsl!("weights_block_by_w4.wgsl")]);
+const F16_LOADER: Variant =
+    Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl"), wgsl!("weights_block_by_w4.wgsl")]);
+const Q8_0_LOADER: Variant = Variant::prelude(WeightFormat::Q8_0.variant_name(), &[wgsl!("weights_q8_0.wgsl")]);
+const Q4_0_LOADER: Variant = Variant::prelude(WeightFormat::Q4_0.variant_name(), &[wgsl!("weights_q4_0.wgsl")]);
+
+/// The variant name of the f16 loader that reads the same words as `vec2<f16>` (shader-f16;
+/// [`crate::gpu::KernelPolicy::weight_variant`] picks it).
+pub const F16_NATIVE_VARIANT: &str = "f16_native";
+const F16_NATIVE_LOADER: Variant = Variant::prelude_enabling(
+    F16_NATIVE_VARIANT,
+    &["f16"],
+    &[wgsl!("weights_f16_native.wgsl"), wgsl!("weights_block_by_w4.wgsl")],
+);
+
+/// One variant per weight format, for the kernels that read weights outside the matmuls
+/// (embedding, top-k): the format's loader composed in front of the kernel.
+pub const WEIGHT_VARIANTS: &[Variant] = &[F32_LOADER, F16_LOADER, Q8_0_LOADER, Q4_0_LOADER];
+
+/// The matmul and matrix-vector kernels' variants: one per weight format and the native
+/// f16 loader, which the kernel policy runs for f16 weights where the device has SHADER_F16.
+pub const MATMUL_WEIGHT_VARIANTS: &[Variant] = &[F32_LOADER, F16_LOADER, F16_NATIVE_LOADER, Q8_0_LOADER, Q4_0_LOADER];

@@ -7,7 +7,7 @@ use anyhow::{bail, Result};
 use super::matrix::Matrix;
 use super::views::{u32_of, Rows};
 use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
-use crate::gpu::shaders::{wgsl, WEIGHT_VARIANTS};
+use crate::gpu::shaders::{wgsl, MATMUL_WEIGHT_VARIANTS};
 use crate::gpu::{GpuBuffer, KernelFamily, KernelPolicy, MatvecReduction, Recorder};
 
 kernel_params! {
@@ -35,7 +35,7 @@ const BINDINGS: &[Binding] =
     &[Binding::read("w", 1), Binding::read("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)];
 
 /// The matmul over the extent [N, M] (output columns along x, rows along y), one variant
-/// per weight format.
+/// per weight loader (each format, and f16 read natively).
 pub const MATMUL: Kernel = Kernel {
     name: "matmul",
     sources: &[wgsl!("linear_io.wgsl"), wgsl!("matmul.wgsl")],
@@ -47,7 +47,7 @@ pub const MATMUL: Kernel = Kernel {
         // 16x16 invocations, 4x4 outputs each, K staged through workgroup memory.
         Entry::planar("mm_tiled", [16, 16, 1], [64, 64], OPERANDS),
     ],
-    variants: WEIGHT_VARIANTS,
+    variants: MATMUL_WEIGHT_VARIANTS,
 };
 
 /// [`MATMUL`]'s register blocks with X shared across subgroup lanes by shuffles
@@ -59,7 +59,7 @@ pub const MATMUL_BROADCAST: Kernel = Kernel {
     bindings: BINDINGS,
     // 64 invocations, 16 rows x 8 columns each (one block of 16 rows per workgroup).
     entries: &[Entry::planar("mm_broadcast", [64, 1, 1], [512, 16], OPERANDS)],
-    variants: WEIGHT_VARIANTS,
+    variants: MATMUL_WEIGHT_VARIANTS,
 };
 
 /// Output rows one matrix-vector workgroup computes (`MV_ROWS` in matvec.wgsl).
@@ -80,7 +80,7 @@ macro_rules! matvec_kernel {
             params: Params::LAYOUT,
             bindings: BINDINGS,
             entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
-            variants: WEIGHT_VARIANTS,
+            variants: MATMUL_WEIGHT_VARIANTS,
         }
     };
 }
@@ -143,7 +143,7 @@ pub fn linear_with(
     }
     let dummy = rec.ctx().dummy();
     let (kernel, entry) = entry_point(policy, x.rows, w.cols);
-    let module = kernel.variant(w.format.variant_name());
+    let module = kernel.variant(policy.weight_variant(w.format));
     for chunk in &w.chunks {
         let n = chunk.rows;
         let params = Params {

@@ -65,6 +65,10 @@ pub struct BenchReport {
     pub driver: String,
     pub backend: String,
     pub device_type: String,
+    /// The kernel policy's choices: family, matrix-vector reduction, f16 loads (Debug names).
+    pub kernels: String,
+    pub matvec: String,
+    pub f16_loads: String,
     /// The model directory, or `random <shape>`.
     pub model: String,
     pub weights: &'static str,
@@ -217,6 +221,9 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         driver: format!("{} {}", a.driver, a.driver_info).trim().to_string(),
         backend: a.backend.clone(),
         device_type: a.device_type.clone(),
+        kernels: format!("{:?}", ctx.policy.family),
+        matvec: format!("{:?}", ctx.policy.matvec),
+        f16_loads: format!("{:?}", ctx.policy.f16_loads),
         model: loaded.name.clone(),
         weights: format.variant_name(),
         layers: model.cfg.num_layers,
