@@ -44,7 +44,11 @@ fn rand_vec(n: usize, seed: u64) -> Vec<f32> {
 }
 
 fn bench_matmul(ctx: &GpuContext) {
-    println!("\n## matmul  Y = X W^T  (GFLOPS; CPU = {} threads, f32 weights)", cpu::threads());
+    println!(
+        "\n## matmul  Y = X W^T  (GFLOPS; CPU = {} threads, f32 weights; f16 loads {:?})",
+        cpu::threads(),
+        ctx.policy.f16_loads
+    );
     let cases = [
         ("tiny prefill", 40, 60, 60),
         ("tiny decode", 1, 400, 60),
@@ -88,10 +92,11 @@ fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, Kernel
     if ctx.adapter.subgroup {
         reductions.insert(0, ("subgroup", MatvecReduction::Subgroup));
     }
-    let mut loads = vec![("", ctx.policy.f16_loads)];
-    if format == WeightFormat::F16 && ctx.adapter.shader_f16 {
-        loads = vec![(" native", F16Loads::Native), (" unpack", F16Loads::Unpack)];
-    }
+    let loads = if format == WeightFormat::F16 && ctx.adapter.shader_f16 {
+        vec![(" native", F16Loads::Native), (" unpack", F16Loads::Unpack)]
+    } else {
+        vec![("", ctx.policy.f16_loads)]
+    };
     let mut choices = Vec::new();
     for (reduction, matvec) in &reductions {
         for (load, f16_loads) in &loads {

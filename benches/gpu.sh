@@ -9,7 +9,8 @@
 # build does not offer is listed as such), the LanguageBind ViT-L/14 tower on one clip of 8
 # frames at 224 px, top-2 over 100k x 1024 embeddings, and a 7B RA-ICL query (3 videos x
 # 512 rows + 700 text tokens in one prefill, 3 answers of 20 tokens); where the card has
-# shader-f16, also f16 pp / tg with RAGDRIVE_F16=unpack beside the default native f16 loads.
+# shader-f16, also f16 pp / tg with the weights read as f16 (RAGDRIVE_F16=native) beside the
+# default unpack2x16float.
 # It refuses to run on a CPU or software adapter (lavapipe, SwiftShader) unless --allow-cpu.
 # --small (or RAGDRIVE_GPU_SH_SMALL=1) runs the same set on the tiny demo shape with short
 # tests, to check the script itself on such an adapter. RAGDRIVE_ADAPTER picks the adapter.
@@ -43,10 +44,10 @@ trap 'rm -rf "$results"' EXIT
 
 # The adapter ragdrive picks, from a run too short to cost anything.
 "$ragdrive" bench --shape tiny -p 1 -n 1 --reps 1 --json > "$results/probe.json"
-read -r device_type f16_loads adapter < <(python3 -c '
+read -r device_type shader_f16 adapter < <(python3 -c '
 import json, sys
 r = json.load(open(sys.argv[1]))
-print(r["device_type"], r["f16_loads"], r["adapter"])' "$results/probe.json")
+print(r["device_type"], int(r["shader_f16"]), r["adapter"])' "$results/probe.json")
 if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpipe ]]; then
     if [ "$allow_cpu" != 1 ]; then
         echo "gpu.sh: the adapter found is a CPU/software one ($adapter, $device_type): no GPU is visible." >&2
@@ -56,16 +57,17 @@ if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpip
     echo "gpu.sh: running on a CPU adapter ($adapter) as --allow-cpu asks" >&2
 fi
 
-# Where the policy reads f16 weights as f16 (shader-f16), f16 once more through
-# unpack2x16float: the A/B that decides the policy's default on this card (docs/kernels.md).
+# Where the device has shader-f16, f16 once more with the weights read as f16
+# (RAGDRIVE_F16=native) beside the default unpack2x16float: the A/B that decides the
+# policy's default for this kind of card (docs/kernels.md).
 runs="f16 q8_0 q4_0"
-[ "$f16_loads" = Native ] && runs="$runs f16-unpack"
+[ "$shader_f16" = 1 ] && runs="f16 f16-native q8_0 q4_0"
 for run in $runs; do
-    format=${run%-unpack} extra=() env=()
+    format=${run%-native} extra=() vars=()
     [ "$run" = f16 ] && extra=(--tower --topk "$topk" --ra-icl)
-    [ "$run" = f16-unpack ] && env=(RAGDRIVE_F16=unpack)
-    echo "== ${env[*]} ${model[*]} $format ${tests[*]} ${extra[*]}" >&2
-    if ! env "${env[@]}" "$ragdrive" bench "${model[@]}" --weights "$format" "${tests[@]}" --reps "$reps" "${extra[@]}" \
+    [ "$run" = f16-native ] && vars=(RAGDRIVE_F16=native)
+    echo "== ${vars[*]} ${model[*]} $format ${tests[*]} ${extra[*]}" >&2
+    if ! env "${vars[@]}" "$ragdrive" bench "${model[@]}" --weights "$format" "${tests[@]}" --reps "$reps" "${extra[@]}" \
         --json > "$results/$run.json" 2> "$results/$run.err"; then
         echo "gpu.sh: $run: $(grep -m1 -i error "$results/$run.err" || tail -n 1 "$results/$run.err")" >&2
         rm -f "$results/$run.json"
@@ -73,11 +75,10 @@ for run in $runs; do
 done
 total=$(( $(date +%s) - start ))
 
-table=$(python3 - "$results" "$built" "$total" <<'PY'
+table=$(python3 - "$results" "$built" "$total" "$runs" <<'PY'
 import json, sys
 from pathlib import Path
-d, built, total = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3])
-names = ("f16", "q8_0", "q4_0", "f16-unpack")
+d, built, total, names = Path(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4].split()
 runs = {f: json.loads((d / f"{f}.json").read_text()) for f in names if (d / f"{f}.json").exists()}
 if not runs:
     sys.exit("gpu.sh: every run failed")
@@ -92,8 +93,7 @@ print("| --- | --- | --- | --- | --- | --- |")
 for f in names:
     r = runs.get(f)
     if r is None:
-        if f != "f16-unpack":
-            print(f"| pp / tg | {f} | not available in this build | | | |")
+        print(f"| pp / tg | {f} | failed or not available in this build (gpu.sh's stderr says which) | | | |")
         continue
     if r["weights"] == "f16":
         f = f"f16, {r['f16_loads'].lower()} loads"

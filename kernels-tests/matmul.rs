@@ -319,7 +319,9 @@ fn matmul_7b_shapes() {
 
 /// The two f16 loaders read the same words and convert them exactly, so every family and
 /// reduction gives the same bits through either: at a 7B decode shape, a block of prefill
-/// rows and an odd K (where a row's stride in words is odd).
+/// rows and an odd K (where a row's stride in words is odd). Weights uniform in ±0.05 make
+/// about 0.1% of them f16 subnormals, so a device that flushes those in one path only
+/// (WGSL allows it; lavapipe does not) fails here rather than differing silently.
 #[test]
 fn native_f16_loads_match_unpacked_bit_for_bit() {
     if !ctx().adapter.shader_f16 {

@@ -56,10 +56,9 @@ fn every_shader_translates_to_spirv_msl_hlsl() {
                 .unwrap_or_else(|e| panic!("{name} / {}: MSL: {e}", ep.name));
         }
         let mut out = String::new();
-        // f16 in HLSL needs shader model 6.2 (what wgpu's DX12 back end asks for SHADER_F16).
-        let shader_model =
-            if src.variant.enables.contains(&"f16") { hlsl::ShaderModel::V6_2 } else { hlsl::ShaderModel::V5_1 };
-        let options = hlsl::Options { shader_model, ..Default::default() };
+        // Shader model 6.2: what wgpu's DX12 back end needs to offer SHADER_F16 (and more than
+        // the 6.0 of subgroup operations). naga's writer does not check it; DXC is not run.
+        let options = hlsl::Options { shader_model: hlsl::ShaderModel::V6_2, ..Default::default() };
         let pipeline_options = hlsl::PipelineOptions::default();
         let mut writer = hlsl::Writer::new(&mut out, &options, &pipeline_options);
         writer.write(&module, &info, None).unwrap_or_else(|e| panic!("{name}: HLSL: {e}"));

@@ -7,8 +7,9 @@
 #                       [--results DIR] [--peer-no-warmup]
 #
 # --peer-no-warmup passes --no-warmup to the Vulkan llama-bench, whose warm-up is a whole
-# extra run of each test (an 8-layer 7B pp512 takes 5-16 minutes on lavapipe); ragdrive's
-# and the CPU column's warm-ups stay.
+# extra pp run (an 8-layer 7B pp512 takes 16-36 minutes there on lavapipe; its tg warm-up is
+# one token); ragdrive's and the CPU column's warm-ups stay. Its first run then includes
+# shader compilation (seconds).
 # --results keeps every engine's JSON in DIR (default: a temporary directory, removed at the
 # end); the table is printed from everything DIR holds, so runs of several shapes with
 # different --reps, one after the other, end in one table.
@@ -77,7 +78,7 @@ for shape in ${shapes//,/ }; do
         fi
         echo "== $shape $format: llama.cpp Vulkan (device 0)" >&2
         # Vulkan device 0 whatever its type: ggml skips CPU-type devices such as lavapipe by default.
-        GGML_VK_VISIBLE_DEVICES=0 "$bench" -m "$gguf" -p "$p" -n "$n" -r "$reps" -ngl 99 "${peer_args[@]}" -o json \
+        GGML_VK_VISIBLE_DEVICES=0 "$bench" -m "$gguf" -p "$p" -n "$n" -r "$reps" -ngl 99 ${peer_args[@]+"${peer_args[@]}"} -o json \
             > "$results/$tag.vulkan.json"
         echo "== $shape $format: llama.cpp CPU" >&2
         # No Vulkan device visible: the same binary runs on its CPU backend alone.

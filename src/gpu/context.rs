@@ -222,7 +222,7 @@ impl GpuContext {
             match (self.adapter.f16_weights, self.policy.f16_loads) {
                 (false, _) => "unavailable (f32 only)",
                 (true, F16Loads::Unpack) => "packed, unpack2x16float",
-                (true, F16Loads::Native) => "packed, read as f16 (shader-f16)",
+                (true, F16Loads::Native) => "packed, matmuls read them as f16 (shader-f16)",
             },
             if self.timestamps { "on" } else { "off" }
         )

@@ -171,6 +171,18 @@ impl Variant {
         Self { name, enables, defines: &[], prelude }
     }
 
+    /// The device features the variant's `enable` directives need; an extension without a
+    /// known feature is a declaration error.
+    pub fn features(&self) -> wgpu::Features {
+        self.enables.iter().fold(wgpu::Features::empty(), |features, extension| {
+            features
+                | match *extension {
+                    "f16" => wgpu::Features::SHADER_F16,
+                    other => panic!("variant `{}`: no device feature is known for `enable {other};`", self.name),
+                }
+        })
+    }
+
     /// The value of one of the variant's defines.
     pub fn define(&self, name: &str) -> Option<u32> {
         self.defines.iter().find(|d| d.name == name).map(|d| d.value)

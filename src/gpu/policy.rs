@@ -113,8 +113,8 @@ impl KernelPolicy {
     /// error): on CPU adapters the broadcast family where subgroups have at least
     /// [`BROADCAST_MIN_SUBGROUP`] lanes and register-blocked kernels otherwise, shared-memory
     /// tiling elsewhere; the subgroup matrix-vector reduction where the device has
-    /// subgroups, the tree elsewhere; native f16 loads where a GPU has SHADER_F16, packed
-    /// words through `unpack2x16float` on CPU adapters and elsewhere.
+    /// subgroups, the tree elsewhere; f16 weights through `unpack2x16float` (native f16
+    /// loads only when asked for, on a device with SHADER_F16).
     pub fn new(adapter: AdapterTraits, overrides: &Overrides) -> Result<Self> {
         let AdapterTraits { device_type, subgroup_min_size, shader_f16 } = adapter;
         let Overrides { kernels, matvec, f16, attention } = overrides;
@@ -150,9 +150,9 @@ impl KernelPolicy {
             Some("native") => bail!("RAGDRIVE_F16=native, but this adapter offers no SHADER_F16 feature: use `unpack`"),
             Some("unpack") => F16Loads::Unpack,
             Some(other) => bail!("RAGDRIVE_F16 must be `native` or `unpack`, got `{other}`"),
-            // On lavapipe native loads are 0.67-0.72x unpack2x16float (matvec and the broadcast
-            // matmul, benches/README.md); on GPUs the default awaits benches/gpu.sh's A/B.
-            None if shader_f16 && device_type != wgpu::DeviceType::Cpu => F16Loads::Native,
+            // The one adapter measured (lavapipe) reads f16 natively at about 0.66-0.73x of
+            // unpack2x16float (benches/README.md); benches/gpu.sh times both on every card with
+            // SHADER_F16, and a GPU default other than unpack waits for those figures.
             None => F16Loads::Unpack,
         };
         let forced_attention = match attention {
@@ -217,12 +217,11 @@ mod tests {
         assert_eq!((narrow.family, narrow.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Subgroup));
         let bare = policy(DeviceType::Cpu, None, &none).unwrap();
         assert_eq!((bare.family, bare.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Tree));
+        // Native f16 loads only when asked for, even where SHADER_F16 is offered.
         for gpu in [DeviceType::DiscreteGpu, DeviceType::IntegratedGpu, DeviceType::VirtualGpu] {
             let p = policy(gpu, Some(32), &none).unwrap();
-            assert_eq!((p.family, p.f16_loads), (KernelFamily::Tiled, F16Loads::Native));
+            assert_eq!((p.family, p.f16_loads), (KernelFamily::Tiled, F16Loads::Unpack));
         }
-        let no_f16 = AdapterTraits { shader_f16: false, ..adapter(DeviceType::DiscreteGpu, Some(32)) };
-        assert_eq!(KernelPolicy::new(no_f16, &none).unwrap().f16_loads, F16Loads::Unpack);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES - 1), AttentionKernel::PerQuery);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES), AttentionKernel::QueryTiled);
     }

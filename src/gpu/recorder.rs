@@ -141,6 +141,13 @@ impl<'a> Recorder<'a> {
         if P::LAYOUT != kernel.params {
             bail!("kernel `{}` entry `{}`: parameters of another layout", kernel.name, entry.name);
         }
+        let missing = module.variant.features() - self.ctx.device.features();
+        if !missing.is_empty() {
+            bail!(
+                "shader module `{}` needs the device feature(s) {missing:?}, which this device lacks (for f16 weights: RAGDRIVE_F16=unpack)",
+                module.name()
+            );
+        }
         let slots = bind_slots(kernel, entry, buffers)?;
         let workgroups = workgroups(kernel, entry, extent.into())?;
         let pipeline = self.ctx.pipeline(module, entry);

@@ -1,11 +1,11 @@
-//! The WGSL files and how a shader module's text is composed from them: a block of
-//! compile-time defines, then the variant's prelude files, then the kernel's own files, in
-//! that order (docs/kernels.md).
+//! The WGSL files and how a shader module's text is composed from them: the variant's
+//! `enable` directives, a block of compile-time defines, then the variant's prelude files,
+//! then the kernel's own files, in that order (docs/kernels.md).
 //!
-//! Weight formats are preludes: a kernel that reads weights through `w1` / `w4` (matmul,
-//! embedding, top-k) is compiled once per entry of [`WEIGHT_VARIANTS`], with that format's
-//! loader composed in front, so the kernel body exists once and the storage format is a
-//! specialisation.
+//! Weight formats are preludes: a kernel that reads weights through `w1` / `w4` (embedding,
+//! top-k) is compiled once per entry of [`WEIGHT_VARIANTS`], the matmuls once per entry of
+//! [`MATMUL_WEIGHT_VARIANTS`], with the loader composed in front, so the kernel body exists
+//! once and the storage format is a specialisation.
 
 use super::kernel::Variant;
 
@@ -181,3 +181,29 @@ pub const WEIGHT_VARIANTS: &[Variant] = &[F32_LOADER, F16_LOADER, Q8_0_LOADER, Q
 /// The matmul and matrix-vector kernels' variants: one per weight format and the native
 /// f16 loader, which the kernel policy runs for f16 weights where the device has SHADER_F16.
 pub const MATMUL_WEIGHT_VARIANTS: &[Variant] = &[F32_LOADER, F16_LOADER, F16_NATIVE_LOADER, Q8_0_LOADER, Q4_0_LOADER];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The matmuls' loaders are every format's, in order, and the native f16 one: a format
+    /// added to one list only is caught here.
+    #[test]
+    fn matmul_variants_are_the_formats_and_native_f16() {
+        let names = |variants: &[Variant]| variants.iter().map(|v| v.name).collect::<Vec<_>>();
+        let mut want = names(WEIGHT_VARIANTS);
+        want.insert(2, F16_NATIVE_VARIANT);
+        assert_eq!(names(MATMUL_WEIGHT_VARIANTS), want);
+        let formats: Vec<_> = WeightFormat::ALL.iter().map(|f| f.variant_name()).collect();
+        assert_eq!(names(WEIGHT_VARIANTS), formats);
+    }
+
+    #[test]
+    fn only_the_native_f16_loader_needs_a_device_feature() {
+        for variant in MATMUL_WEIGHT_VARIANTS {
+            let want =
+                if variant.name == F16_NATIVE_VARIANT { wgpu::Features::SHADER_F16 } else { wgpu::Features::empty() };
+            assert_eq!(variant.features(), want, "{}", variant.name);
+        }
+    }
+}

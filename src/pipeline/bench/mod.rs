@@ -69,6 +69,8 @@ pub struct BenchReport {
     pub kernels: String,
     pub matvec: String,
     pub f16_loads: String,
+    /// Whether the device has SHADER_F16 (`RAGDRIVE_F16=native` can run).
+    pub shader_f16: bool,
     /// The model directory, or `random <shape>`.
     pub model: String,
     pub weights: &'static str,
@@ -224,6 +226,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         kernels: format!("{:?}", ctx.policy.family),
         matvec: format!("{:?}", ctx.policy.matvec),
         f16_loads: format!("{:?}", ctx.policy.f16_loads),
+        shader_f16: ctx.device.features().contains(wgpu::Features::SHADER_F16),
         model: loaded.name.clone(),
         weights: format.variant_name(),
         layers: model.cfg.num_layers,
