@@ -6,7 +6,7 @@
 
 use std::time::Instant;
 
-use ragdrive::gpu::{F16Loads, GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
+use ragdrive::gpu::{F16Loads, GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat, WeightStorage};
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul_rows};
 use ragdrive::kernels::matmul::{linear, linear_with};
@@ -85,46 +85,60 @@ fn bench_matmul(ctx: &GpuContext) {
     }
 }
 
-/// The policies the matrix-vector benchmark alternates for `format`: each reduction the
-/// adapter offers and, for f16 weights on an adapter with shader-f16, both f16 loads.
-fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, KernelPolicy)> {
+/// What the matrix-vector benchmark alternates for `format`: each weight storage the
+/// adapter takes, each reduction it offers and, for f16 weights in buffers on an adapter
+/// with shader-f16, both f16 loads; as (name, policy, storage).
+fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, KernelPolicy, WeightStorage)> {
+    let mut storages = vec![WeightStorage::Buffer];
+    if ctx.max_texture_words() > 0 {
+        storages.push(WeightStorage::Texture);
+    }
     let mut reductions = vec![("tree", MatvecReduction::Tree)];
     if ctx.adapter.subgroup {
         reductions.insert(0, ("subgroup", MatvecReduction::Subgroup));
     }
-    let loads = if format == WeightFormat::F16 && ctx.adapter.shader_f16 {
-        vec![(" native", F16Loads::Native), (" unpack", F16Loads::Unpack)]
-    } else {
-        vec![("", ctx.policy.f16_loads)]
-    };
     let mut choices = Vec::new();
-    for (reduction, matvec) in &reductions {
-        for (load, f16_loads) in &loads {
-            let policy = KernelPolicy { matvec: *matvec, f16_loads: *f16_loads, ..ctx.policy };
-            choices.push((format!("{reduction}{load}"), policy));
+    for &storage in &storages {
+        let loads = if format == WeightFormat::F16 && ctx.adapter.shader_f16 && storage == WeightStorage::Buffer {
+            vec![(" native", F16Loads::Native), (" unpack", F16Loads::Unpack)]
+        } else {
+            vec![("", F16Loads::Unpack)]
+        };
+        for (reduction, matvec) in &reductions {
+            for (load, f16_loads) in &loads {
+                let policy = KernelPolicy { matvec: *matvec, f16_loads: *f16_loads, ..ctx.policy };
+                choices.push((format!("{} {reduction}{load}", storage.name()), policy, storage));
+            }
         }
     }
     choices
 }
 
-/// The one-row (decode) matmul under each matrix-vector reduction the adapter offers (and
-/// both f16 loads where it has shader-f16), the choices alternating over rounds in one run:
-/// medians of GB/s of weights read, beside the GPU copy bandwidth.
+/// The one-row (decode) matmul from each weight storage, under each matrix-vector
+/// reduction the adapter offers (and both f16 loads where it has shader-f16), the choices
+/// alternating over rounds in one run: medians of GB/s of weights read, beside the GPU copy
+/// bandwidth.
 fn bench_matvec(ctx: &GpuContext) {
     let copy_gbs = probe::gpu_copy_gbs(ctx);
     println!("\n## matvec 1xNxK (GB/s of weights; medians of 5 alternating rounds; copy bandwidth {copy_gbs:.2} GB/s)");
     for (n, k) in [(4096, 4096), (11008, 4096)] {
-        for format in [WeightFormat::F16, WeightFormat::F32] {
+        for format in [WeightFormat::F16, WeightFormat::Q8_0, WeightFormat::Q4_0, WeightFormat::F32] {
             let choices = matvec_choices(ctx, format);
-            let wm = Matrix::upload(ctx, &rand_vec(n * k, 2), n, k, format).unwrap();
+            let w = rand_vec(n * k, 2);
+            let matrices: Vec<Matrix> = choices
+                .iter()
+                .map(|&(_, _, storage)| {
+                    Matrix::upload_split(ctx, &w, n, k, format, storage, ctx.max_binding_bytes()).unwrap()
+                })
+                .collect();
             let xb = ctx.upload(&rand_vec(k, 1)).unwrap();
             let y = ctx.scratch(n).unwrap();
             let mut gbs = vec![Vec::new(); choices.len()];
             for _ in 0..5 {
-                for (i, (_, policy)) in choices.iter().enumerate() {
+                for (i, ((_, policy, _), wm)) in choices.iter().zip(&matrices).enumerate() {
                     let s = time(3, || {
                         let mut rec = Recorder::new(ctx);
-                        linear_with(&mut rec, policy, Rows::dense(&xb, 1, k), &wm, None, Rows::dense(&y, 1, n), false)
+                        linear_with(&mut rec, policy, Rows::dense(&xb, 1, k), wm, None, Rows::dense(&y, 1, n), false)
                             .unwrap();
                         rec.submit().unwrap();
                         ctx.wait().unwrap();
@@ -135,7 +149,7 @@ fn bench_matvec(ctx: &GpuContext) {
             let row: Vec<String> = choices
                 .iter()
                 .zip(&mut gbs)
-                .map(|((name, _), g)| {
+                .map(|((name, _, _), g)| {
                     g.sort_by(f64::total_cmp);
                     format!("{name} {:6.2} ({:4.2}x copy)", g[g.len() / 2], g[g.len() / 2] / copy_gbs)
                 })

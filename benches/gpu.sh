@@ -10,7 +10,8 @@
 # frames at 224 px, top-2 over 100k x 1024 embeddings, and a 7B RA-ICL query (3 videos x
 # 512 rows + 700 text tokens in one prefill, 3 answers of 20 tokens); where the card has
 # shader-f16, also f16 pp / tg with the weights read as f16 (RAGDRIVE_F16=native) beside the
-# default unpack2x16float.
+# default unpack2x16float; and f16 pp / tg with the weights in the storage the policy does not
+# pick on this adapter (textures on GPUs, buffers on CPU adapters: RAGDRIVE_WEIGHT_STORAGE).
 # It refuses to run on a CPU or software adapter (lavapipe, SwiftShader) unless --allow-cpu.
 # --small (or RAGDRIVE_GPU_SH_SMALL=1) runs the same set on the tiny demo shape with short
 # tests, to check the script itself on such an adapter. RAGDRIVE_ADAPTER picks the adapter.
@@ -44,10 +45,10 @@ trap 'rm -rf "$results"' EXIT
 
 # The adapter ragdrive picks, from a run too short to cost anything.
 "$ragdrive" bench --shape tiny -p 1 -n 1 --reps 1 --json > "$results/probe.json"
-read -r device_type shader_f16 adapter < <(python3 -c '
+read -r device_type shader_f16 storage adapter < <(python3 -c '
 import json, sys
 r = json.load(open(sys.argv[1]))
-print(r["device_type"], int(r["shader_f16"]), r["adapter"])' "$results/probe.json")
+print(r["device_type"], int(r["shader_f16"]), r["weight_storage"], r["adapter"])' "$results/probe.json")
 if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpipe ]]; then
     if [ "$allow_cpu" != 1 ]; then
         echo "gpu.sh: the adapter found is a CPU/software one ($adapter, $device_type): no GPU is visible." >&2
@@ -57,15 +58,18 @@ if [ "$device_type" = Cpu ] || [[ "${adapter,,}" =~ llvmpipe|swiftshader|softpip
     echo "gpu.sh: running on a CPU adapter ($adapter) as --allow-cpu asks" >&2
 fi
 
-# Where the device has shader-f16, f16 once more with the weights read as f16
-# (RAGDRIVE_F16=native) beside the default unpack2x16float: the A/B that decides the
-# policy's default for this kind of card (docs/kernels.md).
-runs="f16 q8_0 q4_0"
-[ "$shader_f16" = 1 ] && runs="f16 f16-native q8_0 q4_0"
+# f16 once more with the weights in the other storage, and where the device has shader-f16
+# read as f16 (RAGDRIVE_F16=native, from buffers) beside the default unpack2x16float: the
+# A/Bs that decide the policy's defaults for this kind of card (docs/kernels.md).
+other=texture
+[ "$storage" = texture ] && other=buffer
+runs="f16 f16-$other q8_0 q4_0"
+[ "$shader_f16" = 1 ] && runs="f16 f16-$other f16-native q8_0 q4_0"
 for run in $runs; do
-    format=${run%-native} extra=() vars=()
+    format=${run%%-*} extra=() vars=()
     [ "$run" = f16 ] && extra=(--tower --topk "$topk" --ra-icl)
-    [ "$run" = f16-native ] && vars=(RAGDRIVE_F16=native)
+    [ "$run" = f16-native ] && vars=(RAGDRIVE_F16=native RAGDRIVE_WEIGHT_STORAGE=buffer)
+    [ "$run" = "f16-$other" ] && vars=(RAGDRIVE_WEIGHT_STORAGE=$other)
     echo "== ${vars[*]} ${model[*]} $format ${tests[*]} ${extra[*]}" >&2
     if ! env "${vars[@]}" "$ragdrive" bench "${model[@]}" --weights "$format" "${tests[@]}" --reps "$reps" "${extra[@]}" \
         --json > "$results/$run.json" 2> "$results/$run.err"; then
@@ -95,8 +99,9 @@ for f in names:
     if r is None:
         print(f"| pp / tg | {f} | failed or not available in this build (gpu.sh's stderr says which) | | | |")
         continue
+    f = f"{r['weights']} in {r['weight_storage']}s"
     if r["weights"] == "f16":
-        f = f"f16, {r['f16_loads'].lower()} loads"
+        f += f", {r['f16_loads'].lower()} loads"
     rss, frac = r["load_peak_rss_bytes"], r["load_rss_fraction_of_limit"]
     load = f"{r['load_s']:.1f} s, peak RSS {rss / 2**30:.2f} GiB ({frac:.2f} of the limit)" if rss else f"{r['load_s']:.1f} s"
     print(f"| pp{r['pp_tokens']} | {f} | {r['pp_tokens_per_s']:.1f} ± {r['pp_stddev']:.1f} tokens/s | "

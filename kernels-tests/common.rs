@@ -1,12 +1,22 @@
 //! Shared helpers for the kernel tests: one GPU context, a deterministic RNG, plain-Rust
 //! reference implementations and tolerance checks.
 
-use ragdrive::gpu::WeightFormat;
+use ragdrive::gpu::{WeightFormat, WeightStorage};
 use ragdrive::kernels::quant;
 
 #[path = "../tests/common/mod.rs"]
 mod shared;
 pub use shared::{assert_close, ctx, fixture};
+
+/// The weight storages this adapter runs: buffers, and textures where its textures are
+/// wide enough (lavapipe's are).
+pub fn storages() -> Vec<WeightStorage> {
+    let mut s = vec![WeightStorage::Buffer];
+    if ctx().max_texture_words() > 0 {
+        s.push(WeightStorage::Texture);
+    }
+    s
+}
 
 /// xorshift64*: deterministic test data without a dependency.
 pub struct Rng(u64);

@@ -6,7 +6,7 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use naga::{AddressSpace, StorageAccess, TypeInner};
+use naga::{AddressSpace, ImageClass, ImageDimension, ScalarKind, StorageAccess, TypeInner};
 use ragdrive::gpu::kernel::{Access, KernelModule, PARAMS_SLOT};
 use ragdrive::kernels::ALL;
 
@@ -79,7 +79,17 @@ fn contract_errors(src: KernelModule) -> Vec<String> {
             Access::Read => StorageAccess::LOAD,
             Access::ReadWrite => StorageAccess::LOAD | StorageAccess::STORE,
         };
-        if resource.space != (AddressSpace::Storage { access }) {
+        // A read binding may be a weight texture instead (words_texture.wgsl): a
+        // `texture_2d<u32>`, which the recorder binds a weight texture's view to.
+        let weight_texture = TypeInner::Image {
+            dim: ImageDimension::D2,
+            arrayed: false,
+            class: ImageClass::Sampled { kind: ScalarKind::Uint, multi: false },
+        };
+        let is_texture = resource.space == AddressSpace::Handle
+            && module.types[module.global_variables[resource.handle].ty].inner == weight_texture;
+        let texture_ok = is_texture && binding.access == Access::Read;
+        if resource.space != (AddressSpace::Storage { access }) && !texture_ok {
             error(format!("`{}` is {:?} in the WGSL, declared {:?}", binding.name, resource.space, binding.access));
         }
     }

@@ -13,9 +13,9 @@ fn embedding_gather_every_format_split() {
     {
         let table = rng.vec(vocab * width, 1.0);
         let ids: Vec<u32> = (0..37).map(|_| rng.below(vocab) as u32).collect();
-        for &format in WeightFormat::ALL {
+        for (&format, storage) in WeightFormat::ALL.iter().flat_map(|f| storages().into_iter().map(move |s| (f, s))) {
             let stored = stored(format, &table, vocab, width);
-            let m = Matrix::upload_split(ctx, &table, vocab, width, format, chunk_bytes).unwrap();
+            let m = Matrix::upload_split(ctx, &table, vocab, width, format, storage, chunk_bytes).unwrap();
             let idb = ctx.upload(&ids).unwrap();
             let out = ctx.scratch(ids.len() * width).unwrap();
             let mut rec = Recorder::new(ctx);
@@ -24,7 +24,7 @@ fn embedding_gather_every_format_split() {
             let want: Vec<f32> =
                 ids.iter().flat_map(|&i| stored[i as usize * width..(i as usize + 1) * width].to_vec()).collect();
             assert_close(
-                &format!("embedding {vocab}x{width} {format:?} chunks={}", m.chunks.len()),
+                &format!("embedding {vocab}x{width} {format:?} in {storage:?} chunks={}", m.chunks.len()),
                 &ctx.read(&out, 0, want.len()).unwrap(),
                 &want,
                 0.0,
@@ -33,7 +33,8 @@ fn embedding_gather_every_format_split() {
     }
 }
 
-/// The 32000 x 4096 f16 table (250 MiB) exceeds lavapipe's 128 MiB binding and is split.
+/// The 32000 x 4096 f16 table (250 MiB) exceeds lavapipe's 128 MiB binding and is split (in
+/// the policy's storage).
 #[test]
 fn embedding_7b_table_is_split() {
     let ctx = ctx();

@@ -1,17 +1,18 @@
 use ragdrive::gpu::policy::BROADCAST_MIN_SUBGROUP;
-use ragdrive::gpu::shaders::{MATMUL_WEIGHT_VARIANTS, WEIGHT_VARIANTS};
-use ragdrive::gpu::{F16Loads, KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat};
+use ragdrive::gpu::shaders::{F16_NATIVE_VARIANT, MATMUL_WEIGHT_VARIANTS, WEIGHT_VARIANTS};
+use ragdrive::gpu::{F16Loads, KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat, WeightStorage};
 use ragdrive::kernels::matmul::linear_with;
 use ragdrive::kernels::{Matrix, Rows};
 
 use crate::common::*;
 
-/// One matmul on the GPU: x [m, k] read at `x_offset`, w [n, k] in `format` uploaded in
-/// chunks of at most `chunk_bytes`, y written into rows `y_stride` apart starting at
+/// One matmul on the GPU: x [m, k] read at `x_offset`, w [n, k] in `format` uploaded into
+/// `storage` in chunks of at most `chunk_bytes`, y written into rows `y_stride` apart starting at
 /// `y_offset` of a buffer that holds `y0` (kept around the view; added to with `accumulate`).
 struct Case<'a> {
     policy: KernelPolicy,
     format: WeightFormat,
+    storage: WeightStorage,
     x: &'a [f32],
     w: &'a [f32],
     bias: Option<&'a [f32]>,
@@ -28,7 +29,7 @@ impl Case<'_> {
     fn run(&self) -> Vec<f32> {
         let ctx = ctx();
         let (m, n, k) = self.shape;
-        let wm = Matrix::upload_split(ctx, self.w, n, k, self.format, self.chunk_bytes).unwrap();
+        let wm = Matrix::upload_split(ctx, self.w, n, k, self.format, self.storage, self.chunk_bytes).unwrap();
         let mut x = vec![0.5f32; self.x_offset];
         x.extend_from_slice(self.x);
         let xb = ctx.upload(&x).unwrap();
@@ -57,14 +58,20 @@ impl Case<'_> {
     }
 
     fn check(&self, what: &str) {
-        assert_close(&format!("{what} {:?} {:?}", self.format, self.policy), &self.run(), &self.want(), 1e-5);
+        assert_close(
+            &format!("{what} {:?} in {:?} {:?}", self.format, self.storage, self.policy),
+            &self.run(),
+            &self.want(),
+            1e-5,
+        );
     }
 }
 
-/// A dense case: y [m, n] from zeros, one chunk, no offsets.
+/// A dense case: y [m, n] from zeros, one chunk, no offsets, weights read by `loader` under
+/// `policy`.
 fn dense<'a>(
     policy: KernelPolicy,
-    format: WeightFormat,
+    loader: Loader,
     x: &'a [f32],
     w: &'a [f32],
     bias: Option<&'a [f32]>,
@@ -72,8 +79,9 @@ fn dense<'a>(
     y0: &'a [f32],
 ) -> Case<'a> {
     Case {
-        policy,
-        format,
+        policy: KernelPolicy { f16_loads: loader.f16_loads, ..policy },
+        format: loader.format,
+        storage: loader.storage,
         x,
         w,
         bias,
@@ -117,45 +125,66 @@ fn policies() -> Vec<KernelPolicy> {
         .collect()
 }
 
-/// The weight loaders this adapter runs, as (storage format, f16 loads) with the
-/// policy's choice of loader: every format (f16 through `unpack2x16float`), and f16 read as
-/// f16 where the device has SHADER_F16 (lavapipe offers it).
-fn loaders() -> Vec<(WeightFormat, F16Loads)> {
-    let mut l: Vec<_> = WeightFormat::ALL.iter().map(|&f| (f, F16Loads::Unpack)).collect();
+/// One way the kernels read weights: a format in a storage, f16 loaded as the policy says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Loader {
+    format: WeightFormat,
+    storage: WeightStorage,
+    f16_loads: F16Loads,
+}
+
+impl Loader {
+    /// The loader variant the kernels run for it.
+    fn variant(&self) -> &'static str {
+        KernelPolicy { f16_loads: self.f16_loads, ..ctx().policy }.weight_variant(self.format, self.storage)
+    }
+}
+
+/// The weight loaders this adapter runs: every format in buffers and, where the adapter's
+/// textures are wide enough, in textures (f16 through `unpack2x16float`), and f16 read as
+/// f16 from buffers where the device has SHADER_F16 (lavapipe offers both).
+fn loaders() -> Vec<Loader> {
+    let mut l: Vec<Loader> = storages()
+        .iter()
+        .flat_map(|&storage| {
+            WeightFormat::ALL.iter().map(move |&format| Loader { format, storage, f16_loads: F16Loads::Unpack })
+        })
+        .collect();
     if ctx().adapter.shader_f16 {
-        l.push((WeightFormat::F16, F16Loads::Native));
+        l.push(Loader { format: WeightFormat::F16, storage: WeightStorage::Buffer, f16_loads: F16Loads::Native });
     }
     l
 }
 
-/// CI runs on lavapipe, whose subgroups have 8 lanes and which offers SHADER_F16: the
-/// broadcast family and the native f16 loader must be among the tested ones there rather
-/// than skipped.
+/// CI runs on lavapipe, whose subgroups have 8 lanes, which offers SHADER_F16 and whose
+/// textures are 16384 texels a side: the broadcast family, the native f16 loader and
+/// texture weights must be among the tested ones there rather than skipped.
 #[test]
-fn lavapipe_tests_the_broadcast_family_and_native_f16() {
+fn lavapipe_tests_the_broadcast_family_native_f16_and_textures() {
     if ctx().adapter.name.contains("llvmpipe") {
         assert!(families().contains(&KernelFamily::Broadcast), "adapter {:?}", ctx().adapter);
-        assert!(loaders().contains(&(WeightFormat::F16, F16Loads::Native)), "adapter {:?}", ctx().adapter);
+        let variants: Vec<&str> = loaders().iter().map(Loader::variant).collect();
+        assert!(variants.contains(&F16_NATIVE_VARIANT), "{variants:?}");
+        assert!(variants.contains(&"q4_0_texture"), "{variants:?}");
     }
 }
 
-/// The formats the tests run are exactly the weight variants the kernels are compiled in,
-/// and on an adapter with SHADER_F16 the loaders they run are the matmuls' variants.
+/// The loaders the tests run are exactly the variants the kernels are compiled in, on an
+/// adapter with SHADER_F16 and wide textures (elsewhere a subset of them).
 #[test]
-fn every_weight_variant_is_a_tested_format() {
-    let formats: Vec<&str> = WeightFormat::ALL.iter().map(|f| f.variant_name()).collect();
-    let variants: Vec<&str> = WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
-    assert_eq!(formats, variants);
-    if ctx().adapter.shader_f16 {
-        let mut run: Vec<&str> = loaders()
-            .iter()
-            .map(|&(format, f16_loads)| KernelPolicy { f16_loads, ..ctx().policy }.weight_variant(format))
-            .collect();
-        let mut compiled: Vec<&str> = MATMUL_WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
-        run.sort_unstable();
+fn every_weight_variant_is_a_tested_loader() {
+    let mut run: Vec<&str> = loaders().iter().map(Loader::variant).collect();
+    run.sort_unstable();
+    let compiled: Vec<&str> = MATMUL_WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
+    if ctx().adapter.shader_f16 && ctx().max_texture_words() > 0 {
+        let mut compiled = compiled.clone();
         compiled.sort_unstable();
         assert_eq!(run, compiled);
     }
+    assert!(run.iter().all(|v| compiled.contains(v)), "{run:?} against {compiled:?}");
+    // The other weight readers (embedding, top-k) compile every loader but the native one.
+    let others: Vec<&str> = WEIGHT_VARIANTS.iter().map(|v| v.name).collect();
+    assert_eq!(others, compiled.iter().copied().filter(|&v| v != F16_NATIVE_VARIANT).collect::<Vec<_>>());
 }
 
 /// Sizes 1, primes, non-multiples of every tile (4, 16, 32, 64) and of the 32-value blocks
@@ -192,11 +221,10 @@ fn matmul_awkward_shapes_all_variants() {
         let w = rng.vec(n * k, 1.0);
         let b = rng.vec(n, 1.0);
         let y0 = vec![0.0; m * n];
-        for (format, f16_loads) in loaders() {
+        for loader in loaders() {
             for bias in [None, Some(b.as_slice())] {
                 for policy in policies() {
-                    let policy = KernelPolicy { f16_loads, ..policy };
-                    let case = dense(policy, format, &x, &w, bias, (m, n, k), &y0);
+                    let case = dense(policy, loader, &x, &w, bias, (m, n, k), &y0);
                     case.check(&format!("matmul {m}x{n}x{k} bias={}", bias.is_some()));
                 }
             }
@@ -223,11 +251,11 @@ fn matvec_awkward_shapes_every_reduction_and_format() {
         let b = rng.vec(n, 1.0);
         let y0 = rng.vec(n, 1.0);
         let accumulate = case_no % 2 == 1;
-        for (format, f16_loads) in loaders() {
+        for loader in loaders() {
             for bias in [None, Some(b.as_slice())] {
                 for matvec in reductions() {
-                    let policy = KernelPolicy { matvec, f16_loads, ..ctx().policy };
-                    let case = Case { accumulate, ..dense(policy, format, &x, &w, bias, (1, n, k), &y0) };
+                    let policy = KernelPolicy { matvec, ..ctx().policy };
+                    let case = Case { accumulate, ..dense(policy, loader, &x, &w, bias, (1, n, k), &y0) };
                     case.check(&format!("matvec 1x{n}x{k} bias={} add={accumulate}", bias.is_some()));
                 }
             }
@@ -246,17 +274,12 @@ fn matmul_split_weights_and_offsets() {
     let b = rng.vec(n, 1.0);
     let (y_offset, y_stride) = (13, n + 9);
     let y0 = rng.vec(y_offset + m * y_stride, 1.0);
-    for (format, f16_loads) in loaders() {
+    for loader in loaders() {
         for policy in policies() {
             for rows_m in [1, m] {
                 for accumulate in [false, true] {
                     let case = Case {
-                        policy: KernelPolicy { f16_loads, ..policy },
-                        format,
                         x: &x[..rows_m * k],
-                        w: &w,
-                        bias: Some(&b),
-                        shape: (rows_m, n, k),
                         // ~10 rows per chunk: 21 chunks
                         chunk_bytes: 10 * 40 * 4,
                         x_offset: 3,
@@ -264,6 +287,7 @@ fn matmul_split_weights_and_offsets() {
                         y_offset,
                         y_stride,
                         accumulate,
+                        ..dense(policy, loader, &x, &w, Some(&b), (rows_m, n, k), &y0)
                     };
                     case.check(&format!("split matmul m={rows_m} add={accumulate}"));
                 }
@@ -284,10 +308,9 @@ fn matmul_f16_against_f32_weights() {
         let want = linear(&x, &w, None, m, n, k);
         let y0 = vec![0.0; m * n];
         for policy in policies() {
-            for (_, f16_loads) in loaders().into_iter().filter(|&(f, _)| f == WeightFormat::F16) {
-                let policy = KernelPolicy { f16_loads, ..policy };
-                let got = dense(policy, WeightFormat::F16, &x, &w, None, (m, n, k), &y0).run();
-                assert_close(&format!("f16 vs f32 weights m={m} {policy:?}"), &got, &want, 2e-3);
+            for loader in loaders().into_iter().filter(|l| l.format == WeightFormat::F16) {
+                let got = dense(policy, loader, &x, &w, None, (m, n, k), &y0).run();
+                assert_close(&format!("f16 vs f32 weights m={m} {loader:?} {policy:?}"), &got, &want, 2e-3);
             }
         }
     }
@@ -313,7 +336,9 @@ fn matmul_7b_shapes() {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 0.05);
         let y0 = vec![0.0; m * n];
-        dense(ctx().policy, format, &x, &w, None, (m, n, k), &y0).check(&format!("7B matmul {m}x{n}x{k}"));
+        let policy = ctx().policy;
+        let loader = Loader { format, storage: policy.weight_storage, f16_loads: policy.f16_loads };
+        dense(policy, loader, &x, &w, None, (m, n, k), &y0).check(&format!("7B matmul {m}x{n}x{k}"));
     }
 }
 
@@ -334,11 +359,47 @@ fn native_f16_loads_match_unpacked_bit_for_bit() {
         let y0 = vec![0.0; m * n];
         for policy in policies() {
             let run = |f16_loads| {
-                dense(KernelPolicy { f16_loads, ..policy }, WeightFormat::F16, &x, &w, None, (m, n, k), &y0).run()
+                let loader = Loader { format: WeightFormat::F16, storage: WeightStorage::Buffer, f16_loads };
+                dense(policy, loader, &x, &w, None, (m, n, k), &y0).run()
             };
             let (native, unpack) = (run(F16Loads::Native), run(F16Loads::Unpack));
             let same = native.iter().zip(&unpack).all(|(a, b)| a.to_bits() == b.to_bits());
             assert!(same, "{m}x{n}x{k} {policy:?}: native and unpacked f16 loads differ");
+        }
+    }
+}
+
+/// A texture holds the same words as a buffer, rows padded to 4 words, so every format,
+/// family and reduction gives the same bits from either: at a 7B decode shape, a block of
+/// prefill rows, and an odd K whose rows are padded in the texture (and split over chunks).
+#[test]
+fn texture_weights_match_buffers_bit_for_bit() {
+    if ctx().max_texture_words() == 0 {
+        return;
+    }
+    let mut rng = Rng::new(7);
+    for (m, n, k) in [(1, 4096, 4096), (19, 300, 4096), (3, 77, 301)] {
+        let x = rng.vec(m * k, 1.0);
+        let w = rng.vec(n * k, 0.05);
+        let y0 = vec![0.0; m * n];
+        // One-row products depend only on the reduction, longer ones only on the family.
+        let policies: Vec<KernelPolicy> = if m == 1 {
+            reductions().into_iter().map(|matvec| KernelPolicy { matvec, ..ctx().policy }).collect()
+        } else {
+            families().into_iter().map(|family| KernelPolicy { family, ..ctx().policy }).collect()
+        };
+        for &format in WeightFormat::ALL {
+            for &policy in &policies {
+                let run = |storage| {
+                    let loader = Loader { format, storage, f16_loads: F16Loads::Unpack };
+                    // 4 (q4_0) to 32 (f32) chunks.
+                    let chunk_bytes = (n * k / 8) as u64;
+                    Case { chunk_bytes, ..dense(policy, loader, &x, &w, None, (m, n, k), &y0) }.run()
+                };
+                let (texture, buffer) = (run(WeightStorage::Texture), run(WeightStorage::Buffer));
+                let same = texture.iter().zip(&buffer).all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "{m}x{n}x{k} {format:?} {policy:?}: texture and buffer weights differ");
+            }
         }
     }
 }

@@ -4,7 +4,8 @@
 //! layout holding the same values ggml's blocks decode to.
 
 use half::f16;
-use ragdrive::gpu::{Recorder, WeightFormat};
+use ragdrive::gpu::texture::texture_bytes;
+use ragdrive::gpu::{Recorder, WeightFormat, WeightStorage};
 use ragdrive::kernels::matmul::linear_with;
 use ragdrive::kernels::quant::{block_value, dequantize_rows, ggml_blocks, pack_rows, quant_bytes, BLOCK};
 use ragdrive::kernels::{Matrix, Rows};
@@ -87,6 +88,14 @@ fn quantised_against_f32_weights() {
         linear_with(&mut rec, &ctx.policy, Rows::dense(&xb, m, k), &wm, None, Rows::dense(&y, m, n), false).unwrap();
         rec.submit().unwrap();
         assert_close(&format!("{format:?} vs f32 weights"), &ctx.read(&y, 0, m * n).unwrap(), &want, rel);
-        assert_eq!(wm.bytes(), (n * format.row_words(k) * 4) as u64, "{format:?}: 8.5 / 4.5 bits per weight");
+        // 8.5 / 4.5 bits per weight: rows of K = 1024 need no padding to 4 words, and a
+        // texture adds only the rest of its last texture row.
+        assert_eq!(wm.stride, format.row_words(k), "{format:?}");
+        let words = n * wm.stride;
+        let bytes = match wm.storage {
+            WeightStorage::Buffer => (words * 4) as u64,
+            WeightStorage::Texture => texture_bytes(words),
+        };
+        assert_eq!(wm.bytes(), bytes, "{format:?} in {:?}: 8.5 / 4.5 bits per weight", wm.storage);
     }
 }

@@ -51,8 +51,8 @@ fn topk_exact_against_f64_brute_force() {
             normalise(&mut q, dim);
             // The kernel reads rows through every weight loader (the memory stores f32).
             let formats = if n * dim <= 1_000_000 { WeightFormat::ALL } else { &WeightFormat::ALL[..1] };
-            for &format in formats {
-                let m = Matrix::upload(ctx, &db, n, dim, format).unwrap();
+            for (&format, storage) in formats.iter().flat_map(|f| storages().into_iter().map(move |s| (f, s))) {
+                let m = Matrix::upload_split(ctx, &db, n, dim, format, storage, ctx.max_binding_bytes()).unwrap();
                 let rows = stored(format, &db, n, dim);
                 let k = 5.min(n);
                 let hits = topk(ctx, &m, &q, k, &[]).unwrap();
@@ -65,7 +65,7 @@ fn topk_exact_against_f64_brute_force() {
                         &idx,
                         &[],
                         1e-6,
-                        &format!("topk n={n} d={dim} {format:?} q={qi}"),
+                        &format!("topk n={n} d={dim} {format:?} in {storage:?} q={qi}"),
                     );
                 }
             }
@@ -84,9 +84,10 @@ fn topk_large_split_f16_exclusions() {
     normalise(&mut q, dim);
     // make query 0 equal to row 77 and exclude it: the self-match must not be returned
     q[..dim].copy_from_slice(&db[77 * dim..78 * dim]);
+    let storage = ctx.policy.weight_storage;
     for (format, chunk) in [(WeightFormat::F32, u64::MAX), (WeightFormat::F32, 40 << 20), (WeightFormat::F16, 16 << 20)]
     {
-        let m = Matrix::upload_split(ctx, &db, n, dim, format, chunk).unwrap();
+        let m = Matrix::upload_split(ctx, &db, n, dim, format, storage, chunk).unwrap();
         let stored = if format == WeightFormat::F16 { round_f16(&db) } else { db.clone() };
         let hits = topk(ctx, &m, &q, 4, &[vec![77], vec![]]).unwrap();
         for (qi, h) in hits.iter().enumerate() {
@@ -120,7 +121,7 @@ fn topk_ties_prefer_lower_index() {
     for i in [1, 700] {
         db[i * dim..(i + 1) * dim].copy_from_slice(&[0.6, 0.8, 0.0, 0.0]);
     }
-    let m = Matrix::upload_split(ctx, &db, 1000, dim, WeightFormat::F32, 100 * 16).unwrap();
+    let m = Matrix::upload_split(ctx, &db, 1000, dim, WeightFormat::F32, ctx.policy.weight_storage, 100 * 16).unwrap();
     let hits = topk(ctx, &m, &[1.0, 0.0, 0.0, 0.0], 5, &[]).unwrap();
     let idx: Vec<usize> = hits[0].iter().map(|h| h.index).collect();
     assert_eq!(idx, vec![3, 10, 500, 1, 700]);

@@ -2,22 +2,23 @@
 // nb = ceil(K / 32) blocks, stored as nb * 4 words of quants in ggml's byte order (byte j of
 // a block holds value j in its low nibble and value j + 16 in its high nibble), then
 // ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for even b), so
-// `stride` = 4 nb + ceil(nb / 2) and nb = 2 stride / 9. A value is (q - 8) * d.
+// `stride` = 4 nb + ceil(nb / 2), padded by at most 3 words (texture rows,
+// src/kernels/matrix.rs), and nb = floor(2 stride / 9) either way. A value is (q - 8) * d.
 // Composed in front of a kernel that reads weights through w1/w4 (`WEIGHT_VARIANTS` in
-// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1).
-@group(0) @binding(1) var<storage, read> w: array<u32>;
+// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1, which the word source
+// composed in front binds: words_buffer.wgsl or words_texture.wgsl).
 
 // The f16 scale of the block holding value k of the row starting at word `base`.
 fn q4_scale(base: u32, stride: u32, k: u32) -> f32 {
     let blocks = (2u * stride) / 9u;
-    let pair = unpack2x16float(w[base + 4u * blocks + k / 64u]);
+    let pair = unpack2x16float(w_word(base + 4u * blocks + k / 64u));
     return select(pair.x, pair.y, ((k >> 5u) & 1u) == 1u);
 }
 
 // The word holding value k's nibble, shifted so that it sits in bits 0..3 (values k + 1,
 // k + 2, k + 3 of the same 4-value group follow in bits 8, 16, 24).
 fn q4_word(base: u32, k: u32) -> u32 {
-    let word = w[base + (k >> 5u) * 4u + ((k & 15u) >> 2u)];
+    let word = w_word(base + (k >> 5u) * 4u + ((k & 15u) >> 2u));
     return word >> (((k >> 4u) & 1u) * 4u);
 }
 
@@ -41,10 +42,10 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
 fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
     let base = row * stride;
     let d = q4_scale(base, stride, k);
-    let first = base + (k >> 5u) * 4u;
+    let words = w_words4(base + (k >> 5u) * 4u);
     var out: array<vec4<f32>, 8>;
     for (var i = 0u; i < 4u; i++) {
-        let v = w[first + i];
+        let v = words[i];
         let bytes = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u);
         out[i] = (vec4<f32>(bytes & vec4<u32>(15u)) - vec4<f32>(8.0)) * d;
         out[i + 4u] = (vec4<f32>((bytes >> vec4<u32>(4u)) & vec4<u32>(15u)) - vec4<f32>(8.0)) * d;

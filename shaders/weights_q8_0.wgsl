@@ -1,15 +1,16 @@
 // Weight loader for ggml q8_0 storage (docs/kernels.md): a row of K values is
 // nb = ceil(K / 32) blocks, stored as nb * 8 words of i8 quants (value k in byte k % 4 of
 // word k / 4), then ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for
-// even b), so `stride` = 8 nb + ceil(nb / 2) and nb = 2 stride / 17. A value is q * d.
+// even b), so `stride` = 8 nb + ceil(nb / 2), padded by at most 3 words (texture rows,
+// src/kernels/matrix.rs), and nb = floor(2 stride / 17) either way. A value is q * d.
 // Composed in front of a kernel that reads weights through w1/w4 (`WEIGHT_VARIANTS` in
-// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1).
-@group(0) @binding(1) var<storage, read> w: array<u32>;
+// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1, which the word source
+// composed in front binds: words_buffer.wgsl or words_texture.wgsl).
 
 // The f16 scale of the block holding value k of the row starting at word `base`.
 fn q8_scale(base: u32, stride: u32, k: u32) -> f32 {
     let blocks = (2u * stride) / 17u;
-    let pair = unpack2x16float(w[base + 8u * blocks + k / 64u]);
+    let pair = unpack2x16float(w_word(base + 8u * blocks + k / 64u));
     return select(pair.x, pair.y, ((k >> 5u) & 1u) == 1u);
 }
 
@@ -17,14 +18,14 @@ fn w1(row: u32, stride: u32, k: u32) -> f32 {
     let base = row * stride;
     // Byte k % 4 moved to the top, then sign-extended back down (no extractBits: MSL 1.x
     // lacks it).
-    let q = (bitcast<i32>(w[base + k / 4u]) << (24u - 8u * (k & 3u))) >> 24u;
+    let q = (bitcast<i32>(w_word(base + k / 4u)) << (24u - 8u * (k & 3u))) >> 24u;
     return f32(q) * q8_scale(base, stride, k);
 }
 
 // Four consecutive values starting at k, a multiple of 4 (so inside one block and one word).
 fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let base = row * stride;
-    let q = bitcast<i32>(w[base + k / 4u]);
+    let q = bitcast<i32>(w_word(base + k / 4u));
     let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
     return vec4<f32>(v) * q8_scale(base, stride, k);
 }
@@ -35,10 +36,14 @@ fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
     let base = row * stride;
     let d = q8_scale(base, stride, k);
     var out: array<vec4<f32>, 8>;
-    for (var g = 0u; g < 8u; g++) {
-        let q = bitcast<i32>(w[base + k / 4u + g]);
-        let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
-        out[g] = vec4<f32>(v) * d;
+    // The block's 8 quant words, 4 at a time (k / 4 is a multiple of 8).
+    for (var h = 0u; h < 2u; h++) {
+        let words = bitcast<vec4<i32>>(w_words4(base + k / 4u + 4u * h));
+        for (var j = 0u; j < 4u; j++) {
+            let q = words[j];
+            let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
+            out[4u * h + j] = vec4<f32>(v) * d;
+        }
     }
     return out;
 }

@@ -2,13 +2,15 @@
 //! `VarBuilder::matrix` loads them) hold on the GPU exactly the words the whole tensor packs
 //! to on the CPU: every format, every stored dtype (F32, F16, BF16 safetensors, and a torch
 //! `.bin` with strided views), rows that are not a multiple of the piece or of the binding
-//! chunk, columns that are not a multiple of 32; random weights the same.
+//! chunk, columns that are not a multiple of 32; random weights the same. Both storages:
+//! buffers, and textures (rows padded to 4 words, texture rows of 16384 words that pieces
+//! do not align with).
 
 mod common;
 use common::{ctx, fixture, scratch};
 
 use half::{bf16, f16};
-use ragdrive::gpu::WeightFormat;
+use ragdrive::gpu::{WeightFormat, WeightStorage};
 use ragdrive::kernels::matrix::pack_f16_rows;
 use ragdrive::kernels::{quant, Matrix};
 use ragdrive::models::var_builder::VarBuilder;
@@ -30,24 +32,40 @@ fn packed_whole(format: WeightFormat, values: &[f32], rows: usize, cols: usize) 
     }
 }
 
-/// Every chunk of `m` holds its rows of `want` (from [`packed_whole`]), word for word.
+/// Every chunk of `m` holds its rows of `want` (from [`packed_whole`]), word for word, each
+/// row followed by zeros up to the matrix's stride (textures pad rows).
 fn assert_holds(m: &Matrix, want: &[u32], what: &str) {
+    let words = m.format.row_words(m.cols);
+    assert_eq!(m.stride, m.storage.row_stride(m.format, m.cols), "{what}: stride");
     let mut rows = 0;
     for chunk in &m.chunks {
         assert_eq!(chunk.row0, rows, "{what}: chunks in order");
-        let got: Vec<u32> = ctx().read(&chunk.buf, 0, chunk.rows * m.stride).unwrap();
-        let want = &want[chunk.row0 * m.stride..(chunk.row0 + chunk.rows) * m.stride];
-        if let Some(i) = got.iter().zip(want).position(|(g, w)| g != w) {
-            panic!("{what}: chunk at row {} differs at word {i}: {:#x} != {:#x}", chunk.row0, got[i], want[i]);
+        let got = chunk.read_words(ctx(), m.stride).unwrap();
+        assert!(got.len() >= chunk.rows * m.stride, "{what}: chunk at row {} holds {} words", chunk.row0, got.len());
+        for r in 0..chunk.rows {
+            let (got, want) = (&got[r * m.stride..(r + 1) * m.stride], &want[(chunk.row0 + r) * words..][..words]);
+            if let Some(i) = got[..words].iter().zip(want).position(|(g, w)| g != w) {
+                panic!("{what}: row {} differs at word {i}: {:#x} != {:#x}", chunk.row0 + r, got[i], want[i]);
+            }
+            assert!(got[words..].iter().all(|&w| w == 0), "{what}: row {} is padded with zeros", chunk.row0 + r);
         }
         rows += chunk.rows;
     }
     assert_eq!(rows, m.rows, "{what}: the chunks cover the matrix");
 }
 
-/// Bytes of `rows` rows of a `cols`-wide matrix in `format`: a chunk limit.
-fn rows_bytes(format: WeightFormat, rows: usize, cols: usize) -> u64 {
-    (rows * format.row_words(cols) * 4) as u64
+/// Bytes of `rows` rows of a `cols`-wide matrix in `format` and `storage`: a chunk limit.
+fn rows_bytes(format: WeightFormat, storage: WeightStorage, rows: usize, cols: usize) -> u64 {
+    (rows * storage.row_stride(format, cols) * 4) as u64
+}
+
+/// The storages the adapter runs: buffers, and textures where they are wide enough.
+fn storages() -> Vec<WeightStorage> {
+    WeightStorage::ALL
+        .iter()
+        .copied()
+        .filter(|&s| s == WeightStorage::Buffer || ctx().max_texture_words() > 0)
+        .collect()
 }
 
 /// `values` stored as `dtype`, and the f32 values they then hold.
@@ -66,22 +84,24 @@ fn stored_as(dtype: Dtype, values: &[f32]) -> (Vec<u8>, Vec<f32>) {
     }
 }
 
-/// Streams `name` of `store` into `format` in chunks of `chunk_rows` rows (the adapter's
-/// limit through `VarBuilder::matrix` where None).
+/// Streams `name` of `store` into `format` in chunks of `chunk_rows` rows in `storage` (the
+/// adapter's limit and the policy's storage through `VarBuilder::matrix` where None).
 fn streamed(
     store: &WeightStore,
     name: &str,
     shape: &[usize],
     format: WeightFormat,
-    chunk_rows: Option<usize>,
+    chunk_rows: Option<(usize, WeightStorage)>,
 ) -> Matrix {
     let (rows, cols) = (shape[0], shape[1..].iter().product());
     match chunk_rows {
         None => VarBuilder::new(ctx(), store, format).matrix(name, shape).unwrap(),
-        Some(n) => Matrix::stream(ctx(), rows, cols, format, rows_bytes(format, n, cols), |row0, out| {
-            store.rows(name, shape, row0, out)
-        })
-        .unwrap(),
+        Some((n, storage)) => {
+            Matrix::stream(ctx(), rows, cols, format, storage, rows_bytes(format, storage, n, cols), |row0, out| {
+                store.rows(name, shape, row0, out)
+            })
+            .unwrap()
+        }
     }
 }
 
@@ -109,9 +129,15 @@ fn safetensors_of_every_dtype_stream_to_the_whole_tensors_words() {
         for (i, (&(rows, cols, chunk_rows), (_, held))) in cases.iter().zip(&stored).enumerate() {
             let (name, shape) = (format!("w{i}"), [rows, cols]);
             for &format in WeightFormat::ALL {
-                let m = streamed(&store, &name, &shape, format, chunk_rows);
-                let what = format!("{dtype:?} {rows}x{cols} as {format:?}, chunks of {chunk_rows:?} rows");
-                assert_holds(&m, &packed_whole(format, held, rows, cols), &what);
+                let ways: Vec<_> = match chunk_rows {
+                    None => vec![None],
+                    Some(n) => storages().into_iter().map(|s| Some((n, s))).collect(),
+                };
+                for way in ways {
+                    let m = streamed(&store, &name, &shape, format, way);
+                    let what = format!("{dtype:?} {rows}x{cols} as {format:?}, chunks of {way:?} rows");
+                    assert_holds(&m, &packed_whole(format, held, rows, cols), &what);
+                }
             }
             // The pages given back are read again from the file.
             store.release(&name, 0..rows);
@@ -135,7 +161,7 @@ fn strided_torch_views_stream_to_the_whole_tensors_words() {
         let (rows, cols) = (shape[0], shape[1..].iter().product());
         let whole = store.f32(name, &shape).unwrap();
         for &format in WeightFormat::ALL {
-            for chunk_rows in [None, Some(3)] {
+            for chunk_rows in [None, Some((3, ctx().policy.weight_storage))] {
                 let m = streamed(&store, name, &shape, format, chunk_rows);
                 let what = format!("{name} {shape:?} as {format:?}, chunks of {chunk_rows:?} rows");
                 assert_holds(&m, &packed_whole(format, &whole, rows, cols), &what);

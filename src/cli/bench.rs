@@ -116,7 +116,7 @@ fn gib(bytes: u64) -> String {
 
 fn print_table(r: &BenchReport) {
     outln!("adapter  {} ({}, {}), driver {}", r.adapter, r.backend, r.device_type, r.driver);
-    outln!("kernels  {}, matvec {}, f16 loads {}", r.kernels, r.matvec, r.f16_loads);
+    outln!("kernels  {}, matvec {}, weights in {}s, f16 loads {}", r.kernels, r.matvec, r.weight_storage, r.f16_loads);
     outln!(
         "model    {}, {} weights, {} of matrices ({} in all), on the GPU in {:.2} s ({:.2} GB/s)",
         r.model,

@@ -133,7 +133,7 @@ impl GpuContext {
             usage: STORAGE,
             mapped_at_creation: false,
         });
-        Ok(StreamedUpload { ctx: self, buffer, len, written: 0, staged: 0 })
+        Ok(StreamedUpload { ctx: self, buffer, len, written: 0, staged: Staged::default() })
     }
 
     /// Overwrites the start of `dst` with `data` (ordered before the next submit).
@@ -160,22 +160,44 @@ impl GpuContext {
     }
 }
 
-/// Bytes [`StreamedUpload`] lets wgpu stage before it submits the copies and waits for them.
+/// Bytes a streamed upload lets wgpu stage before it submits the copies and waits for them.
 const STAGED_BYTES: u64 = 64 << 20;
 
+/// The staging memory of a streamed upload ([`StreamedUpload`], and its texture
+/// counterpart in texture.rs): wgpu copies each `write_buffer` / `write_texture` through a
+/// staging buffer that it frees only once a submission carrying the copy has completed, and
+/// nothing is submitted while a model loads, so the queue is flushed and waited for whenever
+/// [`STAGED_BYTES`] are staged, which bounds that memory.
+#[derive(Default)]
+pub(crate) struct Staged(u64);
+
+impl Staged {
+    /// Counts `bytes` just written through the queue, flushing when the bound is reached.
+    pub(crate) fn add(&mut self, ctx: &GpuContext, bytes: u64) -> Result<()> {
+        self.0 += bytes;
+        if self.0 >= STAGED_BYTES {
+            self.flush(ctx)?;
+        }
+        Ok(())
+    }
+
+    /// Submits the staged copies and waits for them, which frees their staging buffers.
+    pub(crate) fn flush(&mut self, ctx: &GpuContext) -> Result<()> {
+        ctx.queue.submit([]);
+        self.0 = 0;
+        ctx.wait()
+    }
+}
+
 /// A buffer being filled in order from pieces on the host ([`GpuContext::streamed_upload`]),
-/// so that a large weight matrix never needs a host copy of its own size. wgpu copies each
-/// `write_buffer` through a staging buffer that it frees only once a submission carrying the
-/// copy has completed, and nothing is submitted while a model loads: so the queue is flushed
-/// and waited for whenever [`STAGED_BYTES`] are staged, which bounds the staging memory.
+/// so that a large weight matrix never needs a host copy of its own size.
 pub struct StreamedUpload<'a> {
     ctx: &'a GpuContext,
     buffer: wgpu::Buffer,
     /// 4-byte values in the buffer, and those written so far.
     len: usize,
     written: usize,
-    /// Bytes written since the last flush.
-    staged: u64,
+    staged: Staged,
 }
 
 impl StreamedUpload<'_> {
@@ -190,18 +212,7 @@ impl StreamedUpload<'_> {
         let bytes: &[u8] = bytemuck::cast_slice(values);
         self.ctx.queue.write_buffer(&self.buffer, self.written as u64 * 4, bytes);
         self.written += values.len();
-        self.staged += bytes.len() as u64;
-        if self.staged >= STAGED_BYTES {
-            self.flush()?;
-        }
-        Ok(())
-    }
-
-    /// Submits the staged copies and waits for them, which frees their staging buffers.
-    fn flush(&mut self) -> Result<()> {
-        self.ctx.queue.submit([]);
-        self.staged = 0;
-        self.ctx.wait()
+        self.staged.add(self.ctx, bytes.len() as u64)
     }
 
     /// The buffer, once every value has been written (and copied: nothing stays staged).
@@ -209,7 +220,7 @@ impl StreamedUpload<'_> {
         if self.written != self.len {
             bail!("an upload of {} values was finished after {}", self.len, self.written);
         }
-        self.flush()?;
+        self.staged.flush(self.ctx)?;
         Ok(GpuBuffer { buffer: Some(self.buffer), pool: None, len: self.len })
     }
 }

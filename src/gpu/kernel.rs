@@ -138,7 +138,7 @@ pub(crate) use kernel_params;
 
 /// One compiled specialisation of a kernel: WGSL `enable` directives first, then defines,
 /// then prelude files composed before the kernel's own files.
-#[derive(Debug)]
+#[derive(Debug, Clone, Copy)]
 pub struct Variant {
     /// Empty for a kernel's only variant; else appended to the module name (`matmul_f16`).
     pub name: &'static str,

@@ -8,6 +8,7 @@ pub mod pipelines;
 pub mod policy;
 pub mod recorder;
 pub mod shaders;
+pub mod texture;
 pub mod timer;
 
 pub use buffer::{GpuBuffer, ReadBack, StreamedUpload};
@@ -15,4 +16,5 @@ pub use context::{AdapterSummary, GpuContext};
 pub use kernel::{Kernel, KernelModule};
 pub use policy::{AttentionKernel, F16Loads, KernelFamily, KernelPolicy, MatvecReduction};
 pub use recorder::Recorder;
-pub use shaders::WeightFormat;
+pub use shaders::{WeightFormat, WeightStorage};
+pub use texture::{Operand, WeightTexture};

@@ -1,12 +1,13 @@
 //! Which kernel variants run on a context: the kernel family, the matrix-vector reduction,
-//! how f16 weights are loaded and the attention kernel, chosen once when the context is
-//! created from the adapter's device type and features and the environment
-//! (`RAGDRIVE_KERNELS`, `RAGDRIVE_MATVEC`, `RAGDRIVE_F16`, `RAGDRIVE_ATTENTION`;
-//! docs/kernels.md).
+//! where weights are stored and how f16 weights are loaded, and the attention kernel, chosen
+//! once when the context is created from the adapter's device type, features and limits
+//! and the environment (`RAGDRIVE_KERNELS`, `RAGDRIVE_MATVEC`, `RAGDRIVE_WEIGHT_STORAGE`,
+//! `RAGDRIVE_F16`, `RAGDRIVE_ATTENTION`; docs/kernels.md).
 
 use anyhow::{bail, Result};
 
-use super::shaders::{WeightFormat, F16_NATIVE_VARIANT};
+use super::shaders::{WeightFormat, WeightStorage, F16_NATIVE_VARIANT};
+use super::texture::WEIGHT_TEXTURE_WIDTH;
 
 /// Which kernel family to run. Measured on lavapipe: register blocking without barriers is
 /// about 3x faster than shared-memory tiling, and register blocks that share their X values
@@ -68,6 +69,7 @@ pub const TILED_MIN_QUERIES: usize = 8;
 pub struct Overrides {
     pub kernels: Option<String>,
     pub matvec: Option<String>,
+    pub storage: Option<String>,
     pub f16: Option<String>,
     pub attention: Option<String>,
 }
@@ -80,6 +82,9 @@ pub struct AdapterTraits {
     pub subgroup_min_size: Option<u32>,
     /// Whether the device has the SHADER_F16 feature.
     pub shader_f16: bool,
+    /// The device's largest 2-D texture side (weight textures need
+    /// [`WEIGHT_TEXTURE_WIDTH`]).
+    pub max_texture_side: u32,
 }
 
 /// The kernel choices of one context.
@@ -87,6 +92,9 @@ pub struct AdapterTraits {
 pub struct KernelPolicy {
     pub family: KernelFamily,
     pub matvec: MatvecReduction,
+    /// Where weight matrices are uploaded (each matrix records its own, and kernels read it
+    /// through that storage's loader).
+    pub weight_storage: WeightStorage,
     pub f16_loads: F16Loads,
     /// One attention kernel for every shape (`RAGDRIVE_ATTENTION`), else chosen by shape.
     pub forced_attention: Option<AttentionKernel>,
@@ -97,12 +105,14 @@ pub struct KernelPolicy {
 impl KernelPolicy {
     /// The policy for an adapter, with the overrides of the environment:
     /// `RAGDRIVE_KERNELS=broadcast|register|tiled`, `RAGDRIVE_MATVEC=subgroup|tree`,
-    /// `RAGDRIVE_F16=native|unpack` and `RAGDRIVE_ATTENTION=per-query|tiled`.
+    /// `RAGDRIVE_WEIGHT_STORAGE=texture|buffer`, `RAGDRIVE_F16=native|unpack` and
+    /// `RAGDRIVE_ATTENTION=per-query|tiled`.
     pub fn from_env(adapter: AdapterTraits) -> Result<Self> {
         let var = |name| std::env::var(name).ok();
         let overrides = Overrides {
             kernels: var("RAGDRIVE_KERNELS"),
             matvec: var("RAGDRIVE_MATVEC"),
+            storage: var("RAGDRIVE_WEIGHT_STORAGE"),
             f16: var("RAGDRIVE_F16"),
             attention: var("RAGDRIVE_ATTENTION"),
         };
@@ -113,13 +123,14 @@ impl KernelPolicy {
     /// error): on CPU adapters the broadcast family where subgroups have at least
     /// [`BROADCAST_MIN_SUBGROUP`] lanes and register-blocked kernels otherwise, shared-memory
     /// tiling elsewhere; the subgroup matrix-vector reduction where the device has
-    /// subgroups, the tree elsewhere; f16 weights through `unpack2x16float` (native f16
-    /// loads only when asked for, on a device with SHADER_F16).
+    /// subgroups, the tree elsewhere; weights in textures on CPU adapters and in storage
+    /// buffers elsewhere; f16 weights through `unpack2x16float` (native f16 loads only when
+    /// asked for, on a device with SHADER_F16, and from buffers).
     pub fn new(adapter: AdapterTraits, overrides: &Overrides) -> Result<Self> {
-        let AdapterTraits { device_type, subgroup_min_size, shader_f16 } = adapter;
-        let Overrides { kernels, matvec, f16, attention } = overrides;
-        let (kernels, matvec, f16, attention) =
-            (kernels.as_deref(), matvec.as_deref(), f16.as_deref(), attention.as_deref());
+        let AdapterTraits { device_type, subgroup_min_size, shader_f16, max_texture_side } = adapter;
+        let Overrides { kernels, matvec, storage, f16, attention } = overrides;
+        let (kernels, matvec, storage, f16, attention) =
+            (kernels.as_deref(), matvec.as_deref(), storage.as_deref(), f16.as_deref(), attention.as_deref());
         let subgroups = subgroup_min_size.is_some();
         let broadcast_ok = subgroup_min_size.is_some_and(|s| s >= BROADCAST_MIN_SUBGROUP);
         let family = match kernels {
@@ -155,20 +166,40 @@ impl KernelPolicy {
             // SHADER_F16, and a GPU default other than unpack waits for those figures.
             None => F16Loads::Unpack,
         };
+        let textures_fit = max_texture_side >= WEIGHT_TEXTURE_WIDTH;
+        let weight_storage = match storage {
+            Some("texture") if f16_loads == F16Loads::Native => {
+                bail!("RAGDRIVE_WEIGHT_STORAGE=texture and RAGDRIVE_F16=native: native f16 loads read storage buffers; drop one of the two")
+            }
+            Some("texture") if textures_fit => WeightStorage::Texture,
+            Some("texture") => bail!(
+                "RAGDRIVE_WEIGHT_STORAGE=texture needs 2-D textures of {WEIGHT_TEXTURE_WIDTH} texels a side; this adapter's largest is {max_texture_side}: use `buffer`"
+            ),
+            Some("buffer") => WeightStorage::Buffer,
+            Some(other) => bail!("RAGDRIVE_WEIGHT_STORAGE must be `texture` or `buffer`, got `{other}`"),
+            // Texel fetches read weights faster than storage loads on lavapipe (benches/README.md);
+            // on GPUs storage buffers are the measured path until benches/gpu.sh times both.
+            None if device_type == wgpu::DeviceType::Cpu && textures_fit && f16_loads == F16Loads::Unpack => {
+                WeightStorage::Texture
+            }
+            None => WeightStorage::Buffer,
+        };
         let forced_attention = match attention {
             Some("per-query") => Some(AttentionKernel::PerQuery),
             Some("tiled") => Some(AttentionKernel::QueryTiled),
             Some(other) => bail!("RAGDRIVE_ATTENTION must be `per-query` or `tiled`, got `{other}`"),
             None => None,
         };
-        Ok(Self { family, matvec, f16_loads, forced_attention, tiled_min_queries: TILED_MIN_QUERIES })
+        Ok(Self { family, matvec, weight_storage, f16_loads, forced_attention, tiled_min_queries: TILED_MIN_QUERIES })
     }
 
-    /// The weight-loader variant the matmul and matrix-vector kernels run for `format`.
-    pub fn weight_variant(&self, format: WeightFormat) -> &'static str {
-        match (format, self.f16_loads) {
-            (WeightFormat::F16, F16Loads::Native) => F16_NATIVE_VARIANT,
-            _ => format.variant_name(),
+    /// The weight-loader variant the matmul and matrix-vector kernels run for `format` in
+    /// `storage` (a matrix's own): native f16 loads apply to buffers only, so f16 in a
+    /// texture is always unpacked.
+    pub fn weight_variant(&self, format: WeightFormat, storage: WeightStorage) -> &'static str {
+        match (format, storage, self.f16_loads) {
+            (WeightFormat::F16, WeightStorage::Buffer, F16Loads::Native) => F16_NATIVE_VARIANT,
+            _ => format.loader_name(storage),
         }
     }
 
@@ -189,16 +220,21 @@ mod tests {
 
     fn set(kernels: Option<&str>, matvec: Option<&str>, attention: Option<&str>) -> Overrides {
         let own = |v: Option<&str>| v.map(str::to_string);
-        Overrides { kernels: own(kernels), matvec: own(matvec), f16: None, attention: own(attention) }
+        Overrides { kernels: own(kernels), matvec: own(matvec), attention: own(attention), ..Default::default() }
     }
 
     fn f16(value: &str) -> Overrides {
         Overrides { f16: Some(value.to_string()), ..Default::default() }
     }
 
-    /// An adapter of `device_type` with subgroups of `subgroup_min_size` lanes and SHADER_F16.
+    fn storage(value: &str) -> Overrides {
+        Overrides { storage: Some(value.to_string()), ..Default::default() }
+    }
+
+    /// An adapter of `device_type` with subgroups of `subgroup_min_size` lanes, SHADER_F16
+    /// and lavapipe's 16384-texel textures.
     fn adapter(device_type: DeviceType, subgroup_min_size: Option<u32>) -> AdapterTraits {
-        AdapterTraits { device_type, subgroup_min_size, shader_f16: true }
+        AdapterTraits { device_type, subgroup_min_size, shader_f16: true, max_texture_side: 16384 }
     }
 
     fn policy(device_type: DeviceType, subgroups: Option<u32>, overrides: &Overrides) -> Result<KernelPolicy> {
@@ -212,6 +248,7 @@ mod tests {
         assert_eq!(cpu.family, KernelFamily::Broadcast);
         assert_eq!(cpu.matvec, MatvecReduction::Subgroup);
         assert_eq!(cpu.f16_loads, F16Loads::Unpack);
+        assert_eq!(cpu.weight_storage, WeightStorage::Texture);
         // Subgroups narrower than the broadcast step, or none: register blocks.
         let narrow = policy(DeviceType::Cpu, Some(4), &none).unwrap();
         assert_eq!((narrow.family, narrow.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Subgroup));
@@ -221,21 +258,49 @@ mod tests {
         for gpu in [DeviceType::DiscreteGpu, DeviceType::IntegratedGpu, DeviceType::VirtualGpu] {
             let p = policy(gpu, Some(32), &none).unwrap();
             assert_eq!((p.family, p.f16_loads), (KernelFamily::Tiled, F16Loads::Unpack));
+            assert_eq!(p.weight_storage, WeightStorage::Buffer);
         }
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES - 1), AttentionKernel::PerQuery);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES), AttentionKernel::QueryTiled);
     }
 
     #[test]
-    fn native_f16_loads_change_only_the_f16_loader() {
+    fn native_f16_loads_change_only_the_f16_buffer_loader() {
         let native = policy(DeviceType::DiscreteGpu, Some(32), &f16("native")).unwrap();
         let unpack = policy(DeviceType::DiscreteGpu, Some(32), &f16("unpack")).unwrap();
-        assert_eq!(native.weight_variant(WeightFormat::F16), F16_NATIVE_VARIANT);
-        assert_eq!(unpack.weight_variant(WeightFormat::F16), "f16");
-        for &format in WeightFormat::ALL.iter().filter(|&&f| f != WeightFormat::F16) {
-            assert_eq!(native.weight_variant(format), format.variant_name());
-            assert_eq!(unpack.weight_variant(format), format.variant_name());
+        assert_eq!(native.weight_variant(WeightFormat::F16, WeightStorage::Buffer), F16_NATIVE_VARIANT);
+        assert_eq!(unpack.weight_variant(WeightFormat::F16, WeightStorage::Buffer), "f16");
+        for &format in WeightFormat::ALL {
+            assert_eq!(
+                native.weight_variant(format, WeightStorage::Texture),
+                format.loader_name(WeightStorage::Texture)
+            );
+            if format != WeightFormat::F16 {
+                assert_eq!(native.weight_variant(format, WeightStorage::Buffer), format.variant_name());
+            }
+            for &storage in WeightStorage::ALL {
+                assert_eq!(unpack.weight_variant(format, storage), format.loader_name(storage));
+            }
         }
+    }
+
+    #[test]
+    fn weight_textures_default_on_cpu_adapters_where_they_fit() {
+        let none = Overrides::default();
+        let small = AdapterTraits { max_texture_side: 2048, ..adapter(DeviceType::Cpu, Some(8)) };
+        assert_eq!(KernelPolicy::new(small, &none).unwrap().weight_storage, WeightStorage::Buffer);
+        // Native f16 loads read buffers, so asking for them moves the default storage there.
+        assert_eq!(policy(DeviceType::Cpu, Some(8), &f16("native")).unwrap().weight_storage, WeightStorage::Buffer);
+        let gpu_textures = policy(DeviceType::DiscreteGpu, Some(32), &storage("texture")).unwrap();
+        assert_eq!(gpu_textures.weight_storage, WeightStorage::Texture);
+        assert_eq!(policy(DeviceType::Cpu, Some(8), &storage("buffer")).unwrap().weight_storage, WeightStorage::Buffer);
+        let e = KernelPolicy::new(small, &storage("texture")).unwrap_err().to_string();
+        assert!(e.contains("4096 texels") && e.contains("2048") && e.contains("`buffer`"), "{e}");
+        let both = Overrides { storage: Some("texture".into()), f16: Some("native".into()), ..Default::default() };
+        let e = policy(DeviceType::Cpu, Some(8), &both).unwrap_err().to_string();
+        assert!(e.contains("RAGDRIVE_WEIGHT_STORAGE=texture") && e.contains("RAGDRIVE_F16=native"), "{e}");
+        let e = policy(DeviceType::Cpu, Some(8), &storage("image")).unwrap_err().to_string();
+        assert!(e.contains("RAGDRIVE_WEIGHT_STORAGE") && e.contains("`image`"), "{e}");
     }
 
     #[test]

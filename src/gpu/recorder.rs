@@ -1,6 +1,6 @@
 //! Records many dispatches into one command buffer and submits them together, so a whole
 //! forward step is one submit. Kernel parameters go into a uniform arena written just
-//! before the submit. Dispatches name their bindings; the recorder maps them to the slots of
+//! before the submit. Dispatches name their bindings (buffers, or weight textures); the recorder maps them to the slots of
 //! the kernel's declaration and computes the workgroup grid from the entry's tile.
 
 use anyhow::{anyhow, bail, Result};
@@ -8,6 +8,7 @@ use anyhow::{anyhow, bail, Result};
 use super::buffer::{GpuBuffer, ReadBack};
 use super::context::GpuContext;
 use super::kernel::{Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PARAMS_SLOT};
+use super::texture::Operand;
 use super::timer::PassQueries;
 
 /// Uniform bytes per dispatch (each parameter block starts on a 256-byte boundary).
@@ -134,6 +135,19 @@ impl<'a> Recorder<'a> {
         buffers: &[(&str, &GpuBuffer)],
         extent: impl Into<Extent>,
     ) -> Result<()> {
+        let operands: Vec<(&str, Operand)> = buffers.iter().map(|&(name, buf)| (name, Operand::Buffer(buf))).collect();
+        self.dispatch_operands(module, entry, params, &operands, extent)
+    }
+
+    /// [`Recorder::dispatch`] with operands that may be weight textures as well as buffers.
+    pub fn dispatch_operands<P: KernelParams>(
+        &mut self,
+        module: impl Into<KernelModule>,
+        entry: &str,
+        params: &P,
+        operands: &[(&str, Operand)],
+        extent: impl Into<Extent>,
+    ) -> Result<()> {
         let module = module.into();
         let kernel = module.kernel;
         let entry =
@@ -141,14 +155,15 @@ impl<'a> Recorder<'a> {
         if P::LAYOUT != kernel.params {
             bail!("kernel `{}` entry `{}`: parameters of another layout", kernel.name, entry.name);
         }
-        let missing = module.variant.features() - self.ctx.device.features();
-        if !missing.is_empty() {
+        let needs = module.variant.features();
+        if !needs.is_empty() && !self.ctx.device.features().contains(needs) {
             bail!(
-                "shader module `{}` needs the device feature(s) {missing:?}, which this device lacks (for f16 weights: RAGDRIVE_F16=unpack)",
-                module.name()
+                "shader module `{}` needs the device feature(s) {:?}, which this device lacks (for f16 weights: RAGDRIVE_F16=unpack)",
+                module.name(),
+                needs - self.ctx.device.features()
             );
         }
-        let slots = bind_slots(kernel, entry, buffers)?;
+        let slots = bind_slots(kernel, entry, operands)?;
         let workgroups = workgroups(kernel, entry, extent.into())?;
         let pipeline = self.ctx.pipeline(module, entry);
         let (arena, offset) = self.push_params(bytemuck::bytes_of(params));
@@ -161,9 +176,7 @@ impl<'a> Recorder<'a> {
             }),
         }];
         entries.extend(
-            slots
-                .iter()
-                .map(|(slot, buf)| wgpu::BindGroupEntry { binding: *slot, resource: buf.raw().as_entire_binding() }),
+            slots.iter().map(|(slot, operand)| wgpu::BindGroupEntry { binding: *slot, resource: operand.resource() }),
         );
         let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(entry.name),

@@ -2,12 +2,13 @@
 //! `enable` directives, a block of compile-time defines, then the variant's prelude files,
 //! then the kernel's own files, in that order (docs/kernels.md).
 //!
-//! Weight formats are preludes: a kernel that reads weights through `w1` / `w4` (embedding,
-//! top-k) is compiled once per entry of [`WEIGHT_VARIANTS`], the matmuls once per entry of
-//! [`MATMUL_WEIGHT_VARIANTS`], with the loader composed in front, so the kernel body exists
-//! once and the storage format is a specialisation.
+//! Weight formats and storages are preludes: a kernel that reads weights through `w1` /
+//! `w4` (embedding, top-k) is compiled once per entry of [`WEIGHT_VARIANTS`], the matmuls
+//! once per entry of [`MATMUL_WEIGHT_VARIANTS`], with the word source and the loader
+//! composed in front, so the kernel body exists once and the storage is a specialisation.
 
 use super::kernel::Variant;
+use super::texture::WEIGHT_TEXTURE_WIDTH;
 
 /// One WGSL file of `shaders/`, embedded at build time.
 #[derive(Debug, Clone, Copy)]
@@ -156,17 +157,92 @@ impl WeightFormat {
     }
 }
 
-/// Each format's loader (`w1` / `w4` / `w_block` over the binding `w` at slot 1), composed
-/// in front of a kernel that reads weights.
-const F32_LOADER: Variant =
-    Variant::prelude(WeightFormat::F32.variant_name(), &[wgsl!("weights_f32.wgsl"), wgsl!("weights_block_by_w4.wgsl")]);
-const F16_LOADER: Variant =
-    Variant::prelude(WeightFormat::F16.variant_name(), &[wgsl!("weights_f16.wgsl"), wgsl!("weights_block_by_w4.wgsl")]);
-const Q8_0_LOADER: Variant = Variant::prelude(WeightFormat::Q8_0.variant_name(), &[wgsl!("weights_q8_0.wgsl")]);
-const Q4_0_LOADER: Variant = Variant::prelude(WeightFormat::Q4_0.variant_name(), &[wgsl!("weights_q4_0.wgsl")]);
+/// Where a weight matrix's words live on the device: the word source a loader reads them
+/// through (words_buffer.wgsl or words_texture.wgsl).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum WeightStorage {
+    /// A storage buffer per chunk, rows `WeightFormat::row_words` apart.
+    Buffer,
+    /// An rgba32uint texture per chunk, rows padded to a multiple of 4 words
+    /// (src/gpu/texture.rs): on lavapipe texel fetches read weights faster than storage
+    /// loads (docs/lavapipe.md).
+    Texture,
+}
 
-/// The variant name of the f16 loader that reads the same words as `vec2<f16>` (shader-f16;
-/// [`crate::gpu::KernelPolicy::weight_variant`] picks it).
+impl WeightStorage {
+    pub const ALL: &'static [WeightStorage] = &[Self::Buffer, Self::Texture];
+
+    /// The name in `RAGDRIVE_WEIGHT_STORAGE`, benchmark output and descriptions.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Self::Buffer => "buffer",
+            Self::Texture => "texture",
+        }
+    }
+
+    /// Row stride in words of `cols` values of `format` in this storage.
+    pub const fn row_stride(self, format: WeightFormat, cols: usize) -> usize {
+        let words = format.row_words(cols);
+        match self {
+            Self::Buffer => words,
+            Self::Texture => words.next_multiple_of(4),
+        }
+    }
+}
+
+impl WeightFormat {
+    /// The name of the loader variant (in [`WEIGHT_VARIANTS`]) that reads this format from
+    /// `storage`: the format's own name for buffers, with `_texture` for textures.
+    pub const fn loader_name(self, storage: WeightStorage) -> &'static str {
+        match (storage, self) {
+            (WeightStorage::Buffer, _) => self.variant_name(),
+            (WeightStorage::Texture, Self::F32) => "f32_texture",
+            (WeightStorage::Texture, Self::F16) => "f16_texture",
+            (WeightStorage::Texture, Self::Q8_0) => "q8_0_texture",
+            (WeightStorage::Texture, Self::Q4_0) => "q4_0_texture",
+        }
+    }
+}
+
+/// Each format's loader (`w1` / `w4` / `w_block`) in front of which a word source
+/// (`w_word` / `w_words2` / `w_words4` over the binding `w` at slot 1) is composed: one
+/// variant per (storage, format), composed in front of a kernel that reads weights.
+macro_rules! loader {
+    ($format:expr, $storage:expr, $($file:literal),+) => {
+        match $storage {
+            WeightStorage::Buffer => Variant::prelude(
+                $format.loader_name($storage),
+                &[wgsl!("words_buffer.wgsl"), $(wgsl!($file)),+],
+            ),
+            WeightStorage::Texture => Variant {
+                name: $format.loader_name($storage),
+                enables: &[],
+                defines: &[Define::u32("W_TEXTURE_WIDTH", WEIGHT_TEXTURE_WIDTH)],
+                prelude: &[wgsl!("words_texture.wgsl"), $(wgsl!($file)),+],
+            },
+        }
+    };
+}
+
+const F32_LOADERS: [Variant; 2] = [
+    loader!(WeightFormat::F32, WeightStorage::Buffer, "weights_f32.wgsl", "weights_block_by_w4.wgsl"),
+    loader!(WeightFormat::F32, WeightStorage::Texture, "weights_f32.wgsl", "weights_block_by_w4.wgsl"),
+];
+const F16_LOADERS: [Variant; 2] = [
+    loader!(WeightFormat::F16, WeightStorage::Buffer, "weights_f16.wgsl", "weights_block_by_w4.wgsl"),
+    loader!(WeightFormat::F16, WeightStorage::Texture, "weights_f16.wgsl", "weights_block_by_w4.wgsl"),
+];
+const Q8_0_LOADERS: [Variant; 2] = [
+    loader!(WeightFormat::Q8_0, WeightStorage::Buffer, "weights_q8_0.wgsl"),
+    loader!(WeightFormat::Q8_0, WeightStorage::Texture, "weights_q8_0.wgsl"),
+];
+const Q4_0_LOADERS: [Variant; 2] = [
+    loader!(WeightFormat::Q4_0, WeightStorage::Buffer, "weights_q4_0.wgsl"),
+    loader!(WeightFormat::Q4_0, WeightStorage::Texture, "weights_q4_0.wgsl"),
+];
+
+/// The variant name of the f16 loader that reads the same words from a storage buffer as
+/// `vec2<f16>` (shader-f16; [`crate::gpu::KernelPolicy::weight_variant`] picks it).
 pub const F16_NATIVE_VARIANT: &str = "f16_native";
 const F16_NATIVE_LOADER: Variant = Variant::prelude_enabling(
     F16_NATIVE_VARIANT,
@@ -174,28 +250,47 @@ const F16_NATIVE_LOADER: Variant = Variant::prelude_enabling(
     &[wgsl!("weights_f16_native.wgsl"), wgsl!("weights_block_by_w4.wgsl")],
 );
 
-/// One variant per weight format, for the kernels that read weights outside the matmuls
-/// (embedding, top-k): the format's loader composed in front of the kernel.
-pub const WEIGHT_VARIANTS: &[Variant] = &[F32_LOADER, F16_LOADER, Q8_0_LOADER, Q4_0_LOADER];
+/// One variant per weight format and storage, for the kernels that read weights outside
+/// the matmuls (embedding, top-k): the word source and the format's loader composed in
+/// front of the kernel.
+pub const WEIGHT_VARIANTS: &[Variant] = &[
+    F32_LOADERS[0],
+    F16_LOADERS[0],
+    Q8_0_LOADERS[0],
+    Q4_0_LOADERS[0],
+    F32_LOADERS[1],
+    F16_LOADERS[1],
+    Q8_0_LOADERS[1],
+    Q4_0_LOADERS[1],
+];
 
-/// The matmul and matrix-vector kernels' variants: one per weight format and the native
-/// f16 loader, which the kernel policy runs for f16 weights where the device has SHADER_F16.
-pub const MATMUL_WEIGHT_VARIANTS: &[Variant] = &[F32_LOADER, F16_LOADER, F16_NATIVE_LOADER, Q8_0_LOADER, Q4_0_LOADER];
+/// The matmul and matrix-vector kernels' variants: [`WEIGHT_VARIANTS`] and the native f16
+/// loader, which the kernel policy runs for f16 weights in buffers where the device has
+/// SHADER_F16.
+pub const MATMUL_WEIGHT_VARIANTS: &[Variant] = &[
+    F32_LOADERS[0],
+    F16_LOADERS[0],
+    Q8_0_LOADERS[0],
+    Q4_0_LOADERS[0],
+    F32_LOADERS[1],
+    F16_LOADERS[1],
+    Q8_0_LOADERS[1],
+    Q4_0_LOADERS[1],
+    F16_NATIVE_LOADER,
+];
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// The matmuls' loaders are every format's, in order, and the native f16 one: a format
-    /// added to one list only is caught here.
+    /// The matmuls' loaders are the other kernels' and the native f16 one, which are every
+    /// (format, storage) pair's: a loader added to one list only is caught here.
     #[test]
-    fn matmul_variants_are_the_formats_and_native_f16() {
+    fn matmul_variants_are_the_weight_variants_and_native_f16() {
         let names = |variants: &[Variant]| variants.iter().map(|v| v.name).collect::<Vec<_>>();
         let mut want = names(WEIGHT_VARIANTS);
-        want.insert(2, F16_NATIVE_VARIANT);
+        want.push(F16_NATIVE_VARIANT);
         assert_eq!(names(MATMUL_WEIGHT_VARIANTS), want);
-        let formats: Vec<_> = WeightFormat::ALL.iter().map(|f| f.variant_name()).collect();
-        assert_eq!(names(WEIGHT_VARIANTS), formats);
     }
 
     #[test]

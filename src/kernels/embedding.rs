@@ -22,7 +22,7 @@ kernel_params! {
 }
 
 /// The gather over tokens * width output values, 64 per workgroup, one variant per weight
-/// format (the table is `w`).
+/// format and storage (the table is `w`).
 pub const EMBEDDING: Kernel = Kernel {
     name: "embedding",
     sources: &[wgsl!("embedding.wgsl")],
@@ -56,11 +56,11 @@ pub fn embedding(
             ids_offset: u32_of(ids_offset, "ids offset")?,
             ..Default::default()
         };
-        rec.dispatch(
-            EMBEDDING.variant(table.format.variant_name()),
+        rec.dispatch_operands(
+            EMBEDDING.variant(table.format.loader_name(table.storage)),
             "embedding",
             &params,
-            &[("w", &chunk.buf), ("ids", ids), ("out", out)],
+            &[("w", chunk.operand()), ("ids", ids.into()), ("out", out.into())],
             tokens * table.cols,
         )?;
     }

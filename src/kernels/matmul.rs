@@ -143,7 +143,7 @@ pub fn linear_with(
     }
     let dummy = rec.ctx().dummy();
     let (kernel, entry) = entry_point(policy, x.rows, w.cols);
-    let module = kernel.variant(policy.weight_variant(w.format));
+    let module = kernel.variant(policy.weight_variant(w.format, w.storage));
     for chunk in &w.chunks {
         let n = chunk.rows;
         let params = Params {
@@ -160,11 +160,11 @@ pub fn linear_with(
             accumulate: accumulate as u32,
             ..Default::default()
         };
-        rec.dispatch(
+        rec.dispatch_operands(
             module,
             entry,
             &params,
-            &[("w", &chunk.buf), ("x", x.buf), ("bias", bias.unwrap_or(dummy)), ("y", y.buf)],
+            &[("w", chunk.operand()), ("x", x.buf.into()), ("bias", bias.unwrap_or(dummy).into()), ("y", y.buf.into())],
             [n, x.rows],
         )?;
     }

@@ -96,7 +96,7 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
     let cand_index = ctx.upload(&vec![u32::MAX; n_queries * cand_stride])?;
     let q_buf = ctx.upload(queries)?;
     let excl_buf = ctx.upload(&excl)?;
-    let module = TOPK.variant(db.format.variant_name());
+    let module = TOPK.variant(db.format.loader_name(db.storage));
     let mut rec = Recorder::new(ctx);
     let mut cand_offset = 0;
     for (chunk, &t) in db.chunks.iter().zip(&threads) {
@@ -114,16 +114,16 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
             threads: u32_of(t, "threads")?,
             ..Default::default()
         };
-        rec.dispatch(
+        rec.dispatch_operands(
             module,
             "topk_candidates",
             &params,
             &[
-                ("w", &chunk.buf),
-                ("queries", &q_buf),
-                ("exclude", &excl_buf),
-                ("cand_score", &cand_score),
-                ("cand_index", &cand_index),
+                ("w", chunk.operand()),
+                ("queries", (&q_buf).into()),
+                ("exclude", (&excl_buf).into()),
+                ("cand_score", (&cand_score).into()),
+                ("cand_index", (&cand_index).into()),
             ],
             [t, n_queries],
         )?;

@@ -65,10 +65,12 @@ pub struct BenchReport {
     pub driver: String,
     pub backend: String,
     pub device_type: String,
-    /// The kernel policy's choices: family, matrix-vector reduction, f16 loads (Debug names).
+    /// The kernel policy's choices: family, matrix-vector reduction, f16 loads (Debug names),
+    /// weight storage (`buffer` or `texture`).
     pub kernels: String,
     pub matvec: String,
     pub f16_loads: String,
+    pub weight_storage: &'static str,
     /// Whether the device has SHADER_F16 (`RAGDRIVE_F16=native` can run).
     pub shader_f16: bool,
     /// The model directory, or `random <shape>`.
@@ -226,6 +228,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         kernels: format!("{:?}", ctx.policy.family),
         matvec: format!("{:?}", ctx.policy.matvec),
         f16_loads: format!("{:?}", ctx.policy.f16_loads),
+        weight_storage: ctx.policy.weight_storage.name(),
         shader_f16: ctx.device.features().contains(wgpu::Features::SHADER_F16),
         model: loaded.name.clone(),
         weights: format.variant_name(),

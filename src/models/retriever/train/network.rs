@@ -11,10 +11,11 @@ use anyhow::{bail, Context, Result};
 use super::super::config::RetrieverConfig;
 use super::super::embed::check_rows;
 use super::super::params::{param_specs, RetrieverParams};
-use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat};
+use crate::gpu::{GpuBuffer, GpuContext, Recorder, WeightFormat, WeightStorage};
 use crate::kernels::elementwise::unary;
 use crate::kernels::l2norm::{l2_normalize, l2_normalize_backward};
 use crate::kernels::matmul::linear;
+use crate::kernels::matrix::ChunkWords;
 use crate::kernels::norm::layer_norm;
 use crate::kernels::train::adam::{adam_step, Adam, AdamBuffers};
 use crate::kernels::train::column_sums::column_sums;
@@ -85,8 +86,17 @@ struct GpuParam {
 
 impl GpuParam {
     fn new(ctx: &GpuContext, name: &str, data: &[f32], rows: usize, cols: usize) -> Result<Self> {
-        let value =
-            Matrix::upload(ctx, data, rows, cols, WeightFormat::F32).with_context(|| format!("uploading `{name}`"))?;
+        // In a buffer whatever the policy: the optimiser updates the values in place.
+        let value = Matrix::upload_split(
+            ctx,
+            data,
+            rows,
+            cols,
+            WeightFormat::F32,
+            WeightStorage::Buffer,
+            ctx.max_binding_bytes(),
+        )
+        .with_context(|| format!("uploading `{name}`"))?;
         if value.chunks.len() != 1 {
             bail!("parameter `{name}` ({} bytes) does not fit one storage binding of this adapter; training needs each tensor in one", value.bytes());
         }
@@ -95,7 +105,10 @@ impl GpuParam {
     }
 
     fn buf(&self) -> &GpuBuffer {
-        &self.value.chunks[0].buf
+        match &self.value.chunks[0].words {
+            ChunkWords::Buffer(buf) => buf,
+            ChunkWords::Texture(_) => unreachable!("parameters are uploaded as buffers"),
+        }
     }
 }
 
