@@ -6,7 +6,10 @@
 
 use std::time::Instant;
 
-use ragdrive::gpu::{F16Loads, GpuContext, KernelPolicy, MatvecReduction, Recorder, WeightFormat, WeightStorage};
+use ragdrive::gpu::policy::X_UNIFORM_BYTES;
+use ragdrive::gpu::{
+    F16Loads, GpuContext, KernelPolicy, MatvecInput, MatvecReduction, Recorder, WeightFormat, WeightStorage,
+};
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul_rows};
 use ragdrive::kernels::matmul::{linear, linear_with};
@@ -66,7 +69,9 @@ fn bench_matmul(ctx: &GpuContext) {
         });
         for format in [WeightFormat::F32, WeightFormat::F16] {
             let wm = Matrix::upload(ctx, &w, n, k, format).unwrap();
-            let xb = ctx.upload(&x).unwrap();
+            // Pooled, as the engine's activations are (the decode rows bind it as a uniform).
+            let xb = ctx.scratch(m * k).unwrap();
+            ctx.write(&xb, 0, &x).unwrap();
             let y = ctx.scratch(m * n).unwrap();
             let gpu_s = time(reps, || {
                 let mut rec = Recorder::new(ctx);
@@ -86,16 +91,18 @@ fn bench_matmul(ctx: &GpuContext) {
 }
 
 /// What the matrix-vector benchmark alternates for `format`: each weight storage the
-/// adapter takes, each reduction it offers and, for f16 weights in buffers on an adapter
-/// with shader-f16, both f16 loads; as (name, policy, storage).
+/// adapter takes, each input binding (storage, and uniform where the adapter allows 64 KiB
+/// ones), each reduction it offers and, for f16 weights in buffers on an adapter with
+/// shader-f16, both f16 loads; as (name, policy, storage).
 fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, KernelPolicy, WeightStorage)> {
-    let mut storages = vec![WeightStorage::Buffer];
-    if ctx.max_texture_words() > 0 {
-        storages.push(WeightStorage::Texture);
-    }
+    let storages = ctx.weight_storages();
     let mut reductions = vec![("tree", MatvecReduction::Tree)];
     if ctx.adapter.subgroup {
         reductions.insert(0, ("subgroup", MatvecReduction::Subgroup));
+    }
+    let mut inputs = vec![("x storage", MatvecInput::Storage)];
+    if ctx.limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES {
+        inputs.push(("x uniform", MatvecInput::Uniform));
     }
     let mut choices = Vec::new();
     for &storage in &storages {
@@ -104,10 +111,17 @@ fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, Kernel
         } else {
             vec![("", F16Loads::Unpack)]
         };
-        for (reduction, matvec) in &reductions {
-            for (load, f16_loads) in &loads {
-                let policy = KernelPolicy { matvec: *matvec, f16_loads: *f16_loads, ..ctx.policy };
-                choices.push((format!("{} {reduction}{load}", storage.name()), policy, storage));
+        for (input, matvec_input) in &inputs {
+            for (reduction, matvec) in &reductions {
+                for (load, f16_loads) in &loads {
+                    let policy = KernelPolicy {
+                        matvec: *matvec,
+                        matvec_input: *matvec_input,
+                        f16_loads: *f16_loads,
+                        ..ctx.policy
+                    };
+                    choices.push((format!("{} {input} {reduction}{load}", storage.name()), policy, storage));
+                }
             }
         }
     }
@@ -125,17 +139,22 @@ fn bench_matvec(ctx: &GpuContext) {
         for format in [WeightFormat::F16, WeightFormat::Q8_0, WeightFormat::Q4_0, WeightFormat::F32] {
             let choices = matvec_choices(ctx, format);
             let w = rand_vec(n * k, 2);
-            let matrices: Vec<Matrix> = choices
-                .iter()
-                .map(|&(_, _, storage)| {
-                    Matrix::upload_split(ctx, &w, n, k, format, storage, ctx.max_binding_bytes()).unwrap()
+            let matrices: Vec<(WeightStorage, Matrix)> = ctx
+                .weight_storages()
+                .into_iter()
+                .map(|storage| {
+                    (storage, Matrix::upload_split(ctx, &w, n, k, format, storage, ctx.max_binding_bytes()).unwrap())
                 })
                 .collect();
-            let xb = ctx.upload(&rand_vec(k, 1)).unwrap();
+            let matrix = |storage| &matrices.iter().find(|(s, _)| *s == storage).expect("uploaded").1;
+            // A pooled buffer, as decode's inputs are: it holds a uniform binding.
+            let xb = ctx.scratch(k).unwrap();
+            ctx.write(&xb, 0, &rand_vec(k, 1)).unwrap();
             let y = ctx.scratch(n).unwrap();
             let mut gbs = vec![Vec::new(); choices.len()];
             for _ in 0..5 {
-                for (i, ((_, policy, _), wm)) in choices.iter().zip(&matrices).enumerate() {
+                for (i, (_, policy, storage)) in choices.iter().enumerate() {
+                    let wm = matrix(*storage);
                     let s = time(3, || {
                         let mut rec = Recorder::new(ctx);
                         linear_with(&mut rec, policy, Rows::dense(&xb, 1, k), wm, None, Rows::dense(&y, 1, n), false)

@@ -8,14 +8,10 @@ use ragdrive::kernels::quant;
 mod shared;
 pub use shared::{assert_close, ctx, fixture};
 
-/// The weight storages this adapter runs: buffers, and textures where its textures are
-/// wide enough (lavapipe's are).
+/// The weight storages this adapter runs (textures where they are wide enough: lavapipe's
+/// are).
 pub fn storages() -> Vec<WeightStorage> {
-    let mut s = vec![WeightStorage::Buffer];
-    if ctx().max_texture_words() > 0 {
-        s.push(WeightStorage::Texture);
-    }
-    s
+    ctx().weight_storages()
 }
 
 /// xorshift64*: deterministic test data without a dependency.

@@ -75,12 +75,13 @@ fn contract_errors(src: KernelModule) -> Vec<String> {
         if resource.name != binding.name {
             error(format!("slot {} is `{}` in the WGSL, declared `{}`", binding.slot, resource.name, binding.name));
         }
-        let access = match binding.access {
-            Access::Read => StorageAccess::LOAD,
-            Access::ReadWrite => StorageAccess::LOAD | StorageAccess::STORE,
+        let space = match binding.access {
+            Access::Read => AddressSpace::Storage { access: StorageAccess::LOAD },
+            Access::ReadWrite => AddressSpace::Storage { access: StorageAccess::LOAD | StorageAccess::STORE },
+            Access::Uniform => AddressSpace::Uniform,
         };
-        // A read binding may be a weight texture instead (words_texture.wgsl): a
-        // `texture_2d<u32>`, which the recorder binds a weight texture's view to.
+        // The weights `w` of a texture variant are a `texture_2d<u32>` instead
+        // (words_texture.wgsl), which the recorder binds a weight texture's view to.
         let weight_texture = TypeInner::Image {
             dim: ImageDimension::D2,
             arrayed: false,
@@ -88,8 +89,9 @@ fn contract_errors(src: KernelModule) -> Vec<String> {
         };
         let is_texture = resource.space == AddressSpace::Handle
             && module.types[module.global_variables[resource.handle].ty].inner == weight_texture;
-        let texture_ok = is_texture && binding.access == Access::Read;
-        if resource.space != (AddressSpace::Storage { access }) && !texture_ok {
+        let texture_ok =
+            is_texture && binding.access == Access::Read && binding.name == "w" && name.ends_with("_texture");
+        if resource.space != space && !texture_ok {
             error(format!("`{}` is {:?} in the WGSL, declared {:?}", binding.name, resource.space, binding.access));
         }
     }

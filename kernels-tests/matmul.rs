@@ -1,7 +1,10 @@
 use ragdrive::gpu::policy::BROADCAST_MIN_SUBGROUP;
+use ragdrive::gpu::policy::X_UNIFORM_BYTES;
 use ragdrive::gpu::shaders::{F16_NATIVE_VARIANT, MATMUL_WEIGHT_VARIANTS, WEIGHT_VARIANTS};
-use ragdrive::gpu::{F16Loads, KernelFamily, KernelPolicy, MatvecReduction, Recorder, WeightFormat, WeightStorage};
-use ragdrive::kernels::matmul::linear_with;
+use ragdrive::gpu::{
+    F16Loads, KernelFamily, KernelPolicy, MatvecInput, MatvecReduction, Recorder, WeightFormat, WeightStorage,
+};
+use ragdrive::kernels::matmul::{linear_with, uniform_x};
 use ragdrive::kernels::{Matrix, Rows};
 
 use crate::common::*;
@@ -32,11 +35,17 @@ impl Case<'_> {
         let wm = Matrix::upload_split(ctx, self.w, n, k, self.format, self.storage, self.chunk_bytes).unwrap();
         let mut x = vec![0.5f32; self.x_offset];
         x.extend_from_slice(self.x);
+        // Long enough for a uniform binding of a row (the pooled buffers decode uses are).
+        x.resize(x.len().max(X_UNIFORM_BYTES as usize / 4), 0.5);
         let xb = ctx.upload(&x).unwrap();
         let bb = self.bias.map(|b| ctx.upload(b).unwrap());
         let y = ctx.upload(self.y0).unwrap();
         let xv = Rows { buf: &xb, offset: self.x_offset, rows: m, stride: k };
         let yv = Rows { buf: &y, offset: self.y_offset, rows: m, stride: self.y_stride };
+        // A row that fits a uniform binding reads it where the policy says so (and never
+        // falls back to storage unnoticed here).
+        let uniform = self.policy.matvec_input == MatvecInput::Uniform && m == 1 && k <= 16000;
+        assert_eq!(uniform_x(ctx, &self.policy, xv, k).is_some(), uniform, "uniform x for {m}x{n}x{k}");
         let mut rec = Recorder::new(ctx);
         linear_with(&mut rec, &self.policy, xv, &wm, bb.as_ref(), yv, self.accumulate).unwrap();
         rec.submit().unwrap();
@@ -116,13 +125,30 @@ fn families() -> Vec<KernelFamily> {
     f
 }
 
-/// Every family with every matrix-vector reduction.
-fn policies() -> Vec<KernelPolicy> {
+/// Where the matrix-vector kernels read x from on this adapter: storage everywhere, and a
+/// uniform binding where the adapter allows one of 64 KiB (lavapipe does).
+fn inputs() -> Vec<MatvecInput> {
+    let mut i = vec![MatvecInput::Storage];
+    if ctx().limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES {
+        i.push(MatvecInput::Uniform);
+    }
+    i
+}
+
+/// The policies that differ for a matmul of `m` rows: one-row products (the matrix-vector
+/// kernels) depend only on the reduction and the input, longer ones only on the family.
+fn policies_for(m: usize) -> Vec<KernelPolicy> {
     let base = ctx().policy;
-    families()
-        .iter()
-        .flat_map(|&family| reductions().into_iter().map(move |matvec| KernelPolicy { family, matvec, ..base }))
-        .collect()
+    if m == 1 {
+        reductions()
+            .into_iter()
+            .flat_map(|matvec| {
+                inputs().into_iter().map(move |matvec_input| KernelPolicy { matvec, matvec_input, ..base })
+            })
+            .collect()
+    } else {
+        families().into_iter().map(|family| KernelPolicy { family, ..base }).collect()
+    }
 }
 
 /// One way the kernels read weights: a format in a storage, f16 loaded as the policy says.
@@ -223,7 +249,7 @@ fn matmul_awkward_shapes_all_variants() {
         let y0 = vec![0.0; m * n];
         for loader in loaders() {
             for bias in [None, Some(b.as_slice())] {
-                for policy in policies() {
+                for policy in policies_for(m) {
                     let case = dense(policy, loader, &x, &w, bias, (m, n, k), &y0);
                     case.check(&format!("matmul {m}x{n}x{k} bias={}", bias.is_some()));
                 }
@@ -253,8 +279,7 @@ fn matvec_awkward_shapes_every_reduction_and_format() {
         let accumulate = case_no % 2 == 1;
         for loader in loaders() {
             for bias in [None, Some(b.as_slice())] {
-                for matvec in reductions() {
-                    let policy = KernelPolicy { matvec, ..ctx().policy };
+                for policy in policies_for(1) {
                     let case = Case { accumulate, ..dense(policy, loader, &x, &w, bias, (1, n, k), &y0) };
                     case.check(&format!("matvec 1x{n}x{k} bias={} add={accumulate}", bias.is_some()));
                 }
@@ -275,8 +300,8 @@ fn matmul_split_weights_and_offsets() {
     let (y_offset, y_stride) = (13, n + 9);
     let y0 = rng.vec(y_offset + m * y_stride, 1.0);
     for loader in loaders() {
-        for policy in policies() {
-            for rows_m in [1, m] {
+        for rows_m in [1, m] {
+            for policy in policies_for(rows_m) {
                 for accumulate in [false, true] {
                     let case = Case {
                         x: &x[..rows_m * k],
@@ -307,7 +332,7 @@ fn matmul_f16_against_f32_weights() {
         let x = rng.vec(m * k, 1.0);
         let want = linear(&x, &w, None, m, n, k);
         let y0 = vec![0.0; m * n];
-        for policy in policies() {
+        for policy in policies_for(m) {
             for loader in loaders().into_iter().filter(|l| l.format == WeightFormat::F16) {
                 let got = dense(policy, loader, &x, &w, None, (m, n, k), &y0).run();
                 assert_close(&format!("f16 vs f32 weights m={m} {loader:?} {policy:?}"), &got, &want, 2e-3);
@@ -357,7 +382,7 @@ fn native_f16_loads_match_unpacked_bit_for_bit() {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 0.05);
         let y0 = vec![0.0; m * n];
-        for policy in policies() {
+        for policy in policies_for(m) {
             let run = |f16_loads| {
                 let loader = Loader { format: WeightFormat::F16, storage: WeightStorage::Buffer, f16_loads };
                 dense(policy, loader, &x, &w, None, (m, n, k), &y0).run()
@@ -382,14 +407,8 @@ fn texture_weights_match_buffers_bit_for_bit() {
         let x = rng.vec(m * k, 1.0);
         let w = rng.vec(n * k, 0.05);
         let y0 = vec![0.0; m * n];
-        // One-row products depend only on the reduction, longer ones only on the family.
-        let policies: Vec<KernelPolicy> = if m == 1 {
-            reductions().into_iter().map(|matvec| KernelPolicy { matvec, ..ctx().policy }).collect()
-        } else {
-            families().into_iter().map(|family| KernelPolicy { family, ..ctx().policy }).collect()
-        };
         for &format in WeightFormat::ALL {
-            for &policy in &policies {
+            for policy in policies_for(m) {
                 let run = |storage| {
                     let loader = Loader { format, storage, f16_loads: F16Loads::Unpack };
                     // 4 (q4_0) to 32 (f32) chunks.
@@ -400,6 +419,35 @@ fn texture_weights_match_buffers_bit_for_bit() {
                 let same = texture.iter().zip(&buffer).all(|(a, b)| a.to_bits() == b.to_bits());
                 assert!(same, "{m}x{n}x{k} {format:?} {policy:?}: texture and buffer weights differ");
             }
+        }
+    }
+}
+
+/// Under a uniform input, a row whose 64 KiB binding would run past its buffer (a small
+/// buffer here, not pooled) is read from storage instead, with the same result; so is a
+/// row longer than the binding holds.
+#[test]
+fn matvec_uniform_input_falls_back_to_storage() {
+    if !inputs().contains(&MatvecInput::Uniform) {
+        return;
+    }
+    let ctx = ctx();
+    let mut rng = Rng::new(8);
+    for (n, k, x_offset) in [(33, 4100, 5), (9, 20000, 0)] {
+        let x = rng.vec(x_offset + k, 1.0);
+        let w = rng.vec(n * k, 1.0);
+        let xb = ctx.upload(&x).unwrap();
+        let xv = Rows { buf: &xb, offset: x_offset, rows: 1, stride: k };
+        let wm = Matrix::upload(ctx, &w, n, k, WeightFormat::F16).unwrap();
+        let y = ctx.zeros(n).unwrap();
+        for matvec in reductions() {
+            let policy = KernelPolicy { matvec, matvec_input: MatvecInput::Uniform, ..ctx.policy };
+            assert!(uniform_x(ctx, &policy, xv, k).is_none(), "1x{n}x{k} would bind as a uniform");
+            let mut rec = Recorder::new(ctx);
+            linear_with(&mut rec, &policy, xv, &wm, None, Rows::dense(&y, 1, n), false).unwrap();
+            rec.submit().unwrap();
+            let want = linear(&x[x_offset..], &stored(WeightFormat::F16, &w, n, k), None, 1, n, k);
+            assert_close(&format!("fallback 1x{n}x{k} {matvec:?}"), &ctx.read(&y, 0, n).unwrap(), &want, 1e-5);
         }
     }
 }

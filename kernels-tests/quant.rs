@@ -92,10 +92,10 @@ fn quantised_against_f32_weights() {
         // texture adds only the rest of its last texture row.
         assert_eq!(wm.stride, format.row_words(k), "{format:?}");
         let words = n * wm.stride;
-        let bytes = match wm.storage {
+        let bytes = match wm.storage() {
             WeightStorage::Buffer => (words * 4) as u64,
             WeightStorage::Texture => texture_bytes(words),
         };
-        assert_eq!(wm.bytes(), bytes, "{format:?} in {:?}: 8.5 / 4.5 bits per weight", wm.storage);
+        assert_eq!(wm.bytes(), bytes, "{format:?} in {:?}: 8.5 / 4.5 bits per weight", wm.storage());
     }
 }

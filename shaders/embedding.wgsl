@@ -1,6 +1,7 @@
 // Embedding gather: out[t, :] = table[ids[ids_offset + t], :] for the ids that fall in this dispatch's
-// row-chunk [row0, row0 + rows) of a table that may be split over several buffers.
-// The table loader (w1, binding 1) is the weight format's (weights_*.wgsl).
+// row-chunk [row0, row0 + rows) of a table that may be split over several chunks.
+// The table loader (w1) is the weight format's (weights_*.wgsl), over the word source that
+// binds the chunk at slot 1 (a buffer or a texture: words_*.wgsl).
 struct Params {
     tokens: u32,
     width: u32,

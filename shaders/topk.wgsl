@@ -1,5 +1,6 @@
 // Exact cosine top-k over a matrix of unit-norm embeddings, in two phases.
-// The row loader (w1/w4, binding 1) is the storage format's (weights_*.wgsl).
+// The row loader (w1/w4) is the storage format's (weights_*.wgsl), over the word source
+// that binds the chunk at slot 1 (a buffer or a texture: words_*.wgsl).
 // Order: higher score first; equal scores: lower global index first.
 // Phase 1 (topk_candidates): each invocation scans `rows_per_thread` rows of one chunk for
 // one query (wg.y = query) and writes its own top-k into the candidate buffer at

@@ -7,13 +7,13 @@ fn w_word(i: u32) -> u32 {
     return w[i];
 }
 
-// Words i and i + 1 (the loaders ask for even i only, which the texture source relies on).
+// Words i and i + 1, at any i (the loaders ask for even i wherever the row stride is a
+// multiple of 4 words, which it always is in textures: words_texture.wgsl relies on that).
 fn w_words2(i: u32) -> vec2<u32> {
     return vec2<u32>(w[i], w[i + 1u]);
 }
 
-// Words i .. i + 3 (the loaders ask for i a multiple of 4 within a row whose stride is a
-// multiple of 4 words, which the texture source relies on).
+// Words i .. i + 3, at any i (a multiple of 4 wherever the row stride is one).
 fn w_words4(i: u32) -> vec4<u32> {
     return vec4<u32>(w[i], w[i + 1u], w[i + 2u], w[i + 3u]);
 }

@@ -36,7 +36,7 @@ fn packed_whole(format: WeightFormat, values: &[f32], rows: usize, cols: usize) 
 /// row followed by zeros up to the matrix's stride (textures pad rows).
 fn assert_holds(m: &Matrix, want: &[u32], what: &str) {
     let words = m.format.row_words(m.cols);
-    assert_eq!(m.stride, m.storage.row_stride(m.format, m.cols), "{what}: stride");
+    assert_eq!(m.stride, m.storage().row_stride(m.format, m.cols), "{what}: stride");
     let mut rows = 0;
     for chunk in &m.chunks {
         assert_eq!(chunk.row0, rows, "{what}: chunks in order");
@@ -57,15 +57,6 @@ fn assert_holds(m: &Matrix, want: &[u32], what: &str) {
 /// Bytes of `rows` rows of a `cols`-wide matrix in `format` and `storage`: a chunk limit.
 fn rows_bytes(format: WeightFormat, storage: WeightStorage, rows: usize, cols: usize) -> u64 {
     (rows * storage.row_stride(format, cols) * 4) as u64
-}
-
-/// The storages the adapter runs: buffers, and textures where they are wide enough.
-fn storages() -> Vec<WeightStorage> {
-    WeightStorage::ALL
-        .iter()
-        .copied()
-        .filter(|&s| s == WeightStorage::Buffer || ctx().max_texture_words() > 0)
-        .collect()
 }
 
 /// `values` stored as `dtype`, and the f32 values they then hold.
@@ -131,7 +122,7 @@ fn safetensors_of_every_dtype_stream_to_the_whole_tensors_words() {
             for &format in WeightFormat::ALL {
                 let ways: Vec<_> = match chunk_rows {
                     None => vec![None],
-                    Some(n) => storages().into_iter().map(|s| Some((n, s))).collect(),
+                    Some(n) => ctx().weight_storages().into_iter().map(|s| Some((n, s))).collect(),
                 };
                 for way in ways {
                     let m = streamed(&store, &name, &shape, format, way);

@@ -8,9 +8,14 @@ use anyhow::{anyhow, bail, Result};
 use wgpu::util::DeviceExt;
 
 use super::context::GpuContext;
+use super::policy::{MatvecInput, X_UNIFORM_BYTES};
 
-const STORAGE: wgpu::BufferUsages =
-    wgpu::BufferUsages::STORAGE.union(wgpu::BufferUsages::COPY_SRC).union(wgpu::BufferUsages::COPY_DST);
+/// Every buffer's usages: storage, copies, and uniform, which lets the matrix-vector kernels
+/// bind a range of their input as a uniform (`MatvecInput::Uniform`).
+const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::UNIFORM)
+    .union(wgpu::BufferUsages::COPY_SRC)
+    .union(wgpu::BufferUsages::COPY_DST);
 
 /// Free buffers by thread and byte size (sizes are rounded up to a power of two, at least
 /// 256 B). A buffer may be dropped while a recording that uses it is still unsubmitted; it
@@ -87,10 +92,16 @@ impl GpuContext {
     }
 
     /// A scratch buffer of `len` 4-byte values from the pool (contents undefined).
+    /// Under a uniform matrix-vector input, pooled buffers hold at least one such binding, so
+    /// that the activations decode feeds the matrix-vector kernels (all pooled) bind as one.
     pub fn scratch(&self, len: usize) -> Result<GpuBuffer> {
         let bytes = (len.max(1) as u64) * 4;
         self.check_size(bytes, "a scratch buffer")?;
-        Ok(GpuBuffer { buffer: Some(self.pool.take(&self.device, bytes)), pool: Some(self.pool.clone()), len })
+        let alloc = match self.policy.matvec_input {
+            MatvecInput::Uniform => bytes.max(X_UNIFORM_BYTES),
+            MatvecInput::Storage => bytes,
+        };
+        Ok(GpuBuffer { buffer: Some(self.pool.take(&self.device, alloc)), pool: Some(self.pool.clone()), len })
     }
 
     /// A zero-filled buffer of `len` 4-byte values that is not pooled (e.g. a KV cache).

@@ -187,6 +187,7 @@ impl GpuContext {
             subgroup_min_size,
             shader_f16: features.contains(wgpu::Features::SHADER_F16),
             max_texture_side: limits.max_texture_dimension_2d,
+            max_uniform_binding: limits.max_uniform_buffer_binding_size,
         })?;
         let timestamps = features.contains(wgpu::Features::TIMESTAMP_QUERY)
             && std::env::var("RAGDRIVE_GPU_TIMING").map_or(true, |v| v != "0");
@@ -213,13 +214,14 @@ impl GpuContext {
     /// One line saying what the engine runs on and how.
     pub fn describe(&self) -> String {
         format!(
-            "adapter {} `{}` ({}, {}), kernels: {:?}, matvec: {:?}, weights in {}s, f16 weights: {}, timestamps: {}",
+            "adapter {} `{}` ({}, {}), kernels: {:?}, matvec: {:?} from {:?} input, weights in {}s, f16 weights: {}, timestamps: {}",
             self.adapter.index,
             self.adapter.name,
             self.adapter.backend,
             self.adapter.device_type,
             self.policy.family,
             self.policy.matvec,
+            self.policy.matvec_input,
             self.policy.weight_storage.name(),
             match (self.adapter.f16_weights, self.policy.f16_loads) {
                 (false, _) => "unavailable (f32 only)",

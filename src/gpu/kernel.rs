@@ -9,16 +9,19 @@ use super::shaders::{Composition, Define, WgslFile};
 /// Slot of the parameter block (a uniform, `p` in WGSL) in every kernel.
 pub const PARAMS_SLOT: u32 = 0;
 
-/// How an entry point may touch a storage binding.
+/// How an entry point may touch a binding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Access {
-    /// `var<storage, read>`
+    /// `var<storage, read>` (or, for weights, a `texture_2d<u32>`: words_texture.wgsl)
     Read,
     /// `var<storage, read_write>`
     ReadWrite,
+    /// `var<uniform>`: a range of a buffer (x_uniform.wgsl)
+    Uniform,
 }
 
-/// A storage binding: the WGSL variable's name, its slot in bind group 0, its access.
+/// A binding besides the parameter block: the WGSL variable's name, its slot in bind
+/// group 0, its access.
 #[derive(Debug, Clone, Copy)]
 pub struct Binding {
     pub name: &'static str,
@@ -33,6 +36,10 @@ impl Binding {
 
     pub const fn read_write(name: &'static str, slot: u32) -> Self {
         Self { name, slot, access: Access::ReadWrite }
+    }
+
+    pub const fn uniform(name: &'static str, slot: u32) -> Self {
+        Self { name, slot, access: Access::Uniform }
     }
 }
 
@@ -57,7 +64,7 @@ pub struct Entry {
     /// extent divided by the tile, rounded up.
     pub tile: [u32; 2],
     pub grid: Grid,
-    /// The storage bindings the entry point uses (the parameter block is always used).
+    /// The bindings the entry point uses (the parameter block is always used).
     pub bindings: &'static [&'static str],
 }
 

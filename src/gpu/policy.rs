@@ -40,6 +40,20 @@ pub enum MatvecReduction {
     Tree,
 }
 
+/// Where the matrix-vector kernels (one-row matmuls: decode) read their input row from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MatvecInput {
+    /// The input's storage buffer, as every other kernel.
+    Storage,
+    /// A [`X_UNIFORM_BYTES`] uniform binding of the same buffer, where the row fits in one
+    /// from an offset the device's alignment allows (else the storage kernel runs).
+    Uniform,
+}
+
+/// Bytes of the matrix-vector kernels' uniform input binding (`X_UNIFORM_VEC4S` vec4s in
+/// shaders/x_uniform.wgsl): rows of up to 16384 values less the alignment's slack.
+pub const X_UNIFORM_BYTES: u64 = 64 << 10;
+
 /// How the matmul and matrix-vector kernels read f16 weights (the same packed words either
 /// way, so the results are bit for bit the same).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,6 +83,7 @@ pub const TILED_MIN_QUERIES: usize = 8;
 pub struct Overrides {
     pub kernels: Option<String>,
     pub matvec: Option<String>,
+    pub matvec_x: Option<String>,
     pub storage: Option<String>,
     pub f16: Option<String>,
     pub attention: Option<String>,
@@ -85,6 +100,9 @@ pub struct AdapterTraits {
     /// The device's largest 2-D texture side (weight textures need
     /// [`WEIGHT_TEXTURE_WIDTH`]).
     pub max_texture_side: u32,
+    /// The device's largest uniform binding (the uniform matrix-vector input needs
+    /// [`X_UNIFORM_BYTES`]).
+    pub max_uniform_binding: u64,
 }
 
 /// The kernel choices of one context.
@@ -92,6 +110,7 @@ pub struct AdapterTraits {
 pub struct KernelPolicy {
     pub family: KernelFamily,
     pub matvec: MatvecReduction,
+    pub matvec_input: MatvecInput,
     /// Where weight matrices are uploaded (each matrix records its own, and kernels read it
     /// through that storage's loader).
     pub weight_storage: WeightStorage,
@@ -105,13 +124,14 @@ pub struct KernelPolicy {
 impl KernelPolicy {
     /// The policy for an adapter, with the overrides of the environment:
     /// `RAGDRIVE_KERNELS=broadcast|register|tiled`, `RAGDRIVE_MATVEC=subgroup|tree`,
-    /// `RAGDRIVE_WEIGHT_STORAGE=texture|buffer`, `RAGDRIVE_F16=native|unpack` and
+    /// `RAGDRIVE_MATVEC_INPUT=uniform|storage`, `RAGDRIVE_WEIGHT_STORAGE=texture|buffer`, `RAGDRIVE_F16=native|unpack` and
     /// `RAGDRIVE_ATTENTION=per-query|tiled`.
     pub fn from_env(adapter: AdapterTraits) -> Result<Self> {
         let var = |name| std::env::var(name).ok();
         let overrides = Overrides {
             kernels: var("RAGDRIVE_KERNELS"),
             matvec: var("RAGDRIVE_MATVEC"),
+            matvec_x: var("RAGDRIVE_MATVEC_INPUT"),
             storage: var("RAGDRIVE_WEIGHT_STORAGE"),
             f16: var("RAGDRIVE_F16"),
             attention: var("RAGDRIVE_ATTENTION"),
@@ -123,14 +143,21 @@ impl KernelPolicy {
     /// error): on CPU adapters the broadcast family where subgroups have at least
     /// [`BROADCAST_MIN_SUBGROUP`] lanes and register-blocked kernels otherwise, shared-memory
     /// tiling elsewhere; the subgroup matrix-vector reduction where the device has
-    /// subgroups, the tree elsewhere; weights in textures on CPU adapters and in storage
-    /// buffers elsewhere; f16 weights through `unpack2x16float` (native f16 loads only when
-    /// asked for, on a device with SHADER_F16, and from buffers).
+    /// subgroups, the tree elsewhere; on CPU adapters the matrix-vector input through a
+    /// uniform binding and weights in textures, storage buffers for both elsewhere; f16 weights through `unpack2x16float` (native f16 loads only when
+    /// asked for, on a device with SHADER_F16, and from buffers, which then hold the weights).
     pub fn new(adapter: AdapterTraits, overrides: &Overrides) -> Result<Self> {
-        let AdapterTraits { device_type, subgroup_min_size, shader_f16, max_texture_side } = adapter;
-        let Overrides { kernels, matvec, storage, f16, attention } = overrides;
-        let (kernels, matvec, storage, f16, attention) =
-            (kernels.as_deref(), matvec.as_deref(), storage.as_deref(), f16.as_deref(), attention.as_deref());
+        let AdapterTraits { device_type, subgroup_min_size, shader_f16, max_texture_side, max_uniform_binding } =
+            adapter;
+        let Overrides { kernels, matvec, matvec_x, storage, f16, attention } = overrides;
+        let (kernels, matvec, matvec_x, storage, f16, attention) = (
+            kernels.as_deref(),
+            matvec.as_deref(),
+            matvec_x.as_deref(),
+            storage.as_deref(),
+            f16.as_deref(),
+            attention.as_deref(),
+        );
         let subgroups = subgroup_min_size.is_some();
         let broadcast_ok = subgroup_min_size.is_some_and(|s| s >= BROADCAST_MIN_SUBGROUP);
         let family = match kernels {
@@ -155,6 +182,19 @@ impl KernelPolicy {
             Some(other) => bail!("RAGDRIVE_MATVEC must be `subgroup` or `tree`, got `{other}`"),
             None if subgroups => MatvecReduction::Subgroup,
             None => MatvecReduction::Tree,
+        };
+        let uniform_fits = max_uniform_binding >= X_UNIFORM_BYTES;
+        let matvec_input = match matvec_x {
+            Some("uniform") if uniform_fits => MatvecInput::Uniform,
+            Some("uniform") => bail!(
+                "RAGDRIVE_MATVEC_INPUT=uniform needs uniform bindings of {X_UNIFORM_BYTES} bytes; this adapter's largest is {max_uniform_binding}: use `storage`"
+            ),
+            Some("storage") => MatvecInput::Storage,
+            Some(other) => bail!("RAGDRIVE_MATVEC_INPUT must be `uniform` or `storage`, got `{other}`"),
+            // A uniform load is one gather on lavapipe, a storage load a loop over the lanes
+            // (benches/README.md); GPUs keep storage until benches/gpu.sh times both.
+            None if device_type == wgpu::DeviceType::Cpu && uniform_fits => MatvecInput::Uniform,
+            None => MatvecInput::Storage,
         };
         let f16_loads = match f16 {
             Some("native") if shader_f16 => F16Loads::Native,
@@ -190,7 +230,15 @@ impl KernelPolicy {
             Some(other) => bail!("RAGDRIVE_ATTENTION must be `per-query` or `tiled`, got `{other}`"),
             None => None,
         };
-        Ok(Self { family, matvec, weight_storage, f16_loads, forced_attention, tiled_min_queries: TILED_MIN_QUERIES })
+        Ok(Self {
+            family,
+            matvec,
+            matvec_input,
+            weight_storage,
+            f16_loads,
+            forced_attention,
+            tiled_min_queries: TILED_MIN_QUERIES,
+        })
     }
 
     /// The weight-loader variant the matmul and matrix-vector kernels run for `format` in
@@ -231,10 +279,16 @@ mod tests {
         Overrides { storage: Some(value.to_string()), ..Default::default() }
     }
 
-    /// An adapter of `device_type` with subgroups of `subgroup_min_size` lanes, SHADER_F16
-    /// and lavapipe's 16384-texel textures.
+    /// An adapter of `device_type` with subgroups of `subgroup_min_size` lanes, SHADER_F16,
+    /// lavapipe's 16384-texel textures and 64 KiB uniform bindings.
     fn adapter(device_type: DeviceType, subgroup_min_size: Option<u32>) -> AdapterTraits {
-        AdapterTraits { device_type, subgroup_min_size, shader_f16: true, max_texture_side: 16384 }
+        AdapterTraits {
+            device_type,
+            subgroup_min_size,
+            shader_f16: true,
+            max_texture_side: 16384,
+            max_uniform_binding: X_UNIFORM_BYTES,
+        }
     }
 
     fn policy(device_type: DeviceType, subgroups: Option<u32>, overrides: &Overrides) -> Result<KernelPolicy> {
@@ -249,6 +303,7 @@ mod tests {
         assert_eq!(cpu.matvec, MatvecReduction::Subgroup);
         assert_eq!(cpu.f16_loads, F16Loads::Unpack);
         assert_eq!(cpu.weight_storage, WeightStorage::Texture);
+        assert_eq!(cpu.matvec_input, MatvecInput::Uniform);
         // Subgroups narrower than the broadcast step, or none: register blocks.
         let narrow = policy(DeviceType::Cpu, Some(4), &none).unwrap();
         assert_eq!((narrow.family, narrow.matvec), (KernelFamily::RegisterBlocked, MatvecReduction::Subgroup));
@@ -258,7 +313,7 @@ mod tests {
         for gpu in [DeviceType::DiscreteGpu, DeviceType::IntegratedGpu, DeviceType::VirtualGpu] {
             let p = policy(gpu, Some(32), &none).unwrap();
             assert_eq!((p.family, p.f16_loads), (KernelFamily::Tiled, F16Loads::Unpack));
-            assert_eq!(p.weight_storage, WeightStorage::Buffer);
+            assert_eq!((p.weight_storage, p.matvec_input), (WeightStorage::Buffer, MatvecInput::Storage));
         }
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES - 1), AttentionKernel::PerQuery);
         assert_eq!(cpu.attention_kernel(TILED_MIN_QUERIES), AttentionKernel::QueryTiled);
@@ -282,6 +337,23 @@ mod tests {
                 assert_eq!(unpack.weight_variant(format, storage), format.loader_name(storage));
             }
         }
+    }
+
+    #[test]
+    fn uniform_matvec_input_defaults_on_cpu_adapters_where_it_fits() {
+        let input = |traits: AdapterTraits, value: Option<&str>| {
+            let o = Overrides { matvec_x: value.map(str::to_string), ..Default::default() };
+            KernelPolicy::new(traits, &o).map(|p| p.matvec_input)
+        };
+        let small = AdapterTraits { max_uniform_binding: 16 << 10, ..adapter(DeviceType::Cpu, Some(8)) };
+        assert_eq!(input(small, None).unwrap(), MatvecInput::Storage);
+        let gpu = adapter(DeviceType::DiscreteGpu, Some(32));
+        assert_eq!(input(gpu, Some("uniform")).unwrap(), MatvecInput::Uniform);
+        assert_eq!(input(adapter(DeviceType::Cpu, Some(8)), Some("storage")).unwrap(), MatvecInput::Storage);
+        let e = input(small, Some("uniform")).unwrap_err().to_string();
+        assert!(e.contains("65536 bytes") && e.contains("16384") && e.contains("`storage`"), "{e}");
+        let e = input(gpu, Some("push")).unwrap_err().to_string();
+        assert!(e.contains("RAGDRIVE_MATVEC_INPUT") && e.contains("`push`"), "{e}");
     }
 
     #[test]

@@ -1,15 +1,47 @@
 //! Records many dispatches into one command buffer and submits them together, so a whole
 //! forward step is one submit. Kernel parameters go into a uniform arena written just
-//! before the submit. Dispatches name their bindings (buffers, or weight textures); the recorder maps them to the slots of
-//! the kernel's declaration and computes the workgroup grid from the entry's tile.
+//! before the submit. Dispatches name their bindings (buffers, buffer ranges or weight
+//! textures); the recorder maps them to the slots of the kernel's declaration and computes
+//! the workgroup grid from the entry's tile.
 
 use anyhow::{anyhow, bail, Result};
 
 use super::buffer::{GpuBuffer, ReadBack};
 use super::context::GpuContext;
 use super::kernel::{Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PARAMS_SLOT};
-use super::texture::Operand;
+use super::texture::WeightTexture;
 use super::timer::PassQueries;
+
+/// A dispatch's operand at a binding slot.
+#[derive(Clone, Copy)]
+pub enum Operand<'b> {
+    /// A whole storage buffer.
+    Buffer(&'b GpuBuffer),
+    /// A weight texture (words_texture.wgsl).
+    Texture(&'b WeightTexture),
+    /// `bytes` bytes of a buffer from byte `offset`, bound as a uniform (x_uniform.wgsl).
+    Uniform { buf: &'b GpuBuffer, offset: u64, bytes: u64 },
+}
+
+impl<'b> From<&'b GpuBuffer> for Operand<'b> {
+    fn from(buf: &'b GpuBuffer) -> Self {
+        Self::Buffer(buf)
+    }
+}
+
+impl<'b> Operand<'b> {
+    fn resource(self) -> wgpu::BindingResource<'b> {
+        match self {
+            Self::Buffer(buf) => buf.raw().as_entire_binding(),
+            Self::Texture(tex) => wgpu::BindingResource::TextureView(tex.view()),
+            Self::Uniform { buf, offset, bytes } => wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                buffer: buf.raw(),
+                offset,
+                size: wgpu::BufferSize::new(bytes),
+            }),
+        }
+    }
+}
 
 /// Uniform bytes per dispatch (each parameter block starts on a 256-byte boundary).
 const PARAM_BYTES: u64 = 256;
@@ -135,11 +167,11 @@ impl<'a> Recorder<'a> {
         buffers: &[(&str, &GpuBuffer)],
         extent: impl Into<Extent>,
     ) -> Result<()> {
-        let operands: Vec<(&str, Operand)> = buffers.iter().map(|&(name, buf)| (name, Operand::Buffer(buf))).collect();
-        self.dispatch_operands(module, entry, params, &operands, extent)
+        self.record(module.into(), entry, params, buffers, extent.into())
     }
 
-    /// [`Recorder::dispatch`] with operands that may be weight textures as well as buffers.
+    /// [`Recorder::dispatch`] with operands that may be buffer ranges bound as uniforms or
+    /// weight textures as well as buffers.
     pub fn dispatch_operands<P: KernelParams>(
         &mut self,
         module: impl Into<KernelModule>,
@@ -148,7 +180,17 @@ impl<'a> Recorder<'a> {
         operands: &[(&str, Operand)],
         extent: impl Into<Extent>,
     ) -> Result<()> {
-        let module = module.into();
+        self.record(module.into(), entry, params, operands, extent.into())
+    }
+
+    fn record<'b, P: KernelParams, O: Copy + Into<Operand<'b>>>(
+        &mut self,
+        module: KernelModule,
+        entry: &str,
+        params: &P,
+        operands: &[(&str, O)],
+        extent: Extent,
+    ) -> Result<()> {
         let kernel = module.kernel;
         let entry =
             kernel.entry(entry).ok_or_else(|| anyhow!("kernel `{}` has no entry point `{entry}`", kernel.name))?;
@@ -164,7 +206,7 @@ impl<'a> Recorder<'a> {
             );
         }
         let slots = bind_slots(kernel, entry, operands)?;
-        let workgroups = workgroups(kernel, entry, extent.into())?;
+        let workgroups = workgroups(kernel, entry, extent)?;
         let pipeline = self.ctx.pipeline(module, entry);
         let (arena, offset) = self.push_params(bytemuck::bytes_of(params));
         let mut entries = vec![wgpu::BindGroupEntry {
@@ -176,7 +218,9 @@ impl<'a> Recorder<'a> {
             }),
         }];
         entries.extend(
-            slots.iter().map(|(slot, operand)| wgpu::BindGroupEntry { binding: *slot, resource: operand.resource() }),
+            slots
+                .iter()
+                .map(|&(slot, operand)| wgpu::BindGroupEntry { binding: slot, resource: operand.into().resource() }),
         );
         let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(entry.name),

@@ -105,10 +105,12 @@ pub enum WeightFormat {
 }
 
 impl WeightFormat {
-    /// Every format, in the order of [`WEIGHT_VARIANTS`] (the kernel tests run each).
+    /// Every format, in the order of each storage's entries in [`WEIGHT_VARIANTS`] (the
+    /// kernel tests run each in each storage).
     pub const ALL: &'static [WeightFormat] = &[Self::F32, Self::F16, Self::Q8_0, Self::Q4_0];
 
-    /// The name of this format's entry in [`WEIGHT_VARIANTS`] (and on the command line).
+    /// The format's name on the command line, and that of its buffer loader in
+    /// [`WEIGHT_VARIANTS`] ([`WeightFormat::loader_name`]).
     pub const fn variant_name(self) -> &'static str {
         match self {
             Self::F32 => "f32",
@@ -204,42 +206,30 @@ impl WeightFormat {
     }
 }
 
-/// Each format's loader (`w1` / `w4` / `w_block`) in front of which a word source
-/// (`w_word` / `w_words2` / `w_words4` over the binding `w` at slot 1) is composed: one
-/// variant per (storage, format), composed in front of a kernel that reads weights.
-macro_rules! loader {
-    ($format:expr, $storage:expr, $($file:literal),+) => {
-        match $storage {
-            WeightStorage::Buffer => Variant::prelude(
-                $format.loader_name($storage),
+/// A format's loaders (`w1` / `w4` / `w_block`, the format's files) behind each word source
+/// (`w_word` / `w_words2` / `w_words4` over the binding `w` at slot 1): the variants
+/// [buffer, texture] composed in front of a kernel that reads weights.
+macro_rules! loaders {
+    ($format:expr, $($file:literal),+) => {
+        [
+            Variant::prelude(
+                $format.loader_name(WeightStorage::Buffer),
                 &[wgsl!("words_buffer.wgsl"), $(wgsl!($file)),+],
             ),
-            WeightStorage::Texture => Variant {
-                name: $format.loader_name($storage),
+            Variant {
+                name: $format.loader_name(WeightStorage::Texture),
                 enables: &[],
                 defines: &[Define::u32("W_TEXTURE_WIDTH", WEIGHT_TEXTURE_WIDTH)],
                 prelude: &[wgsl!("words_texture.wgsl"), $(wgsl!($file)),+],
             },
-        }
+        ]
     };
 }
 
-const F32_LOADERS: [Variant; 2] = [
-    loader!(WeightFormat::F32, WeightStorage::Buffer, "weights_f32.wgsl", "weights_block_by_w4.wgsl"),
-    loader!(WeightFormat::F32, WeightStorage::Texture, "weights_f32.wgsl", "weights_block_by_w4.wgsl"),
-];
-const F16_LOADERS: [Variant; 2] = [
-    loader!(WeightFormat::F16, WeightStorage::Buffer, "weights_f16.wgsl", "weights_block_by_w4.wgsl"),
-    loader!(WeightFormat::F16, WeightStorage::Texture, "weights_f16.wgsl", "weights_block_by_w4.wgsl"),
-];
-const Q8_0_LOADERS: [Variant; 2] = [
-    loader!(WeightFormat::Q8_0, WeightStorage::Buffer, "weights_q8_0.wgsl"),
-    loader!(WeightFormat::Q8_0, WeightStorage::Texture, "weights_q8_0.wgsl"),
-];
-const Q4_0_LOADERS: [Variant; 2] = [
-    loader!(WeightFormat::Q4_0, WeightStorage::Buffer, "weights_q4_0.wgsl"),
-    loader!(WeightFormat::Q4_0, WeightStorage::Texture, "weights_q4_0.wgsl"),
-];
+const F32_LOADERS: [Variant; 2] = loaders!(WeightFormat::F32, "weights_f32.wgsl", "weights_block_by_w4.wgsl");
+const F16_LOADERS: [Variant; 2] = loaders!(WeightFormat::F16, "weights_f16.wgsl", "weights_block_by_w4.wgsl");
+const Q8_0_LOADERS: [Variant; 2] = loaders!(WeightFormat::Q8_0, "weights_q8_0.wgsl");
+const Q4_0_LOADERS: [Variant; 2] = loaders!(WeightFormat::Q4_0, "weights_q4_0.wgsl");
 
 /// The variant name of the f16 loader that reads the same words from a storage buffer as
 /// `vec2<f16>` (shader-f16; [`crate::gpu::KernelPolicy::weight_variant`] picks it).
@@ -291,6 +281,19 @@ mod tests {
         let mut want = names(WEIGHT_VARIANTS);
         want.push(F16_NATIVE_VARIANT);
         assert_eq!(names(MATMUL_WEIGHT_VARIANTS), want);
+    }
+
+    /// The q8_0 / q4_0 loaders derive a row's block count from its stride
+    /// (floor(2 stride / 17), floor(2 stride / 9)); a texture row's padding must not change it.
+    #[test]
+    fn block_counts_survive_texture_row_padding() {
+        for cols in 1..=4200 {
+            for &storage in WeightStorage::ALL {
+                let stride = |format| storage.row_stride(format, cols);
+                assert_eq!(2 * stride(WeightFormat::Q8_0) / 17, cols.div_ceil(32), "q8_0 {cols} {storage:?}");
+                assert_eq!(2 * stride(WeightFormat::Q4_0) / 9, cols.div_ceil(32), "q4_0 {cols} {storage:?}");
+            }
+        }
     }
 
     #[test]

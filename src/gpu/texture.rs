@@ -6,17 +6,18 @@
 
 use anyhow::{bail, Result};
 
-use super::buffer::{GpuBuffer, Staged};
+use super::buffer::Staged;
 use super::context::GpuContext;
+use super::shaders::WeightStorage;
 
 /// Texels per texture row (`W_TEXTURE_WIDTH` in words_texture.wgsl): a power of two, so the
 /// shader's division by it is a shift, and 64 KiB a row, a multiple of the 256 bytes a
 /// texture copy's rows must be.
 pub const WEIGHT_TEXTURE_WIDTH: u32 = 4096;
 
-/// Words per texture row.
+/// Words and bytes per texture row.
 const ROW_WORDS: usize = WEIGHT_TEXTURE_WIDTH as usize * 4;
-const ROW_BYTES: u32 = ROW_WORDS as u32 * 4;
+pub const TEXTURE_ROW_BYTES: u64 = ROW_WORDS as u64 * 4;
 
 /// Bytes of the texture that holds `words` words: whole texture rows, the last padded.
 pub fn texture_bytes(words: usize) -> u64 {
@@ -28,7 +29,7 @@ pub struct WeightTexture {
     texture: wgpu::Texture,
     view: wgpu::TextureView,
     /// Words written; the last texture row is padded with zeros.
-    pub len: usize,
+    len: usize,
 }
 
 impl WeightTexture {
@@ -56,6 +57,16 @@ impl GpuContext {
         } else {
             side as usize * ROW_WORDS
         }
+    }
+
+    /// The weight storages this device can hold: buffers, and textures where its textures
+    /// are [`WEIGHT_TEXTURE_WIDTH`] texels wide or more (tests and benchmarks run each).
+    pub fn weight_storages(&self) -> Vec<WeightStorage> {
+        let mut s = vec![WeightStorage::Buffer];
+        if self.max_texture_words() > 0 {
+            s.push(WeightStorage::Texture);
+        }
+        s
     }
 
     /// A new weight texture of `len` words, to be filled in order, piece by piece
@@ -107,7 +118,7 @@ impl GpuContext {
 }
 
 fn row_layout() -> wgpu::TexelCopyBufferLayout {
-    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(ROW_BYTES), rows_per_image: None }
+    wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(TEXTURE_ROW_BYTES as u32), rows_per_image: None }
 }
 
 fn extent(rows: u32) -> wgpu::Extent3d {
@@ -183,27 +194,5 @@ impl StreamedTexture<'_> {
         self.staged.flush(self.ctx)?;
         let view = self.texture.create_view(&Default::default());
         Ok(WeightTexture { texture: self.texture, view, len: self.len })
-    }
-}
-
-/// A dispatch's operand at a binding slot: a storage buffer, or a weight texture.
-#[derive(Clone, Copy)]
-pub enum Operand<'b> {
-    Buffer(&'b GpuBuffer),
-    Texture(&'b WeightTexture),
-}
-
-impl<'b> From<&'b GpuBuffer> for Operand<'b> {
-    fn from(buf: &'b GpuBuffer) -> Self {
-        Self::Buffer(buf)
-    }
-}
-
-impl Operand<'_> {
-    pub(crate) fn resource(&self) -> wgpu::BindingResource<'_> {
-        match self {
-            Self::Buffer(buf) => buf.raw().as_entire_binding(),
-            Self::Texture(tex) => wgpu::BindingResource::TextureView(tex.view()),
-        }
     }
 }

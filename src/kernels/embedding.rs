@@ -57,7 +57,7 @@ pub fn embedding(
             ..Default::default()
         };
         rec.dispatch_operands(
-            EMBEDDING.variant(table.format.loader_name(table.storage)),
+            EMBEDDING.variant(table.format.loader_name(table.storage())),
             "embedding",
             &params,
             &[("w", chunk.operand()), ("ids", ids.into()), ("out", out.into())],

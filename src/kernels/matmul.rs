@@ -7,8 +7,9 @@ use anyhow::{bail, Result};
 use super::matrix::Matrix;
 use super::views::{u32_of, Rows};
 use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
+use crate::gpu::policy::X_UNIFORM_BYTES;
 use crate::gpu::shaders::{wgsl, MATMUL_WEIGHT_VARIANTS};
-use crate::gpu::{GpuBuffer, KernelFamily, KernelPolicy, MatvecReduction, Recorder};
+use crate::gpu::{GpuBuffer, GpuContext, KernelFamily, KernelPolicy, MatvecInput, MatvecReduction, Operand, Recorder};
 
 kernel_params! {
     struct Params {
@@ -34,11 +35,15 @@ const OPERANDS: &[&str] = &["w", "x", "bias", "y"];
 const BINDINGS: &[Binding] =
     &[Binding::read("w", 1), Binding::read("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)];
 
+/// [`BINDINGS`] with `x` a uniform (x_uniform.wgsl).
+const UNIFORM_X_BINDINGS: &[Binding] =
+    &[Binding::read("w", 1), Binding::uniform("x", 2), Binding::read("bias", 3), Binding::read_write("y", 4)];
+
 /// The matmul over the extent [N, M] (output columns along x, rows along y), one variant
 /// per weight loader (each format, and f16 read natively).
 pub const MATMUL: Kernel = Kernel {
     name: "matmul",
-    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matmul.wgsl")],
+    sources: &[wgsl!("linear_io.wgsl"), wgsl!("x_storage.wgsl"), wgsl!("matmul.wgsl")],
     params: Params::LAYOUT,
     bindings: BINDINGS,
     entries: &[
@@ -54,7 +59,7 @@ pub const MATMUL: Kernel = Kernel {
 /// (matmul_broadcast.wgsl): the broadcast family's kernel, for CPU adapters.
 pub const MATMUL_BROADCAST: Kernel = Kernel {
     name: "matmul_broadcast",
-    sources: &[wgsl!("linear_io.wgsl"), wgsl!("matmul_broadcast.wgsl")],
+    sources: &[wgsl!("linear_io.wgsl"), wgsl!("x_storage.wgsl"), wgsl!("matmul_broadcast.wgsl")],
     params: Params::LAYOUT,
     bindings: BINDINGS,
     // 64 invocations, 16 rows x 8 columns each (one block of 16 rows per workgroup).
@@ -71,14 +76,20 @@ const MATVEC_ROWS: u32 = 8;
 pub const MATVEC_BLOCKS_MIN_K: usize = 64 * 32;
 
 /// A matrix-vector kernel (M = 1) over the extent N: matvec.wgsl, a step file and a
-/// reduction file (docs/kernels.md).
+/// reduction file (docs/kernels.md), its input from a storage buffer or a uniform.
 macro_rules! matvec_kernel {
     ($name:literal, $step:literal, $reduction:literal) => {
+        matvec_kernel!($name, $step, $reduction, "x_storage.wgsl", BINDINGS)
+    };
+    ($name:literal, $step:literal, $reduction:literal, uniform x) => {
+        matvec_kernel!($name, $step, $reduction, "x_uniform.wgsl", UNIFORM_X_BINDINGS)
+    };
+    ($name:literal, $step:literal, $reduction:literal, $x:literal, $bindings:expr) => {
         Kernel {
             name: $name,
-            sources: &[wgsl!("linear_io.wgsl"), wgsl!("matvec.wgsl"), wgsl!($step), wgsl!($reduction)],
+            sources: &[wgsl!("linear_io.wgsl"), wgsl!($x), wgsl!("matvec.wgsl"), wgsl!($step), wgsl!($reduction)],
             params: Params::LAYOUT,
-            bindings: BINDINGS,
+            bindings: $bindings,
             entries: &[Entry::linear("matvec", [64, 1, 1], [MATVEC_ROWS, 1], OPERANDS)],
             variants: MATMUL_WEIGHT_VARIANTS,
         }
@@ -94,18 +105,54 @@ pub const MATVEC_SUBGROUP_BLOCKS: Kernel =
 pub const MATVEC_TREE: Kernel = matvec_kernel!("matvec_tree", "matvec_span.wgsl", "matvec_tree.wgsl");
 pub const MATVEC_TREE_BLOCKS: Kernel = matvec_kernel!("matvec_tree_blocks", "matvec_blocks.wgsl", "matvec_tree.wgsl");
 
-/// The kernel and entry point of a matmul of `m` rows and depth `k` under `policy`.
-fn entry_point(policy: &KernelPolicy, m: usize, k: usize) -> (&'static Kernel, &'static str) {
+/// The four with x read through a uniform binding ([`MatvecInput::Uniform`]).
+pub const MATVEC_SUBGROUP_UNIFORM_X: Kernel =
+    matvec_kernel!("matvec_subgroup_uniform_x", "matvec_span.wgsl", "matvec_subgroup.wgsl", uniform x);
+pub const MATVEC_SUBGROUP_BLOCKS_UNIFORM_X: Kernel =
+    matvec_kernel!("matvec_subgroup_blocks_uniform_x", "matvec_blocks.wgsl", "matvec_subgroup.wgsl", uniform x);
+pub const MATVEC_TREE_UNIFORM_X: Kernel =
+    matvec_kernel!("matvec_tree_uniform_x", "matvec_span.wgsl", "matvec_tree.wgsl", uniform x);
+pub const MATVEC_TREE_BLOCKS_UNIFORM_X: Kernel =
+    matvec_kernel!("matvec_tree_blocks_uniform_x", "matvec_blocks.wgsl", "matvec_tree.wgsl", uniform x);
+
+/// The kernel and entry point of a matmul of `m` rows and depth `k` under `policy`, with a
+/// one-row input bound as a uniform where `uniform_x`.
+fn entry_point(policy: &KernelPolicy, m: usize, k: usize, uniform_x: bool) -> (&'static Kernel, &'static str) {
     let blocks = k >= MATVEC_BLOCKS_MIN_K;
-    match (m == 1, policy.matvec, policy.family) {
-        (true, MatvecReduction::Subgroup, _) if blocks => (&MATVEC_SUBGROUP_BLOCKS, "matvec"),
-        (true, MatvecReduction::Subgroup, _) => (&MATVEC_SUBGROUP, "matvec"),
-        (true, MatvecReduction::Tree, _) if blocks => (&MATVEC_TREE_BLOCKS, "matvec"),
-        (true, MatvecReduction::Tree, _) => (&MATVEC_TREE, "matvec"),
-        (false, _, KernelFamily::RegisterBlocked) => (&MATMUL, "mm_register"),
-        (false, _, KernelFamily::Broadcast) => (&MATMUL_BROADCAST, "mm_broadcast"),
-        (false, _, KernelFamily::Tiled) => (&MATMUL, "mm_tiled"),
+    let kernel = match (m == 1, policy.matvec, policy.family) {
+        (true, MatvecReduction::Subgroup, _) => match (blocks, uniform_x) {
+            (true, true) => &MATVEC_SUBGROUP_BLOCKS_UNIFORM_X,
+            (true, false) => &MATVEC_SUBGROUP_BLOCKS,
+            (false, true) => &MATVEC_SUBGROUP_UNIFORM_X,
+            (false, false) => &MATVEC_SUBGROUP,
+        },
+        (true, MatvecReduction::Tree, _) => match (blocks, uniform_x) {
+            (true, true) => &MATVEC_TREE_BLOCKS_UNIFORM_X,
+            (true, false) => &MATVEC_TREE_BLOCKS,
+            (false, true) => &MATVEC_TREE_UNIFORM_X,
+            (false, false) => &MATVEC_TREE,
+        },
+        (false, _, KernelFamily::RegisterBlocked) => return (&MATMUL, "mm_register"),
+        (false, _, KernelFamily::Broadcast) => return (&MATMUL_BROADCAST, "mm_broadcast"),
+        (false, _, KernelFamily::Tiled) => return (&MATMUL, "mm_tiled"),
+    };
+    (kernel, "matvec")
+}
+
+/// Where a one-row input `x` of `k` values binds as a uniform under `policy`: the binding's
+/// byte offset in `x.buf` (a multiple of the device's uniform-offset alignment) and the
+/// row's first element counted from there. None where the policy reads storage, or where
+/// the [`X_UNIFORM_BYTES`] binding holding the row would run past the buffer (pooled
+/// buffers are large enough: `GpuContext::scratch`) or the row is too long for one.
+pub fn uniform_x(ctx: &GpuContext, policy: &KernelPolicy, x: Rows, k: usize) -> Option<(u64, usize)> {
+    if policy.matvec_input != MatvecInput::Uniform || x.rows != 1 {
+        return None;
     }
+    let align = ctx.limits.min_uniform_buffer_offset_alignment.max(4) as u64;
+    let start = x.offset as u64 * 4;
+    let offset = start / align * align;
+    let fits = start - offset + k as u64 * 4 <= X_UNIFORM_BYTES && offset + X_UNIFORM_BYTES <= x.buf.raw().size();
+    fits.then_some((offset, ((start - offset) / 4) as usize))
 }
 
 /// Records `y = x w^T (+ bias)` for x [M, K] and w [N, K]; y gets N columns of each row.
@@ -142,8 +189,13 @@ pub fn linear_with(
         }
     }
     let dummy = rec.ctx().dummy();
-    let (kernel, entry) = entry_point(policy, x.rows, w.cols);
-    let module = kernel.variant(policy.weight_variant(w.format, w.storage));
+    let ux = uniform_x(rec.ctx(), policy, x, w.cols);
+    let (kernel, entry) = entry_point(policy, x.rows, w.cols, ux.is_some());
+    let module = kernel.variant(policy.weight_variant(w.format, w.storage()));
+    let (x_operand, x_offset) = match ux {
+        Some((offset, first)) => (Operand::Uniform { buf: x.buf, offset, bytes: X_UNIFORM_BYTES }, first),
+        None => (Operand::Buffer(x.buf), x.offset),
+    };
     for chunk in &w.chunks {
         let n = chunk.rows;
         let params = Params {
@@ -156,7 +208,7 @@ pub fn linear_with(
             y_stride: u32_of(y.stride, "y stride")?,
             y_offset: u32_of(y.offset + chunk.row0, "y offset")?,
             bias_offset: u32_of(chunk.row0, "bias offset")?,
-            x_offset: u32_of(x.offset, "x offset")?,
+            x_offset: u32_of(x_offset, "x offset")?,
             accumulate: accumulate as u32,
             ..Default::default()
         };
@@ -164,9 +216,22 @@ pub fn linear_with(
             module,
             entry,
             &params,
-            &[("w", chunk.operand()), ("x", x.buf.into()), ("bias", bias.unwrap_or(dummy).into()), ("y", y.buf.into())],
+            &[("w", chunk.operand()), ("x", x_operand), ("bias", bias.unwrap_or(dummy).into()), ("y", y.buf.into())],
             [n, x.rows],
         )?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The uniform input binding the wrapper sizes is the array x_uniform.wgsl declares.
+    #[test]
+    fn uniform_x_binding_is_the_shaders_array() {
+        let text = wgsl!("x_uniform.wgsl").text;
+        let vec4s = X_UNIFORM_BYTES / 16;
+        assert!(text.contains(&format!("const X_UNIFORM_VEC4S: u32 = {vec4s}u;")), "{text}");
+    }
 }

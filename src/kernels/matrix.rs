@@ -11,6 +11,7 @@ use anyhow::{bail, Result};
 use half::f16;
 
 use super::quant;
+use crate::gpu::texture::{TEXTURE_ROW_BYTES, WEIGHT_TEXTURE_WIDTH};
 use crate::gpu::{GpuBuffer, GpuContext, Operand, WeightFormat, WeightStorage, WeightTexture};
 
 /// Where one chunk's words live.
@@ -55,7 +56,6 @@ pub struct Matrix {
     pub rows: usize,
     pub cols: usize,
     pub format: WeightFormat,
-    pub storage: WeightStorage,
     /// Row stride in storage words ([`WeightStorage::row_stride`]: [`WeightFormat::row_words`],
     /// padded to a multiple of 4 in textures).
     pub stride: usize,
@@ -139,13 +139,30 @@ impl Matrix {
         }
         let words = format.row_words(cols);
         let stride = storage.row_stride(format, cols);
-        let mut limit = max_chunk_bytes.min(ctx.max_binding_bytes());
-        if storage == WeightStorage::Texture {
-            limit = limit.min(ctx.max_texture_words() as u64 * 4);
-        }
-        let max_rows = (limit / (stride as u64 * 4)) as usize;
+        let row_bytes = stride as u64 * 4;
+        let binding = ctx.max_binding_bytes();
+        let limit = match storage {
+            WeightStorage::Buffer => max_chunk_bytes.min(binding),
+            WeightStorage::Texture => {
+                if ctx.max_texture_words() == 0 {
+                    bail!(
+                        "this adapter's textures are narrower than {WEIGHT_TEXTURE_WIDTH} texels, too narrow for weights; set RAGDRIVE_WEIGHT_STORAGE=buffer"
+                    );
+                }
+                // Whole texture rows, so that the chunk's texture also copies back within
+                // one binding (`GpuContext::read_texture`).
+                let texture = (ctx.max_texture_words() as u64 * 4).min(binding);
+                max_chunk_bytes.min(texture / TEXTURE_ROW_BYTES * TEXTURE_ROW_BYTES)
+            }
+        };
+        let max_rows = (limit / row_bytes) as usize;
         if max_rows == 0 {
-            bail!("one row of {cols} values exceeds the adapter's binding limit");
+            let which =
+                if limit == max_chunk_bytes { "the chunk size asked for" } else { "the adapter's binding limit" };
+            bail!(
+                "one row of {cols} values ({row_bytes} bytes in {}) exceeds {which} ({limit} bytes)",
+                format.variant_name()
+            );
         }
         let piece_rows = (PIECE_VALUES / cols).clamp(1, rows);
         let mut piece = vec![0.0f32; piece_rows * cols];
@@ -170,7 +187,15 @@ impl Matrix {
             chunks.push(MatrixChunk { row0, rows: n, words: upload.finish()? });
             row0 += n;
         }
-        Ok(Self { rows, cols, format, storage, stride, chunks })
+        Ok(Self { rows, cols, format, stride, chunks })
+    }
+
+    /// Where the chunks live (all in one storage: [`Matrix::stream`] uploads them so).
+    pub fn storage(&self) -> WeightStorage {
+        match self.chunks[0].words {
+            ChunkWords::Buffer(_) => WeightStorage::Buffer,
+            ChunkWords::Texture(_) => WeightStorage::Texture,
+        }
     }
 
     /// Bytes of GPU memory the matrix occupies.

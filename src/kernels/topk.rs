@@ -96,7 +96,7 @@ pub fn topk(ctx: &GpuContext, db: &Matrix, queries: &[f32], k: usize, exclude: &
     let cand_index = ctx.upload(&vec![u32::MAX; n_queries * cand_stride])?;
     let q_buf = ctx.upload(queries)?;
     let excl_buf = ctx.upload(&excl)?;
-    let module = TOPK.variant(db.format.loader_name(db.storage));
+    let module = TOPK.variant(db.format.loader_name(db.storage()));
     let mut rec = Recorder::new(ctx);
     let mut cand_offset = 0;
     for (chunk, &t) in db.chunks.iter().zip(&threads) {
