@@ -12,7 +12,7 @@ use ragdrive::gpu::{
 };
 use ragdrive::kernels::attention::{attention_with, Attention, AttentionKernel, Strided};
 use ragdrive::kernels::elementwise::{add, silu_mul_rows};
-use ragdrive::kernels::matmul::{linear, linear_with};
+use ragdrive::kernels::matmul::{linear, linear_with, uniform_x};
 use ragdrive::kernels::norm::rms_norm;
 use ragdrive::kernels::topk::topk;
 use ragdrive::kernels::{Matrix, Rows, Span};
@@ -69,7 +69,8 @@ fn bench_matmul(ctx: &GpuContext) {
         });
         for format in [WeightFormat::F32, WeightFormat::F16] {
             let wm = Matrix::upload(ctx, &w, n, k, format).unwrap();
-            // Pooled, as the engine's activations are (the decode rows bind it as a uniform).
+            // Pooled, as the engine's activations are (the decode rows bind it as a uniform
+            // under a uniform policy).
             let xb = ctx.scratch(m * k).unwrap();
             ctx.write(&xb, 0, &x).unwrap();
             let y = ctx.scratch(m * n).unwrap();
@@ -100,10 +101,11 @@ fn matvec_choices(ctx: &GpuContext, format: WeightFormat) -> Vec<(String, Kernel
     if ctx.adapter.subgroup {
         reductions.insert(0, ("subgroup", MatvecReduction::Subgroup));
     }
-    let mut inputs = vec![("x storage", MatvecInput::Storage)];
-    if ctx.limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES {
-        inputs.push(("x uniform", MatvecInput::Uniform));
-    }
+    let inputs: Vec<(&str, MatvecInput)> = ctx
+        .matvec_inputs()
+        .into_iter()
+        .map(|input| (if input == MatvecInput::Uniform { "x uniform" } else { "x storage" }, input))
+        .collect();
     let mut choices = Vec::new();
     for &storage in &storages {
         let loads = if format == WeightFormat::F16 && ctx.adapter.shader_f16 && storage == WeightStorage::Buffer {
@@ -147,14 +149,17 @@ fn bench_matvec(ctx: &GpuContext) {
                 })
                 .collect();
             let matrix = |storage| &matrices.iter().find(|(s, _)| *s == storage).expect("uploaded").1;
-            // A pooled buffer, as decode's inputs are: it holds a uniform binding.
-            let xb = ctx.scratch(k).unwrap();
+            // Room for a uniform binding whatever the context's own policy (pooled buffers
+            // have it only under a uniform one), so that the uniform choices run uniform.
+            let xb = ctx.scratch(k.max(X_UNIFORM_BYTES as usize / 4)).unwrap();
             ctx.write(&xb, 0, &rand_vec(k, 1)).unwrap();
             let y = ctx.scratch(n).unwrap();
             let mut gbs = vec![Vec::new(); choices.len()];
             for _ in 0..5 {
                 for (i, (_, policy, storage)) in choices.iter().enumerate() {
                     let wm = matrix(*storage);
+                    let uniform = policy.matvec_input == MatvecInput::Uniform;
+                    assert_eq!(uniform_x(ctx, policy, Rows::dense(&xb, 1, k), k).is_some(), uniform, "{:?}", policy);
                     let s = time(3, || {
                         let mut rec = Recorder::new(ctx);
                         linear_with(&mut rec, policy, Rows::dense(&xb, 1, k), wm, None, Rows::dense(&y, 1, n), false)

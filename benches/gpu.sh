@@ -11,7 +11,9 @@
 # 512 rows + 700 text tokens in one prefill, 3 answers of 20 tokens); where the card has
 # shader-f16, also f16 pp / tg with the weights read as f16 (RAGDRIVE_F16=native) beside the
 # default unpack2x16float; and f16 pp / tg with the weights in the storage the policy does not
-# pick on this adapter (textures on GPUs, buffers on CPU adapters: RAGDRIVE_WEIGHT_STORAGE).
+# pick on this adapter (textures on GPUs, buffers on CPU adapters: RAGDRIVE_WEIGHT_STORAGE);
+# then the matrix-vector kernels alone in every weight storage and input binding
+# (`cargo bench --bench engine -- matvec`, not with --small), listed under the table.
 # It refuses to run on a CPU or software adapter (lavapipe, SwiftShader) unless --allow-cpu.
 # --small (or RAGDRIVE_GPU_SH_SMALL=1) runs the same set on the tiny demo shape with short
 # tests, to check the script itself on such an adapter. RAGDRIVE_ADAPTER picks the adapter.
@@ -77,6 +79,17 @@ for run in $runs; do
         rm -f "$results/$run.json"
     fi
 done
+
+# The matrix-vector kernels alone, every weight storage x input x reduction (and f16 load)
+# alternating in one process: the decode A/B behind the policy's storage and input defaults,
+# in seconds on a GPU (cargo bench builds the engine benchmarks once more).
+# --small skips it (it times 7B shapes: minutes on lavapipe).
+if [ "$small" != 1 ]; then
+    echo "== cargo bench --bench engine -- matvec" >&2
+    if ! (cd "$root" && cargo bench --bench engine -- matvec) > "$results/matvec.txt" 2> "$results/matvec.err"; then
+        echo "gpu.sh: matvec: $(tail -n 1 "$results/matvec.err")" >&2
+    fi
+fi
 total=$(( $(date +%s) - start ))
 
 table=$(python3 - "$results" "$built" "$total" "$runs" <<'PY'
@@ -121,6 +134,10 @@ if r:
           f"{q['answers_s']:.2f} s) | {g(q['prefill_tokens_per_s'])} tokens/s prefill | | |")
 PY
 )
+if [ -s "$results/matvec.txt" ]; then
+    table+=$'\n\n'"Matrix-vector products (\`cargo bench --bench engine -- matvec\`, GB/s of weights):"$'\n\n```\n'
+    table+=$(grep -E '^(## matvec|1x)' "$results/matvec.txt")$'\n```'
+fi
 echo "$table"
 if [ -z "$out" ]; then
     slug=$(echo "$adapter" | tr -cs 'A-Za-z0-9' '-' | sed 's/-*$//')

@@ -89,8 +89,10 @@ fn contract_errors(src: KernelModule) -> Vec<String> {
         };
         let is_texture = resource.space == AddressSpace::Handle
             && module.types[module.global_variables[resource.handle].ty].inner == weight_texture;
-        let texture_ok =
-            is_texture && binding.access == Access::Read && binding.name == "w" && name.ends_with("_texture");
+        let texture_ok = is_texture
+            && binding.access == Access::Read
+            && binding.name == "w"
+            && src.variant.name.ends_with("_texture");
         if resource.space != space && !texture_ok {
             error(format!("`{}` is {:?} in the WGSL, declared {:?}", binding.name, resource.space, binding.access));
         }

@@ -128,11 +128,7 @@ fn families() -> Vec<KernelFamily> {
 /// Where the matrix-vector kernels read x from on this adapter: storage everywhere, and a
 /// uniform binding where the adapter allows one of 64 KiB (lavapipe does).
 fn inputs() -> Vec<MatvecInput> {
-    let mut i = vec![MatvecInput::Storage];
-    if ctx().limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES {
-        i.push(MatvecInput::Uniform);
-    }
-    i
+    ctx().matvec_inputs()
 }
 
 /// The policies that differ for a matmul of `m` rows: one-row products (the matrix-vector
@@ -192,6 +188,12 @@ fn lavapipe_tests_the_broadcast_family_native_f16_and_textures() {
         let variants: Vec<&str> = loaders().iter().map(Loader::variant).collect();
         assert!(variants.contains(&F16_NATIVE_VARIANT), "{variants:?}");
         assert!(variants.contains(&"q4_0_texture"), "{variants:?}");
+        assert!(inputs().contains(&MatvecInput::Uniform), "{:?}", ctx().limits);
+    }
+    // Under a uniform input, decode's activations (pooled buffers) bind as uniforms.
+    if ctx().policy.matvec_input == MatvecInput::Uniform {
+        let h = ctx().scratch(4096).unwrap();
+        assert!(uniform_x(ctx(), &ctx().policy, Rows::dense(&h, 1, 4096), 4096).is_some());
     }
 }
 
@@ -448,6 +450,45 @@ fn matvec_uniform_input_falls_back_to_storage() {
             rec.submit().unwrap();
             let want = linear(&x[x_offset..], &stored(WeightFormat::F16, &w, n, k), None, 1, n, k);
             assert_close(&format!("fallback 1x{n}x{k} {matvec:?}"), &ctx.read(&y, 0, n).unwrap(), &want, 1e-5);
+        }
+    }
+}
+
+/// A uniform input reads the same values in the same order as storage, so the results are
+/// the same bits: rows at an offset whose binding starts below them (the alignment's slack),
+/// a row of the binding's full 16384 values from an aligned offset, and rows near the end
+/// of their buffer, whose binding starts earlier still.
+#[test]
+fn matvec_uniform_input_at_offsets_matches_storage_bit_for_bit() {
+    if !inputs().contains(&MatvecInput::Uniform) {
+        return;
+    }
+    let ctx = ctx();
+    let align = (ctx.limits.min_uniform_buffer_offset_alignment as usize / 4).max(1);
+    let mut rng = Rng::new(9);
+    // (n, k, x_offset, values after the row)
+    for (n, k, x_offset, after) in [(37, 4100, 1000, 20000), (5, 16384, 3 * align, 0), (65, 300, 40000, align)] {
+        let x = rng.vec(x_offset + k + after, 1.0);
+        let w = rng.vec(n * k, 1.0);
+        let xb = ctx.upload(&x).unwrap();
+        let xv = Rows { buf: &xb, offset: x_offset, rows: 1, stride: k };
+        let wm = Matrix::upload(ctx, &w, n, k, WeightFormat::Q8_0).unwrap();
+        let y = ctx.zeros(n).unwrap();
+        for matvec in reductions() {
+            let run = |matvec_input| {
+                let policy = KernelPolicy { matvec, matvec_input, ..ctx.policy };
+                let uniform = uniform_x(ctx, &policy, xv, k);
+                assert_eq!(uniform.is_some(), matvec_input == MatvecInput::Uniform, "1x{n}x{k} at {x_offset}");
+                let mut rec = Recorder::new(ctx);
+                linear_with(&mut rec, &policy, xv, &wm, None, Rows::dense(&y, 1, n), false).unwrap();
+                rec.submit().unwrap();
+                ctx.read(&y, 0, n).unwrap()
+            };
+            let (uniform, storage): (Vec<f32>, Vec<f32>) = (run(MatvecInput::Uniform), run(MatvecInput::Storage));
+            let same = uniform.iter().zip(&storage).all(|(a, b)| a.to_bits() == b.to_bits());
+            assert!(same, "1x{n}x{k} at {x_offset} {matvec:?}: uniform and storage inputs differ");
+            let want = linear(&x[x_offset..x_offset + k], &stored(WeightFormat::Q8_0, &w, n, k), None, 1, n, k);
+            assert_close(&format!("uniform 1x{n}x{k} at {x_offset}"), &uniform, &want, 1e-5);
         }
     }
 }

@@ -116,7 +116,14 @@ fn gib(bytes: u64) -> String {
 
 fn print_table(r: &BenchReport) {
     outln!("adapter  {} ({}, {}), driver {}", r.adapter, r.backend, r.device_type, r.driver);
-    outln!("kernels  {}, matvec {}, weights in {}s, f16 loads {}", r.kernels, r.matvec, r.weight_storage, r.f16_loads);
+    outln!(
+        "kernels  {}, matvec {} from {} input, weights in {}s, f16 loads {}",
+        r.kernels,
+        r.matvec,
+        r.matvec_input,
+        r.weight_storage,
+        r.f16_loads
+    );
     outln!(
         "model    {}, {} weights, {} of matrices ({} in all), on the GPU in {:.2} s ({:.2} GB/s)",
         r.model,

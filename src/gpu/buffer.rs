@@ -18,7 +18,7 @@ const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
     .union(wgpu::BufferUsages::COPY_DST);
 
 /// Free buffers by thread and byte size (sizes are rounded up to a power of two, at least
-/// 256 B). A buffer may be dropped while a recording that uses it is still unsubmitted; it
+/// 256 B, or 64 KiB under a uniform matrix-vector input: `GpuContext::scratch`). A buffer may be dropped while a recording that uses it is still unsubmitted; it
 /// is then only safe to hand out again to work submitted after that recording, which holds
 /// within one thread (recordings are submitted in order) but not across threads, hence the
 /// per-thread free lists.

@@ -7,7 +7,8 @@
 use anyhow::{anyhow, bail, Context as _, Result};
 use serde::Serialize;
 
-use super::policy::{AdapterTraits, F16Loads, KernelPolicy};
+use super::policy::{AdapterTraits, F16Loads, KernelPolicy, MatvecInput, X_UNIFORM_BYTES};
+use super::shaders::WeightStorage;
 
 /// What one adapter offers, as printed by `ragdrive adapters`.
 #[derive(Debug, Clone, Serialize)]
@@ -204,6 +205,26 @@ impl GpuContext {
             pipelines: Default::default(),
             dummy: Default::default(),
         })
+    }
+
+    /// The weight storages this device can hold: buffers, and textures where its textures
+    /// are [`WEIGHT_TEXTURE_WIDTH`] texels wide or more (tests and benchmarks run each).
+    pub fn weight_storages(&self) -> Vec<WeightStorage> {
+        let mut s = vec![WeightStorage::Buffer];
+        if self.max_texture_words() > 0 {
+            s.push(WeightStorage::Texture);
+        }
+        s
+    }
+
+    /// The matrix-vector inputs this device can bind: storage, and a uniform where it allows
+    /// [`X_UNIFORM_BYTES`] bindings (tests and benchmarks run each).
+    pub fn matvec_inputs(&self) -> Vec<MatvecInput> {
+        let mut i = vec![MatvecInput::Storage];
+        if self.limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES {
+            i.push(MatvecInput::Uniform);
+        }
+        i
     }
 
     /// The largest byte range one binding may cover on this device.

@@ -83,7 +83,7 @@ pub const TILED_MIN_QUERIES: usize = 8;
 pub struct Overrides {
     pub kernels: Option<String>,
     pub matvec: Option<String>,
-    pub matvec_x: Option<String>,
+    pub matvec_input: Option<String>,
     pub storage: Option<String>,
     pub f16: Option<String>,
     pub attention: Option<String>,
@@ -131,7 +131,7 @@ impl KernelPolicy {
         let overrides = Overrides {
             kernels: var("RAGDRIVE_KERNELS"),
             matvec: var("RAGDRIVE_MATVEC"),
-            matvec_x: var("RAGDRIVE_MATVEC_INPUT"),
+            matvec_input: var("RAGDRIVE_MATVEC_INPUT"),
             storage: var("RAGDRIVE_WEIGHT_STORAGE"),
             f16: var("RAGDRIVE_F16"),
             attention: var("RAGDRIVE_ATTENTION"),
@@ -149,11 +149,11 @@ impl KernelPolicy {
     pub fn new(adapter: AdapterTraits, overrides: &Overrides) -> Result<Self> {
         let AdapterTraits { device_type, subgroup_min_size, shader_f16, max_texture_side, max_uniform_binding } =
             adapter;
-        let Overrides { kernels, matvec, matvec_x, storage, f16, attention } = overrides;
-        let (kernels, matvec, matvec_x, storage, f16, attention) = (
+        let Overrides { kernels, matvec, matvec_input, storage, f16, attention } = overrides;
+        let (kernels, matvec, input, storage, f16, attention) = (
             kernels.as_deref(),
             matvec.as_deref(),
-            matvec_x.as_deref(),
+            matvec_input.as_deref(),
             storage.as_deref(),
             f16.as_deref(),
             attention.as_deref(),
@@ -184,7 +184,7 @@ impl KernelPolicy {
             None => MatvecReduction::Tree,
         };
         let uniform_fits = max_uniform_binding >= X_UNIFORM_BYTES;
-        let matvec_input = match matvec_x {
+        let matvec_input = match input {
             Some("uniform") if uniform_fits => MatvecInput::Uniform,
             Some("uniform") => bail!(
                 "RAGDRIVE_MATVEC_INPUT=uniform needs uniform bindings of {X_UNIFORM_BYTES} bytes; this adapter's largest is {max_uniform_binding}: use `storage`"
@@ -192,7 +192,8 @@ impl KernelPolicy {
             Some("storage") => MatvecInput::Storage,
             Some(other) => bail!("RAGDRIVE_MATVEC_INPUT must be `uniform` or `storage`, got `{other}`"),
             // A uniform load is one gather on lavapipe, a storage load a loop over the lanes
-            // (benches/README.md); GPUs keep storage until benches/gpu.sh times both.
+            // (docs/lavapipe.md, figures in benches/README.md); GPUs keep storage until
+            // benches/gpu.sh has timed both.
             None if device_type == wgpu::DeviceType::Cpu && uniform_fits => MatvecInput::Uniform,
             None => MatvecInput::Storage,
         };
@@ -342,7 +343,7 @@ mod tests {
     #[test]
     fn uniform_matvec_input_defaults_on_cpu_adapters_where_it_fits() {
         let input = |traits: AdapterTraits, value: Option<&str>| {
-            let o = Overrides { matvec_x: value.map(str::to_string), ..Default::default() };
+            let o = Overrides { matvec_input: value.map(str::to_string), ..Default::default() };
             KernelPolicy::new(traits, &o).map(|p| p.matvec_input)
         };
         let small = AdapterTraits { max_uniform_binding: 16 << 10, ..adapter(DeviceType::Cpu, Some(8)) };

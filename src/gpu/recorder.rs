@@ -8,7 +8,7 @@ use anyhow::{anyhow, bail, Result};
 
 use super::buffer::{GpuBuffer, ReadBack};
 use super::context::GpuContext;
-use super::kernel::{Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PARAMS_SLOT};
+use super::kernel::{Access, Entry, Extent, Grid, Kernel, KernelModule, KernelParams, PARAMS_SLOT};
 use super::texture::WeightTexture;
 use super::timer::PassQueries;
 
@@ -30,6 +30,24 @@ impl<'b> From<&'b GpuBuffer> for Operand<'b> {
 }
 
 impl<'b> Operand<'b> {
+    /// Whether the operand can sit at a binding of `access`.
+    fn fits(&self, access: Access) -> bool {
+        matches!(
+            (self, access),
+            (Self::Buffer(_), Access::Read | Access::ReadWrite)
+                | (Self::Texture(_), Access::Read)
+                | (Self::Uniform { .. }, Access::Uniform)
+        )
+    }
+
+    fn kind(&self) -> &'static str {
+        match self {
+            Self::Buffer(_) => "a buffer",
+            Self::Texture(_) => "a texture",
+            Self::Uniform { .. } => "a uniform range",
+        }
+    }
+
     fn resource(self) -> wgpu::BindingResource<'b> {
         match self {
             Self::Buffer(buf) => buf.raw().as_entire_binding(),
@@ -206,6 +224,19 @@ impl<'a> Recorder<'a> {
             );
         }
         let slots = bind_slots(kernel, entry, operands)?;
+        for &(slot, operand) in &slots {
+            let operand: Operand = operand.into();
+            if let Some(binding) = kernel.bindings.iter().find(|b| b.slot == slot).filter(|b| !operand.fits(b.access)) {
+                bail!(
+                    "kernel `{}` entry `{}`: binding `{}` is {:?}, given {}",
+                    kernel.name,
+                    entry.name,
+                    binding.name,
+                    binding.access,
+                    operand.kind()
+                );
+            }
+        }
         let workgroups = workgroups(kernel, entry, extent)?;
         let pipeline = self.ctx.pipeline(module, entry);
         let (arena, offset) = self.push_params(bytemuck::bytes_of(params));

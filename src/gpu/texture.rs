@@ -8,7 +8,6 @@ use anyhow::{bail, Result};
 
 use super::buffer::Staged;
 use super::context::GpuContext;
-use super::shaders::WeightStorage;
 
 /// Texels per texture row (`W_TEXTURE_WIDTH` in words_texture.wgsl): a power of two, so the
 /// shader's division by it is a shift, and 64 KiB a row, a multiple of the 256 bytes a
@@ -57,16 +56,6 @@ impl GpuContext {
         } else {
             side as usize * ROW_WORDS
         }
-    }
-
-    /// The weight storages this device can hold: buffers, and textures where its textures
-    /// are [`WEIGHT_TEXTURE_WIDTH`] texels wide or more (tests and benchmarks run each).
-    pub fn weight_storages(&self) -> Vec<WeightStorage> {
-        let mut s = vec![WeightStorage::Buffer];
-        if self.max_texture_words() > 0 {
-            s.push(WeightStorage::Texture);
-        }
-        s
     }
 
     /// A new weight texture of `len` words, to be filled in order, piece by piece

@@ -141,17 +141,21 @@ fn entry_point(policy: &KernelPolicy, m: usize, k: usize, uniform_x: bool) -> (&
 
 /// Where a one-row input `x` of `k` values binds as a uniform under `policy`: the binding's
 /// byte offset in `x.buf` (a multiple of the device's uniform-offset alignment) and the
-/// row's first element counted from there. None where the policy reads storage, or where
-/// the [`X_UNIFORM_BYTES`] binding holding the row would run past the buffer (pooled
-/// buffers are large enough: `GpuContext::scratch`) or the row is too long for one.
+/// row's first element counted from there. None where the policy reads storage or the
+/// device allows no such binding, where the buffer is smaller than one [`X_UNIFORM_BYTES`]
+/// binding (pooled buffers are not: `GpuContext::scratch`), or where the row does not fit
+/// in one from an aligned offset.
 pub fn uniform_x(ctx: &GpuContext, policy: &KernelPolicy, x: Rows, k: usize) -> Option<(u64, usize)> {
-    if policy.matvec_input != MatvecInput::Uniform || x.rows != 1 {
+    let size = x.buf.raw().size();
+    let allowed = ctx.limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES;
+    if policy.matvec_input != MatvecInput::Uniform || x.rows != 1 || !allowed || size < X_UNIFORM_BYTES {
         return None;
     }
     let align = ctx.limits.min_uniform_buffer_offset_alignment.max(4) as u64;
     let start = x.offset as u64 * 4;
-    let offset = start / align * align;
-    let fits = start - offset + k as u64 * 4 <= X_UNIFORM_BYTES && offset + X_UNIFORM_BYTES <= x.buf.raw().size();
+    // The binding starts at or below the row, and no later than its end fits the buffer.
+    let offset = start.min(size - X_UNIFORM_BYTES) / align * align;
+    let fits = start - offset + k as u64 * 4 <= X_UNIFORM_BYTES;
     fits.then_some((offset, ((start - offset) / 4) as usize))
 }
 

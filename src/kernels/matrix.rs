@@ -141,8 +141,8 @@ impl Matrix {
         let stride = storage.row_stride(format, cols);
         let row_bytes = stride as u64 * 4;
         let binding = ctx.max_binding_bytes();
-        let limit = match storage {
-            WeightStorage::Buffer => max_chunk_bytes.min(binding),
+        let device_limit = match storage {
+            WeightStorage::Buffer => binding,
             WeightStorage::Texture => {
                 if ctx.max_texture_words() == 0 {
                     bail!(
@@ -152,13 +152,17 @@ impl Matrix {
                 // Whole texture rows, so that the chunk's texture also copies back within
                 // one binding (`GpuContext::read_texture`).
                 let texture = (ctx.max_texture_words() as u64 * 4).min(binding);
-                max_chunk_bytes.min(texture / TEXTURE_ROW_BYTES * TEXTURE_ROW_BYTES)
+                texture / TEXTURE_ROW_BYTES * TEXTURE_ROW_BYTES
             }
         };
+        let limit = max_chunk_bytes.min(device_limit);
         let max_rows = (limit / row_bytes) as usize;
         if max_rows == 0 {
-            let which =
-                if limit == max_chunk_bytes { "the chunk size asked for" } else { "the adapter's binding limit" };
+            let which = if max_chunk_bytes < device_limit {
+                "the chunk size asked for"
+            } else {
+                "the adapter's limit for one binding"
+            };
             bail!(
                 "one row of {cols} values ({row_bytes} bytes in {}) exceeds {which} ({limit} bytes)",
                 format.variant_name()

@@ -65,10 +65,11 @@ pub struct BenchReport {
     pub driver: String,
     pub backend: String,
     pub device_type: String,
-    /// The kernel policy's choices: family, matrix-vector reduction, f16 loads (Debug names),
-    /// weight storage (`buffer` or `texture`).
+    /// The kernel policy's choices: family, matrix-vector reduction and input, f16 loads
+    /// (Debug names), weight storage (`buffer` or `texture`).
     pub kernels: String,
     pub matvec: String,
+    pub matvec_input: String,
     pub f16_loads: String,
     pub weight_storage: &'static str,
     /// Whether the device has SHADER_F16 (`RAGDRIVE_F16=native` can run).
@@ -227,6 +228,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         device_type: a.device_type.clone(),
         kernels: format!("{:?}", ctx.policy.family),
         matvec: format!("{:?}", ctx.policy.matvec),
+        matvec_input: format!("{:?}", ctx.policy.matvec_input),
         f16_loads: format!("{:?}", ctx.policy.f16_loads),
         weight_storage: ctx.policy.weight_storage.name(),
         shader_f16: ctx.device.features().contains(wgpu::Features::SHADER_F16),
