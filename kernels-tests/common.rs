@@ -1,18 +1,12 @@
 //! Shared helpers for the kernel tests: one GPU context, a deterministic RNG, plain-Rust
 //! reference implementations and tolerance checks.
 
-use ragdrive::gpu::{WeightFormat, WeightStorage};
+use ragdrive::gpu::WeightFormat;
 use ragdrive::kernels::quant;
 
 #[path = "../tests/common/mod.rs"]
 mod shared;
 pub use shared::{assert_close, ctx, fixture};
-
-/// The weight storages this adapter runs (textures where they are wide enough: lavapipe's
-/// are).
-pub fn storages() -> Vec<WeightStorage> {
-    ctx().weight_storages()
-}
 
 /// xorshift64*: deterministic test data without a dependency.
 pub struct Rng(u64);

@@ -13,7 +13,9 @@ fn embedding_gather_every_format_split() {
     {
         let table = rng.vec(vocab * width, 1.0);
         let ids: Vec<u32> = (0..37).map(|_| rng.below(vocab) as u32).collect();
-        for (&format, storage) in WeightFormat::ALL.iter().flat_map(|f| storages().into_iter().map(move |s| (f, s))) {
+        for (&format, storage) in
+            WeightFormat::ALL.iter().flat_map(|f| ctx.weight_storages().into_iter().map(move |s| (f, s)))
+        {
             let stored = stored(format, &table, vocab, width);
             let m = Matrix::upload_split(ctx, &table, vocab, width, format, storage, chunk_bytes).unwrap();
             let idb = ctx.upload(&ids).unwrap();

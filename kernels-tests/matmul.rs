@@ -125,12 +125,6 @@ fn families() -> Vec<KernelFamily> {
     f
 }
 
-/// Where the matrix-vector kernels read x from on this adapter: storage everywhere, and a
-/// uniform binding where the adapter allows one of 64 KiB (lavapipe does).
-fn inputs() -> Vec<MatvecInput> {
-    ctx().matvec_inputs()
-}
-
 /// The policies that differ for a matmul of `m` rows: one-row products (the matrix-vector
 /// kernels) depend only on the reduction and the input, longer ones only on the family.
 fn policies_for(m: usize) -> Vec<KernelPolicy> {
@@ -139,7 +133,7 @@ fn policies_for(m: usize) -> Vec<KernelPolicy> {
         reductions()
             .into_iter()
             .flat_map(|matvec| {
-                inputs().into_iter().map(move |matvec_input| KernelPolicy { matvec, matvec_input, ..base })
+                ctx().matvec_inputs().into_iter().map(move |matvec_input| KernelPolicy { matvec, matvec_input, ..base })
             })
             .collect()
     } else {
@@ -166,7 +160,8 @@ impl Loader {
 /// textures are wide enough, in textures (f16 through `unpack2x16float`), and f16 read as
 /// f16 from buffers where the device has SHADER_F16 (lavapipe offers both).
 fn loaders() -> Vec<Loader> {
-    let mut l: Vec<Loader> = storages()
+    let mut l: Vec<Loader> = ctx()
+        .weight_storages()
         .iter()
         .flat_map(|&storage| {
             WeightFormat::ALL.iter().map(move |&format| Loader { format, storage, f16_loads: F16Loads::Unpack })
@@ -188,7 +183,7 @@ fn lavapipe_tests_the_broadcast_family_native_f16_and_textures() {
         let variants: Vec<&str> = loaders().iter().map(Loader::variant).collect();
         assert!(variants.contains(&F16_NATIVE_VARIANT), "{variants:?}");
         assert!(variants.contains(&"q4_0_texture"), "{variants:?}");
-        assert!(inputs().contains(&MatvecInput::Uniform), "{:?}", ctx().limits);
+        assert!(ctx().matvec_inputs().contains(&MatvecInput::Uniform), "{:?}", ctx().limits);
     }
     // Under a uniform input, decode's activations (pooled buffers) bind as uniforms.
     if ctx().policy.matvec_input == MatvecInput::Uniform {
@@ -369,6 +364,33 @@ fn matmul_7b_shapes() {
     }
 }
 
+/// One case of the bit-for-bit tests: x, w uniform in ±0.05 and a zero y0 for (m, n, k).
+struct BitCase {
+    shape: (usize, usize, usize),
+    x: Vec<f32>,
+    w: Vec<f32>,
+    y0: Vec<f32>,
+}
+
+/// The cases the bit-for-bit tests compare two ways of reading at: a 7B decode shape, a block
+/// of prefill rows and an odd K.
+fn bit_for_bit_cases(seed: u64) -> Vec<BitCase> {
+    let mut rng = Rng::new(seed);
+    [(1, 4096, 4096), (19, 300, 4096), (3, 77, 301)]
+        .into_iter()
+        .map(|(m, n, k)| {
+            let x = rng.vec(m * k, 1.0);
+            let w = rng.vec(n * k, 0.05);
+            BitCase { shape: (m, n, k), x, w, y0: vec![0.0; m * n] }
+        })
+        .collect()
+}
+
+/// Whether two results hold the same bits.
+fn same_bits(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
 /// The two f16 loaders read the same words and convert them exactly, so every family and
 /// reduction gives the same bits through either: at a 7B decode shape, a block of prefill
 /// rows and an odd K (where a row's stride in words is odd). Weights uniform in ±0.05 make
@@ -379,19 +401,14 @@ fn native_f16_loads_match_unpacked_bit_for_bit() {
     if !ctx().adapter.shader_f16 {
         return;
     }
-    let mut rng = Rng::new(6);
-    for (m, n, k) in [(1, 4096, 4096), (19, 300, 4096), (3, 77, 301)] {
-        let x = rng.vec(m * k, 1.0);
-        let w = rng.vec(n * k, 0.05);
-        let y0 = vec![0.0; m * n];
+    for BitCase { shape: (m, n, k), x, w, y0 } in bit_for_bit_cases(6) {
         for policy in policies_for(m) {
             let run = |f16_loads| {
                 let loader = Loader { format: WeightFormat::F16, storage: WeightStorage::Buffer, f16_loads };
                 dense(policy, loader, &x, &w, None, (m, n, k), &y0).run()
             };
             let (native, unpack) = (run(F16Loads::Native), run(F16Loads::Unpack));
-            let same = native.iter().zip(&unpack).all(|(a, b)| a.to_bits() == b.to_bits());
-            assert!(same, "{m}x{n}x{k} {policy:?}: native and unpacked f16 loads differ");
+            assert!(same_bits(&native, &unpack), "{m}x{n}x{k} {policy:?}: native and unpacked f16 loads differ");
         }
     }
 }
@@ -404,11 +421,7 @@ fn texture_weights_match_buffers_bit_for_bit() {
     if ctx().max_texture_words() == 0 {
         return;
     }
-    let mut rng = Rng::new(7);
-    for (m, n, k) in [(1, 4096, 4096), (19, 300, 4096), (3, 77, 301)] {
-        let x = rng.vec(m * k, 1.0);
-        let w = rng.vec(n * k, 0.05);
-        let y0 = vec![0.0; m * n];
+    for BitCase { shape: (m, n, k), x, w, y0 } in bit_for_bit_cases(7) {
         for &format in WeightFormat::ALL {
             for policy in policies_for(m) {
                 let run = |storage| {
@@ -418,8 +431,10 @@ fn texture_weights_match_buffers_bit_for_bit() {
                     Case { chunk_bytes, ..dense(policy, loader, &x, &w, None, (m, n, k), &y0) }.run()
                 };
                 let (texture, buffer) = (run(WeightStorage::Texture), run(WeightStorage::Buffer));
-                let same = texture.iter().zip(&buffer).all(|(a, b)| a.to_bits() == b.to_bits());
-                assert!(same, "{m}x{n}x{k} {format:?} {policy:?}: texture and buffer weights differ");
+                assert!(
+                    same_bits(&texture, &buffer),
+                    "{m}x{n}x{k} {format:?} {policy:?}: texture and buffer weights differ"
+                );
             }
         }
     }
@@ -430,7 +445,7 @@ fn texture_weights_match_buffers_bit_for_bit() {
 /// row longer than the binding holds.
 #[test]
 fn matvec_uniform_input_falls_back_to_storage() {
-    if !inputs().contains(&MatvecInput::Uniform) {
+    if !ctx().matvec_inputs().contains(&MatvecInput::Uniform) {
         return;
     }
     let ctx = ctx();
@@ -460,7 +475,7 @@ fn matvec_uniform_input_falls_back_to_storage() {
 /// of their buffer, whose binding starts earlier still.
 #[test]
 fn matvec_uniform_input_at_offsets_matches_storage_bit_for_bit() {
-    if !inputs().contains(&MatvecInput::Uniform) {
+    if !ctx().matvec_inputs().contains(&MatvecInput::Uniform) {
         return;
     }
     let ctx = ctx();
@@ -485,8 +500,10 @@ fn matvec_uniform_input_at_offsets_matches_storage_bit_for_bit() {
                 ctx.read(&y, 0, n).unwrap()
             };
             let (uniform, storage): (Vec<f32>, Vec<f32>) = (run(MatvecInput::Uniform), run(MatvecInput::Storage));
-            let same = uniform.iter().zip(&storage).all(|(a, b)| a.to_bits() == b.to_bits());
-            assert!(same, "1x{n}x{k} at {x_offset} {matvec:?}: uniform and storage inputs differ");
+            assert!(
+                same_bits(&uniform, &storage),
+                "1x{n}x{k} at {x_offset} {matvec:?}: uniform and storage inputs differ"
+            );
             let want = linear(&x[x_offset..x_offset + k], &stored(WeightFormat::Q8_0, &w, n, k), None, 1, n, k);
             assert_close(&format!("uniform 1x{n}x{k} at {x_offset}"), &uniform, &want, 1e-5);
         }

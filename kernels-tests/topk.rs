@@ -51,7 +51,9 @@ fn topk_exact_against_f64_brute_force() {
             normalise(&mut q, dim);
             // The kernel reads rows through every weight loader (the memory stores f32).
             let formats = if n * dim <= 1_000_000 { WeightFormat::ALL } else { &WeightFormat::ALL[..1] };
-            for (&format, storage) in formats.iter().flat_map(|f| storages().into_iter().map(move |s| (f, s))) {
+            for (&format, storage) in
+                formats.iter().flat_map(|f| ctx.weight_storages().into_iter().map(move |s| (f, s)))
+            {
                 let m = Matrix::upload_split(ctx, &db, n, dim, format, storage, ctx.max_binding_bytes()).unwrap();
                 let rows = stored(format, &db, n, dim);
                 let k = 5.min(n);

@@ -7,7 +7,7 @@
 use anyhow::{anyhow, bail, Context as _, Result};
 use serde::Serialize;
 
-use super::policy::{AdapterTraits, F16Loads, KernelPolicy, MatvecInput, X_UNIFORM_BYTES};
+use super::policy::{uniform_input_fits, AdapterTraits, F16Loads, KernelPolicy, MatvecInput};
 use super::shaders::WeightStorage;
 
 /// What one adapter offers, as printed by `ragdrive adapters`.
@@ -218,10 +218,10 @@ impl GpuContext {
     }
 
     /// The matrix-vector inputs this device can bind: storage, and a uniform where it allows
-    /// [`X_UNIFORM_BYTES`] bindings (tests and benchmarks run each).
+    /// [`X_UNIFORM_BYTES`](super::policy::X_UNIFORM_BYTES) bindings (tests and benchmarks run each).
     pub fn matvec_inputs(&self) -> Vec<MatvecInput> {
         let mut i = vec![MatvecInput::Storage];
-        if self.limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES {
+        if uniform_input_fits(self.limits.max_uniform_buffer_binding_size) {
             i.push(MatvecInput::Uniform);
         }
         i

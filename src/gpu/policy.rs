@@ -7,7 +7,7 @@
 use anyhow::{bail, Result};
 
 use super::shaders::{WeightFormat, WeightStorage, F16_NATIVE_VARIANT};
-use super::texture::WEIGHT_TEXTURE_WIDTH;
+use super::texture::{textures_fit, WEIGHT_TEXTURE_WIDTH};
 
 /// Which kernel family to run. Measured on lavapipe: register blocking without barriers is
 /// about 3x faster than shared-memory tiling, and register blocks that share their X values
@@ -53,6 +53,12 @@ pub enum MatvecInput {
 /// Bytes of the matrix-vector kernels' uniform input binding (`X_UNIFORM_VEC4S` vec4s in
 /// shaders/x_uniform.wgsl): rows of up to 16384 values less the alignment's slack.
 pub const X_UNIFORM_BYTES: u64 = 64 << 10;
+
+/// Whether a device whose uniform bindings reach `max_binding` bytes can take the
+/// matrix-vector kernels' uniform input.
+pub const fn uniform_input_fits(max_binding: u64) -> bool {
+    max_binding >= X_UNIFORM_BYTES
+}
 
 /// How the matmul and matrix-vector kernels read f16 weights (the same packed words either
 /// way, so the results are bit for bit the same).
@@ -183,7 +189,7 @@ impl KernelPolicy {
             None if subgroups => MatvecReduction::Subgroup,
             None => MatvecReduction::Tree,
         };
-        let uniform_fits = max_uniform_binding >= X_UNIFORM_BYTES;
+        let uniform_fits = uniform_input_fits(max_uniform_binding);
         let matvec_input = match input {
             Some("uniform") if uniform_fits => MatvecInput::Uniform,
             Some("uniform") => bail!(
@@ -207,7 +213,7 @@ impl KernelPolicy {
             // SHADER_F16, and a GPU default other than unpack waits for those figures.
             None => F16Loads::Unpack,
         };
-        let textures_fit = max_texture_side >= WEIGHT_TEXTURE_WIDTH;
+        let textures_fit = textures_fit(max_texture_side);
         let weight_storage = match storage {
             Some("texture") if f16_loads == F16Loads::Native => {
                 bail!("RAGDRIVE_WEIGHT_STORAGE=texture and RAGDRIVE_F16=native: native f16 loads read storage buffers; drop one of the two")

@@ -240,10 +240,8 @@ const F16_NATIVE_LOADER: Variant = Variant::prelude_enabling(
     &[wgsl!("weights_f16_native.wgsl"), wgsl!("weights_block_by_w4.wgsl")],
 );
 
-/// One variant per weight format and storage, for the kernels that read weights outside
-/// the matmuls (embedding, top-k): the word source and the format's loader composed in
-/// front of the kernel.
-pub const WEIGHT_VARIANTS: &[Variant] = &[
+/// Every format's loaders, the buffer ones first.
+const LOADERS: [Variant; 8] = [
     F32_LOADERS[0],
     F16_LOADERS[0],
     Q8_0_LOADERS[0],
@@ -254,20 +252,26 @@ pub const WEIGHT_VARIANTS: &[Variant] = &[
     Q4_0_LOADERS[1],
 ];
 
+/// [`LOADERS`] followed by the native f16 loader.
+const fn with_native_f16(loaders: [Variant; 8]) -> [Variant; 9] {
+    let mut out = [F16_NATIVE_LOADER; 9];
+    let mut i = 0;
+    while i < loaders.len() {
+        out[i] = loaders[i];
+        i += 1;
+    }
+    out
+}
+
+/// One variant per weight format and storage, for the kernels that read weights outside
+/// the matmuls (embedding, top-k): the word source and the format's loader composed in
+/// front of the kernel.
+pub const WEIGHT_VARIANTS: &[Variant] = &LOADERS;
+
 /// The matmul and matrix-vector kernels' variants: [`WEIGHT_VARIANTS`] and the native f16
 /// loader, which the kernel policy runs for f16 weights in buffers where the device has
 /// SHADER_F16.
-pub const MATMUL_WEIGHT_VARIANTS: &[Variant] = &[
-    F32_LOADERS[0],
-    F16_LOADERS[0],
-    Q8_0_LOADERS[0],
-    Q4_0_LOADERS[0],
-    F32_LOADERS[1],
-    F16_LOADERS[1],
-    Q8_0_LOADERS[1],
-    Q4_0_LOADERS[1],
-    F16_NATIVE_LOADER,
-];
+pub const MATMUL_WEIGHT_VARIANTS: &[Variant] = &with_native_f16(LOADERS);
 
 #[cfg(test)]
 mod tests {

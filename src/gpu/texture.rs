@@ -46,15 +46,21 @@ impl WeightTexture {
     }
 }
 
+/// Whether a device whose 2-D textures are at most `max_side` texels a side holds weight
+/// textures ([`WEIGHT_TEXTURE_WIDTH`] texels wide).
+pub const fn textures_fit(max_side: u32) -> bool {
+    max_side >= WEIGHT_TEXTURE_WIDTH
+}
+
 impl GpuContext {
     /// The most words one weight texture holds on this device: 0 where textures are
     /// narrower than [`WEIGHT_TEXTURE_WIDTH`] texels.
     pub fn max_texture_words(&self) -> usize {
         let side = self.limits.max_texture_dimension_2d;
-        if side < WEIGHT_TEXTURE_WIDTH {
-            0
-        } else {
+        if textures_fit(side) {
             side as usize * ROW_WORDS
+        } else {
+            0
         }
     }
 

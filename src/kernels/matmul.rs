@@ -7,7 +7,7 @@ use anyhow::{bail, Result};
 use super::matrix::Matrix;
 use super::views::{u32_of, Rows};
 use crate::gpu::kernel::{kernel_params, Binding, Entry, Kernel, KernelParams};
-use crate::gpu::policy::X_UNIFORM_BYTES;
+use crate::gpu::policy::{uniform_input_fits, X_UNIFORM_BYTES};
 use crate::gpu::shaders::{wgsl, MATMUL_WEIGHT_VARIANTS};
 use crate::gpu::{GpuBuffer, GpuContext, KernelFamily, KernelPolicy, MatvecInput, MatvecReduction, Operand, Recorder};
 
@@ -147,7 +147,7 @@ fn entry_point(policy: &KernelPolicy, m: usize, k: usize, uniform_x: bool) -> (&
 /// in one from an aligned offset.
 pub fn uniform_x(ctx: &GpuContext, policy: &KernelPolicy, x: Rows, k: usize) -> Option<(u64, usize)> {
     let size = x.buf.raw().size();
-    let allowed = ctx.limits.max_uniform_buffer_binding_size >= X_UNIFORM_BYTES;
+    let allowed = uniform_input_fits(ctx.limits.max_uniform_buffer_binding_size);
     if policy.matvec_input != MatvecInput::Uniform || x.rows != 1 || !allowed || size < X_UNIFORM_BYTES {
         return None;
     }

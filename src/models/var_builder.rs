@@ -168,16 +168,15 @@ impl<'a> VarBuilder<'a> {
                 .with_context(|| format!("uploading `{full}`"));
         }
         self.progress.advance(1, &full);
-        Matrix::stream(
-            self.ctx,
-            rows,
-            cols,
-            self.format,
-            self.ctx.policy.weight_storage,
-            self.ctx.max_binding_bytes(),
-            |row0, out| self.source_rows(&full, shape, row0, out),
-        )
-        .with_context(|| format!("uploading `{full}`"))
+        self.stream(rows, cols, |row0, out| self.source_rows(&full, shape, row0, out))
+            .with_context(|| format!("uploading `{full}`"))
+    }
+
+    /// [`Matrix::stream`] in this builder's format, the policy's storage and chunks of the
+    /// adapter's binding limit.
+    fn stream(&self, rows: usize, cols: usize, read: impl FnMut(usize, &mut [f32]) -> Result<()>) -> Result<Matrix> {
+        let ctx = self.ctx;
+        Matrix::stream(ctx, rows, cols, self.format, ctx.policy.weight_storage, ctx.max_binding_bytes(), read)
     }
 
     /// Uploads the matrices `names` (each `[rows, cols]`, the rows given per name, the same
@@ -194,30 +193,22 @@ impl<'a> VarBuilder<'a> {
         }
         let rows = parts.iter().map(|(_, shape)| shape[0]).sum();
         let listed = || parts.iter().map(|(full, _)| format!("`{full}`")).collect::<Vec<_>>().join(", ");
-        Matrix::stream(
-            self.ctx,
-            rows,
-            cols,
-            self.format,
-            self.ctx.policy.weight_storage,
-            self.ctx.max_binding_bytes(),
-            |row0, out| {
-                // `out` holds whole rows from `row0` of the stack; fill them part by part.
-                let (mut first, mut done) = (0, 0);
-                for (full, shape) in &parts {
-                    let (start, end) = (first, first + shape[0]);
-                    first = end;
-                    let at = row0 + done / cols;
-                    if at >= end || done == out.len() {
-                        continue;
-                    }
-                    let n = (end - at).min((out.len() - done) / cols);
-                    self.source_rows(full, shape, at - start, &mut out[done..done + n * cols])?;
-                    done += n * cols;
+        self.stream(rows, cols, |row0, out| {
+            // `out` holds whole rows from `row0` of the stack; fill them part by part.
+            let (mut first, mut done) = (0, 0);
+            for (full, shape) in &parts {
+                let (start, end) = (first, first + shape[0]);
+                first = end;
+                let at = row0 + done / cols;
+                if at >= end || done == out.len() {
+                    continue;
                 }
-                Ok(())
-            },
-        )
+                let n = (end - at).min((out.len() - done) / cols);
+                self.source_rows(full, shape, at - start, &mut out[done..done + n * cols])?;
+                done += n * cols;
+            }
+            Ok(())
+        })
         .with_context(|| format!("uploading {} stacked", listed()))
     }
 
