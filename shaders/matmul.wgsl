@@ -55,24 +55,37 @@ fn mm_tiled(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) 
     let col_base = wg.x * TILE;
     var acc: array<vec4<f32>, 4>;
     for (var k0 = 0u; k0 < p.k; k0 += TK) {
-        // 256 invocations stage 64x16 values of X and of W, four each.
+        // 256 invocations stage 64x16 values of X and of W, four consecutive values of one
+        // row each (one w4 and one x4 where the four lie inside K; zeros past the edges).
+        let rr = tid / 4u;
+        let kq = (tid % 4u) * 4u;
+        let k = k0 + kq;
+        let xr = row_base + rr;
+        let wr = col_base + rr;
+        var xv = vec4<f32>(0.0);
+        var wv = vec4<f32>(0.0);
+        if (k + 4u <= p.k) {
+            if (xr < p.m) {
+                xv = x4(xr, k);
+            }
+            if (wr < p.n) {
+                wv = w4(wr, p.w_stride, k);
+            }
+        } else {
+            for (var e = 0u; e < 4u; e++) {
+                if (k + e < p.k) {
+                    if (xr < p.m) {
+                        xv[e] = x1(xr, k + e);
+                    }
+                    if (wr < p.n) {
+                        wv[e] = w1(wr, p.w_stride, k + e);
+                    }
+                }
+            }
+        }
         for (var e = 0u; e < 4u; e++) {
-            let idx = tid * 4u + e;
-            let rr = idx / TK;
-            let kk = idx % TK;
-            let k = k0 + kk;
-            let xr = row_base + rr;
-            let wr = col_base + rr;
-            var xv = 0.0;
-            var wv = 0.0;
-            if (xr < p.m && k < p.k) {
-                xv = x1(xr, k);
-            }
-            if (wr < p.n && k < p.k) {
-                wv = w1(wr, p.w_stride, k);
-            }
-            xs[rr][kk] = xv;
-            ws[rr][kk] = wv;
+            xs[rr][kq + e] = xv[e];
+            ws[rr][kq + e] = wv[e];
         }
         workgroupBarrier();
         for (var kk = 0u; kk < TK; kk++) {

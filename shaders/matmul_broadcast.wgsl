@@ -8,7 +8,8 @@
 // A workgroup of 64 invocations covers BC_ROWS rows of Y (the same rows for every lane) and
 // 64 * BC_COLS columns, BC_COLS consecutive ones per invocation. K advances BC_STEP values at
 // a time: lane l of each subgroup loads value k + l of every row (lanes past BC_STEP load a
-// duplicate), then every lane takes the BC_STEP values from lanes 0 .. BC_STEP - 1.
+// duplicate), then every lane takes the BC_STEP values from lanes 0 .. BC_STEP - 1. Each
+// column's BC_STEP weights of a step are one `w8` (one fetch and, quantised, one scale).
 const BC_ROWS: u32 = 16u;
 const BC_COLS: u32 = 8u;
 const BC_STEP: u32 = 8u;
@@ -45,15 +46,15 @@ fn mm_broadcast(
         for (var i = 0u; i < BC_ROWS; i++) {
             xv[i] = x1(r[i], k + own);
         }
+        var b: array<array<vec4<f32>, 2>, BC_COLS>;
+        for (var j = 0u; j < BC_COLS; j++) {
+            b[j] = w8(c[j], p.w_stride, k);
+        }
         for (var h = 0u; h < BC_STEP / 4u; h++) {
-            var b: array<vec4<f32>, BC_COLS>;
-            for (var j = 0u; j < BC_COLS; j++) {
-                b[j] = w4(c[j], p.w_stride, k + 4u * h);
-            }
             for (var i = 0u; i < BC_ROWS; i++) {
                 let a = bc_quad(xv[i], h);
                 for (var j = 0u; j < BC_COLS; j++) {
-                    acc[i][j] += dot(a, b[j]);
+                    acc[i][j] += dot(a, b[j][h]);
                 }
             }
         }

@@ -13,3 +13,13 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let pair = w_words2(row * stride + k / 2u);
     return vec4<f32>(unpack2x16float(pair.x), unpack2x16float(pair.y));
 }
+
+// Eight consecutive values starting at k, a multiple of 8 (k + 7 must be inside the row):
+// four words, one texel in textures, where rows are padded to 4 words.
+fn w8(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 2> {
+    let q = w_words4(row * stride + k / 2u);
+    return array<vec4<f32>, 2>(
+        vec4<f32>(unpack2x16float(q.x), unpack2x16float(q.y)),
+        vec4<f32>(unpack2x16float(q.z), unpack2x16float(q.w)),
+    );
+}

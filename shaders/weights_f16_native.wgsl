@@ -14,3 +14,12 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let i = row * stride + k / 2u;
     return vec4<f32>(vec2<f32>(w[i]), vec2<f32>(w[i + 1u]));
 }
+
+// Eight consecutive values starting at k, a multiple of 8 (k + 7 must be inside the row).
+fn w8(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 2> {
+    let i = row * stride + k / 2u;
+    return array<vec4<f32>, 2>(
+        vec4<f32>(vec2<f32>(w[i]), vec2<f32>(w[i + 1u])),
+        vec4<f32>(vec2<f32>(w[i + 2u]), vec2<f32>(w[i + 3u])),
+    );
+}

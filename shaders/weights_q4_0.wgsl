@@ -4,9 +4,10 @@
 // ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for even b), so
 // `stride` = 4 nb + ceil(nb / 2), padded by at most 3 words (texture rows,
 // src/kernels/matrix.rs), and nb = floor(2 stride / 9) either way. A value is (q - 8) * d.
-// Composed in front of a kernel that reads weights through w1/w4 (`WEIGHT_VARIANTS` in
-// src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1, which the word source
-// composed in front binds: words_buffer.wgsl or words_texture.wgsl).
+// Composed in front of a kernel that reads weights through w1 / w4 / w8 / w_block
+// (`WEIGHT_VARIANTS` in src/gpu/shaders.rs; such a kernel declares the binding `w` at
+// slot 1, which the word source composed in front binds: words_buffer.wgsl or
+// words_texture.wgsl).
 
 // The f16 scale of the block holding value k of the row starting at word `base`.
 fn q4_scale(base: u32, stride: u32, k: u32) -> f32 {
@@ -34,6 +35,22 @@ fn w4(row: u32, stride: u32, k: u32) -> vec4<f32> {
     let v = q4_word(base, k);
     let q = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u) & vec4<u32>(15u);
     return (vec4<f32>(q) - vec4<f32>(8.0)) * q4_scale(base, stride, k);
+}
+
+// Eight consecutive values starting at k, a multiple of 8 (so inside one block): the nibbles
+// of two adjacent words at an even offset (one texel in textures), with the block's scale
+// loaded once.
+fn w8(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 2> {
+    let base = row * stride;
+    let d = q4_scale(base, stride, k);
+    let pair = w_words2(base + (k >> 5u) * 4u + ((k & 15u) >> 2u)) >> vec2<u32>(((k >> 4u) & 1u) * 4u);
+    var out: array<vec4<f32>, 2>;
+    for (var i = 0u; i < 2u; i++) {
+        let v = pair[i];
+        let q = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u) & vec4<u32>(15u);
+        out[i] = (vec4<f32>(q) - vec4<f32>(8.0)) * d;
+    }
+    return out;
 }
 
 // The 32 values k .. k + 31 of a row (k a multiple of 32: one block), as 8 groups of 4,

@@ -219,15 +219,38 @@ macro_rules! loaders {
             Variant {
                 name: $format.loader_name(WeightStorage::Texture),
                 enables: &[],
-                defines: &[Define::u32("W_TEXTURE_WIDTH", WEIGHT_TEXTURE_WIDTH)],
+                defines: TEXTURE_DEFINES,
                 prelude: &[wgsl!("words_texture.wgsl"), $(wgsl!($file)),+],
             },
         ]
     };
 }
 
-const F32_LOADERS: [Variant; 2] = loaders!(WeightFormat::F32, "weights_f32.wgsl", "weights_block_by_w4.wgsl");
-const F16_LOADERS: [Variant; 2] = loaders!(WeightFormat::F16, "weights_f16.wgsl", "weights_block_by_w4.wgsl");
+/// What words_texture.wgsl takes from the host.
+const TEXTURE_DEFINES: &[Define] = &[Define::u32("W_TEXTURE_WIDTH", WEIGHT_TEXTURE_WIDTH)];
+
+/// The name of the variant of [`WORD_SOURCE_VARIANTS`] that reads words from `storage`.
+pub const fn word_source_name(storage: WeightStorage) -> &'static str {
+    match storage {
+        WeightStorage::Buffer => "words_buffer",
+        WeightStorage::Texture => "words_texture",
+    }
+}
+
+/// The word sources alone, one variant per storage, for a kernel that reads raw weight
+/// words (the weight-read peak, `kernels::read_peak`).
+pub const WORD_SOURCE_VARIANTS: &[Variant] = &[
+    Variant::prelude(word_source_name(WeightStorage::Buffer), &[wgsl!("words_buffer.wgsl")]),
+    Variant {
+        name: word_source_name(WeightStorage::Texture),
+        enables: &[],
+        defines: TEXTURE_DEFINES,
+        prelude: &[wgsl!("words_texture.wgsl")],
+    },
+];
+
+const F32_LOADERS: [Variant; 2] = loaders!(WeightFormat::F32, "weights_f32.wgsl", "weights_block_by_w8.wgsl");
+const F16_LOADERS: [Variant; 2] = loaders!(WeightFormat::F16, "weights_f16.wgsl", "weights_block_by_w8.wgsl");
 const Q8_0_LOADERS: [Variant; 2] = loaders!(WeightFormat::Q8_0, "weights_q8_0.wgsl");
 const Q4_0_LOADERS: [Variant; 2] = loaders!(WeightFormat::Q4_0, "weights_q4_0.wgsl");
 
@@ -237,7 +260,7 @@ pub const F16_NATIVE_VARIANT: &str = "f16_native";
 const F16_NATIVE_LOADER: Variant = Variant::prelude_enabling(
     F16_NATIVE_VARIANT,
     &["f16"],
-    &[wgsl!("weights_f16_native.wgsl"), wgsl!("weights_block_by_w4.wgsl")],
+    &[wgsl!("weights_f16_native.wgsl"), wgsl!("weights_block_by_w8.wgsl")],
 );
 
 /// Every format's loaders, the buffer ones first.
