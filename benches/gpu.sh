@@ -120,13 +120,15 @@ for f in names:
     print(f"| pp{r['pp_tokens']} | {f} | {r['pp_tokens_per_s']:.1f} ± {r['pp_stddev']:.1f} tokens/s | "
           f"{g(r['pp_matmul_gflops'])} GFLOPS | {g(r['pp_fraction_of_fma_peak'])} of FMA | {load} |")
     print(f"| tg{r['tg_tokens']} | {f} | {r['tg_tokens_per_s']:.2f} ± {r['tg_stddev']:.2f} tokens/s | "
-          f"{g(r['tg_weight_gb_per_s'])} GB/s of weights | {g(r['tg_fraction_of_copy_bandwidth'])} of copy | |")
+          f"{g(r['tg_weight_gb_per_s'])} GB/s of weights | {g(r['tg_fraction_of_copy_bandwidth'])} of copy, "
+          f"{g(r['tg_fraction_of_weight_reads'])} of the {g(r['limits']['weight_read_gb_per_s'])} GB/s "
+          f"weight-read peak ({r['weight_storage']}) | |")
 r = runs.get("f16")
 if r:
     t, k, q = r["tower"], r["topk"], r["ra_icl"]
     print(f"| tower {t['layers']} x {t['width']}, {t['frames']} frames of {t['image_size']} px | f16 | "
           f"{t['clips_per_s']['median']:.2f} clips/s | | | |")
-    print(f"| top-{k['k']} of {k['rows']} x {k['dim']} | {k['storage']} | {k['queries_per_s']['median']:.1f} queries/s | "
+    print(f"| top-{k['k']} of {k['rows']} x {k['dim']} | {k['format']} | {k['queries_per_s']['median']:.1f} queries/s | "
           f"{g(k['gb_per_s'])} GB/s | {g(k['gb_per_s'] / lim['copy_gb_per_s'])} of copy | |")
     s = q["shape"]
     print(f"| RA-ICL {s['videos']} x {s['rows_per_video']} rows + {s['text_tokens']} tokens, {s['turns']} answers "

@@ -1,10 +1,12 @@
-//! RoPE, patch embedding (im2col + matmul = Conv2d), greedy argmax and the FMA peak kernel.
+//! RoPE, patch embedding (im2col + matmul = Conv2d), greedy argmax, the FMA peak and the
+//! weight-read peak kernels.
 
-use ragdrive::gpu::{Recorder, WeightFormat};
+use ragdrive::gpu::{Recorder, WeightFormat, WeightStorage};
 use ragdrive::kernels::argmax::{argmax, NON_FINITE};
 use ragdrive::kernels::fma_peak::{self, fma_peak, FmaPeak};
 use ragdrive::kernels::im2col::{im2col, PatchGeometry};
 use ragdrive::kernels::matmul::linear;
+use ragdrive::kernels::read_peak::{invocations, read_peak};
 use ragdrive::kernels::rope::{rope_angles, rope_qkv, QkvLayout, RopeTable};
 use ragdrive::kernels::{Matrix, Rows};
 
@@ -219,4 +221,44 @@ fn fma_peak_matches_cpu_chains() {
     assert!(fma_peak(&mut rec, &run, &small).is_err(), "an output shorter than the invocations is an error");
     let none = FmaPeak { invocations: 0, iterations: 1, mul: 1.0, add: 0.0 };
     assert!(fma_peak(&mut rec, &none, &small).is_err(), "no work is an error");
+}
+
+/// The weight-read peak's sums from a buffer and from a texture against the same wrapping
+/// sums on the CPU: partial workgroups, every remainder (0 to 3 texels) after the kernel's
+/// passes of four, invocations with no full pass, and many texels per invocation.
+#[test]
+fn read_peak_sums_every_texel_once_in_both_storages() {
+    let ctx = ctx();
+    let mut rng = Rng::new(31);
+    let storages: &[WeightStorage] =
+        if ctx.max_texture_words() == 0 { &[WeightStorage::Buffer] } else { WeightStorage::ALL };
+    // (rows, cols, texels per invocation); columns a multiple of 4, so texture rows hold the
+    // words unpadded, as buffers do.
+    for (rows, cols, per) in [(1, 4, 1), (1, 64, 4), (1, 84, 7), (2, 40, 3), (3, 20, 2), (5, 36, 6), (37, 4096, 1000)] {
+        let data = rng.vec(rows * cols, 1000.0);
+        let bits: Vec<u32> = data.iter().map(|v| v.to_bits()).collect();
+        let texels = rows * cols / 4;
+        let n = invocations(texels, per);
+        let want: Vec<u32> = (0..n)
+            .map(|i| (i..texels).step_by(n).flat_map(|t| &bits[4 * t..4 * t + 4]).fold(0u32, |a, &w| a.wrapping_add(w)))
+            .collect();
+        for &storage in storages {
+            let max = ctx.max_binding_bytes();
+            let m = Matrix::upload_split(ctx, &data, rows, cols, WeightFormat::F32, storage, max).unwrap();
+            assert_eq!(m.chunks.len(), 1);
+            let out = ctx.zeros(n).unwrap();
+            let mut rec = Recorder::new(ctx);
+            read_peak(&mut rec, &m, 0, per, &out).unwrap();
+            rec.submit().unwrap();
+            let got = ctx.read::<u32>(&out, 0, n).unwrap();
+            assert_eq!(got, want, "{rows} x {cols}, {per} texels an invocation, from a {storage:?}");
+        }
+    }
+    let mut rec = Recorder::new(ctx);
+    let odd = Matrix::upload_split(ctx, &[1.0; 6], 1, 6, WeightFormat::F32, WeightStorage::Buffer, 1 << 20).unwrap();
+    let short = ctx.zeros(1).unwrap();
+    assert!(read_peak(&mut rec, &odd, 0, 1, &short).is_err(), "rows that are not whole texels are an error");
+    let m = Matrix::upload(ctx, &[1.0; 16], 1, 16, WeightFormat::F32).unwrap();
+    assert!(read_peak(&mut rec, &m, 0, 1, &short).is_err(), "an output shorter than the invocations");
+    assert!(read_peak(&mut rec, &m, 1, 1, &ctx.zeros(4).unwrap()).is_err(), "a chunk the matrix lacks");
 }

@@ -43,11 +43,13 @@ fn json_report_has_sane_fields() {
         "/loaded_weight_bytes",
         "/rss_limit_bytes",
         "/limits/copy_gb_per_s",
+        "/limits/weight_read_gb_per_s",
         "/limits/fma_gflops",
         "/pp_matmul_gflops",
         "/pp_fraction_of_fma_peak",
         "/tg_weight_gb_per_s",
         "/tg_fraction_of_copy_bandwidth",
+        "/tg_fraction_of_weight_reads",
     ] {
         positive(&v, path);
     }
@@ -77,6 +79,7 @@ fn tower_topk_and_f32_weights() {
     positive(&v, "/topk/gb_per_s");
     assert_eq!(v["topk"]["rows"], 300);
     assert_eq!(v["topk"]["dim"], 1024);
+    assert_eq!(v["topk"]["format"], if ctx().adapter.f16_weights { "f16" } else { "f32" });
 }
 
 /// A model directory: the bundled demo model, its decoder and its video tower.

@@ -178,24 +178,27 @@ fn memory_build_refuses_quantised_towers() {
     }
 }
 
-/// The top-k database stays f32 / f16.
+/// The top-k database stays f32 / f16, asked for by `--weights` or its older name
+/// `--storage`.
 #[test]
-fn topk_storage_refuses_quantised_formats() {
+fn topk_refuses_quantised_formats() {
     let dir = scratch("quant-topk");
     let (db, q) = (dir.join("db.safetensors"), dir.join("q.safetensors"));
     ragdrive::weights::write_f32_tensors(&db, &[("db", vec![2, 3], &[1.0, 0.0, 0.0, 0.0, 1.0, 0.0])]).unwrap();
     ragdrive::weights::write_f32_tensors(&q, &[("queries", vec![1, 3], &[1.0, 0.0, 0.0])]).unwrap();
-    let err = ragdrive_fails(&[
-        "probe",
-        "topk",
-        "--db",
-        db.to_str().unwrap(),
-        "--queries",
-        q.to_str().unwrap(),
-        "-k",
-        "1",
-        "--storage",
-        "q8_0",
-    ]);
-    assert!(err.contains("--storage q8_0") && err.contains("f32 or f16"), "{err}");
+    for flag in ["--weights", "--storage"] {
+        let err = ragdrive_fails(&[
+            "probe",
+            "topk",
+            "--db",
+            db.to_str().unwrap(),
+            "--queries",
+            q.to_str().unwrap(),
+            "-k",
+            "1",
+            flag,
+            "q8_0",
+        ]);
+        assert!(err.contains("--weights q8_0") && err.contains("f32 or f16"), "{flag}: {err}");
+    }
 }

@@ -103,17 +103,17 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
     write_f32_tensors(&db_path, &[("db", vec![n, dim], &db)]).unwrap();
     write_f32_tensors(&q_path, &[("queries", vec![q, dim], &queries)]).unwrap();
     let want = cpu_topk(&db, &queries, dim, k);
-    for storage in [WeightFormat::F32, WeightFormat::F16] {
-        let f16 = storage == WeightFormat::F16;
+    for format in [WeightFormat::F32, WeightFormat::F16] {
+        let f16 = format == WeightFormat::F16;
         if f16 && !ctx().adapter.f16_weights {
             continue;
         }
-        let got = topk(ctx(), &db_path, &q_path, k, storage).unwrap();
+        let got = topk(ctx(), &db_path, &q_path, k, format).unwrap();
         assert_eq!(got.score.len(), q);
         if !f16 {
             assert_eq!(got.index, want, "f32 top-k");
         } else {
-            // f16 storage may swap near-ties; the best hit must agree.
+            // f16 rows may swap near-ties; the best hit must agree.
             assert!(got.index.iter().zip(&want).all(|(g, w)| g[0] == w[0]), "f16 top-1");
         }
     }
@@ -128,7 +128,7 @@ fn probe_topk_matches_cpu_reference_in_f32_and_f16() {
         q_path.to_str().unwrap(),
         "-k",
         &k_text,
-        "--storage",
+        "--weights",
         "f32",
         "--out",
         out.to_str().unwrap(),

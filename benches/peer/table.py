@@ -42,6 +42,7 @@ def ragdrive_run(path):
             tg: r["tg_weight_gb_per_s"] / r["tg_tokens_per_s"] / limits["copy_gb_per_s"],
         },
         "limits": limits,
+        "storage": r.get("weight_storage", "buffer"),
         "rss": (r["load_peak_rss_bytes"], r["load_rss_fraction_of_limit"], r["peak_rss_bytes"]),
     }
 
@@ -88,7 +89,7 @@ def main():
         vk = llama_rates(args.dir / f"{tag}.vulkan.json", args.adapter)
         cpu = llama_rates(args.dir / f"{tag}.cpu.json")
         if ours is not None:
-            limits.append((tag, ours["limits"], ours["reps"]))
+            limits.append((tag, ours["limits"], ours["reps"], ours["storage"]))
         for test in sorted(vk, key=lambda t: (t[:2] != "pp", t)):
             a = None if ours is None else ours["rates"].get(test)
             b = vk.get(test)
@@ -96,9 +97,12 @@ def main():
             rss = "n/a" if ours is None else f"{gib(ours['rss'][0])} / {ours['rss'][1]:.2f} / {gib(ours['rss'][2])}"
             print(f"| {shape} | {fmt} | {test} | {rate_cell(a)} | {rate_cell(b)} | {rate_cell(cpu.get(test))} "
                   f"| {ratio} | {frac(ours, test, a)} | {frac(ours, test, b)} | {rss} |")
-    print("\nLimits measured by each ragdrive run (copy GB/s, FMA GFLOPS), and its repetitions:\n")
-    for tag, lim, reps in limits:
-        print(f"- {tag}: {lim['copy_gb_per_s']:.2f} GB/s, {lim['fma_gflops']:.2f} GFLOPS, reps {reps}")
+    print("\nLimits measured by each ragdrive run (copy GB/s; the weight-read peak, GB/s read by a kernel "
+          "that only reads weight words, where ragdrive's bench measures it; FMA GFLOPS), and its repetitions:\n")
+    for tag, lim, reps, storage in limits:
+        reads = lim.get("weight_read_gb_per_s")
+        reads = f", weight reads {reads:.2f} GB/s (from a {storage})" if reads else ""
+        print(f"- {tag}: copy {lim['copy_gb_per_s']:.2f} GB/s{reads}, {lim['fma_gflops']:.2f} GFLOPS, reps {reps}")
 
 
 if __name__ == "__main__":

@@ -145,8 +145,10 @@ fn print_table(r: &BenchReport) {
         per_weight_byte(&r.device_type),
     );
     outln!(
-        "limits   buffer copy {:.2} GB/s (read + written), FMA peak {:.1} GFLOPS (f32)",
+        "limits   buffer copy {:.2} GB/s (read + written), weight reads {:.2} GB/s (from a {}), FMA peak {:.1} GFLOPS (f32)",
         r.limits.copy_gb_per_s,
+        r.limits.weight_read_gb_per_s,
+        r.weight_storage,
         r.limits.fma_gflops
     );
     outln!("");
@@ -157,10 +159,17 @@ fn print_table(r: &BenchReport) {
     {
         outln!("| pp{} | {t:.2} tokens/s | {sd:.2} | {g:.1} GFLOPS (matmul) | {f:.3} of FMA peak |", r.pp_tokens);
     }
-    if let (Some(t), Some(sd), Some(g), Some(f)) =
-        (r.tg_tokens_per_s, r.tg_stddev, r.tg_weight_gb_per_s, r.tg_fraction_of_copy_bandwidth)
-    {
-        outln!("| tg{} | {t:.2} tokens/s | {sd:.2} | {g:.2} GB/s (weights) | {f:.3} of copy bandwidth |", r.tg_tokens);
+    if let (Some(t), Some(sd), Some(g), Some(f), Some(fr)) = (
+        r.tg_tokens_per_s,
+        r.tg_stddev,
+        r.tg_weight_gb_per_s,
+        r.tg_fraction_of_copy_bandwidth,
+        r.tg_fraction_of_weight_reads,
+    ) {
+        outln!(
+            "| tg{} | {t:.2} tokens/s | {sd:.2} | {g:.2} GB/s (weights) | {f:.3} of copy bandwidth, {fr:.3} of weight reads |",
+            r.tg_tokens
+        );
     }
     if let Some(t) = &r.tower {
         outln!(
@@ -179,7 +188,7 @@ fn print_table(r: &BenchReport) {
             t.k,
             t.rows,
             t.dim,
-            t.storage,
+            t.format,
             t.queries_per_s.median,
             t.queries_per_s.stddev,
             t.gb_per_s,

@@ -23,9 +23,9 @@ pub struct ProbeTopkArgs {
     /// Hits per query (1..=32).
     #[arg(short = 'k', long = "k")]
     pub k: usize,
-    /// Storage of the database rows on the GPU.
-    #[arg(long, value_enum, default_value = "f32")]
-    pub storage: WeightsArg,
+    /// Format of the database rows on the GPU (f32 or f16, as memories store them).
+    #[arg(long, value_enum, default_value = "f32", alias = "storage")]
+    pub weights: WeightsArg,
     /// Write the JSON here (atomically) instead of printing it.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -33,7 +33,7 @@ pub struct ProbeTopkArgs {
 
 pub fn run(args: &ProbeTopkArgs, adapter: Option<&str>) -> Result<()> {
     let ctx = GpuContext::new(adapter)?;
-    let result = topk(&ctx, &args.db, &args.queries, args.k, args.storage.into())?;
+    let result = topk(&ctx, &args.db, &args.queries, args.k, args.weights.into())?;
     let json = serde_json::to_string(&result).context("serialising the top-k result")?;
     match &args.out {
         Some(path) => Ok(ragdrive_core::atomic::write_atomic(path, format!("{json}\n").as_bytes())?),

@@ -223,8 +223,10 @@ impl<'a> Recorder<'a> {
                 needs - self.ctx.device.features()
             );
         }
-        let slots = bind_slots(kernel, entry, operands)?;
-        for &(slot, operand) in &slots {
+        // The operands' bind group entries, each checked against its binding's access; the
+        // parameter block's entry goes last, once everything else is known to be valid.
+        let mut entries = Vec::with_capacity(entry.bindings.len() + 1);
+        for (slot, operand) in bind_slots(kernel, entry, operands)? {
             let operand: Operand = operand.into();
             if let Some(binding) = kernel.bindings.iter().find(|b| b.slot == slot).filter(|b| !operand.fits(b.access)) {
                 bail!(
@@ -236,23 +238,19 @@ impl<'a> Recorder<'a> {
                     operand.kind()
                 );
             }
+            entries.push(wgpu::BindGroupEntry { binding: slot, resource: operand.resource() });
         }
         let workgroups = workgroups(kernel, entry, extent)?;
         let pipeline = self.ctx.pipeline(module, entry);
         let (arena, offset) = self.push_params(bytemuck::bytes_of(params));
-        let mut entries = vec![wgpu::BindGroupEntry {
+        entries.push(wgpu::BindGroupEntry {
             binding: PARAMS_SLOT,
             resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                 buffer: &self.arenas[arena].0,
                 offset,
                 size: wgpu::BufferSize::new(std::mem::size_of::<P>() as u64),
             }),
-        }];
-        entries.extend(
-            slots
-                .iter()
-                .map(|&(slot, operand)| wgpu::BindGroupEntry { binding: slot, resource: operand.into().resource() }),
-        );
+        });
         let bind_group = self.ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some(entry.name),
             layout: &pipeline.get_bind_group_layout(0),

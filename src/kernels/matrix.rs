@@ -36,6 +36,14 @@ impl MatrixChunk {
         }
     }
 
+    /// Where the chunk's words live.
+    pub fn storage(&self) -> WeightStorage {
+        match self.words {
+            ChunkWords::Buffer(_) => WeightStorage::Buffer,
+            ChunkWords::Texture(_) => WeightStorage::Texture,
+        }
+    }
+
     /// The chunk's `rows * stride` words, read back to the host (tests check layouts).
     pub fn read_words(&self, ctx: &GpuContext, stride: usize) -> Result<Vec<u32>> {
         match &self.words {
@@ -196,10 +204,7 @@ impl Matrix {
 
     /// Where the chunks live (all in one storage: [`Matrix::stream`] uploads them so).
     pub fn storage(&self) -> WeightStorage {
-        match self.chunks[0].words {
-            ChunkWords::Buffer(_) => WeightStorage::Buffer,
-            ChunkWords::Texture(_) => WeightStorage::Texture,
-        }
+        self.chunks[0].storage()
     }
 
     /// Bytes of GPU memory the matrix occupies.

@@ -14,6 +14,7 @@ pub mod matmul;
 pub mod matrix;
 pub mod norm;
 pub mod quant;
+pub mod read_peak;
 pub mod rope;
 pub mod topk;
 pub mod train;
@@ -47,6 +48,7 @@ pub const ALL: &[&Kernel] = &[
     &matmul::MATVEC_TREE_UNIFORM_X,
     &matmul::MATVEC_TREE_BLOCKS_UNIFORM_X,
     &norm::NORM,
+    &read_peak::READ_PEAK,
     &rope::ROPE,
     &topk::TOPK,
     &train::adam::ADAM,

@@ -164,19 +164,19 @@ fn read_unit_rows(path: &Path, name: &str) -> Result<(Vec<f32>, usize, usize)> {
 }
 
 /// `probe topk`: exact cosine top-k of the rows of tensor `queries` in `queries_file`
-/// against the rows of tensor `db` in `db_file`, the db rows stored as `storage`.
+/// against the rows of tensor `db` in `db_file`, the db rows stored in `format`.
 pub fn topk(
     ctx: &GpuContext,
     db_file: &Path,
     queries_file: &Path,
     k: usize,
-    storage: WeightFormat,
+    format: WeightFormat,
 ) -> Result<TopkResult> {
-    if storage.is_quantised() {
+    if format.is_quantised() {
         bail!(
-            "--storage {}: top-k searches embeddings in f32 or f16, as the memory database stores them; \
+            "--weights {}: top-k searches embeddings in f32 or f16, as the memory database stores them; \
              block quantisation is for model weights",
-            storage.variant_name()
+            format.variant_name()
         );
     }
     let (db, n, dim) = read_unit_rows(db_file, "db")?;
@@ -187,7 +187,7 @@ pub fn topk(
     if k == 0 || k > MAX_K.min(n) {
         bail!("-k must be in 1..={} (at most {MAX_K} and the {n} db rows), got {k}", MAX_K.min(n));
     }
-    let matrix = Matrix::upload(ctx, &db, n, dim, storage)?;
+    let matrix = Matrix::upload(ctx, &db, n, dim, format)?;
     drop(db);
     let hits = exact_topk(ctx, &matrix, &queries, k, &[])?;
     Ok(TopkResult {

@@ -1,9 +1,9 @@
 //! `ragdrive bench`: what an adapter does with ragdrive, in the manner of llama-bench
 //! (docs/benchmarks.md). A model directory, or random weights of a named shape built in
 //! memory; prefill (`pp`) and decode (`tg`) rates with their spread, load time and peak
-//! memory, and the same run's measured limits of the adapter (copy bandwidth, FMA peak) to
-//! put the rates in proportion; optionally the video tower, top-k retrieval and an RA-ICL
-//! query's shape.
+//! memory, and the same run's measured limits of the adapter (copy bandwidth, weight-read
+//! peak, FMA peak) to put the rates in proportion; optionally the video tower, top-k
+//! retrieval and an RA-ICL query's shape.
 
 pub mod limits;
 pub mod llm;
@@ -112,6 +112,8 @@ pub struct BenchReport {
     /// Weight bytes read per second while decoding, in GB/s.
     pub tg_weight_gb_per_s: Option<f64>,
     pub tg_fraction_of_copy_bandwidth: Option<f64>,
+    /// `tg_weight_gb_per_s` over the weight-read peak (`limits.weight_read_gb_per_s`).
+    pub tg_fraction_of_weight_reads: Option<f64>,
     pub tower: Option<TowerFigures>,
     pub topk: Option<TopkFigures>,
     pub ra_icl: Option<RaIclTimes>,
@@ -256,6 +258,7 @@ pub fn run(ctx: &GpuContext, opts: &BenchOptions, progress: &dyn Progress) -> Re
         tg_stddev: tg.map(|r| r.stddev),
         tg_weight_gb_per_s: tg_gbs,
         tg_fraction_of_copy_bandwidth: tg_gbs.map(|g| g / limits.copy_gb_per_s),
+        tg_fraction_of_weight_reads: tg_gbs.map(|g| g / limits.weight_read_gb_per_s),
         tower: tower.transpose()?,
         topk: topk.transpose()?,
         ra_icl: ra_icl.transpose()?,

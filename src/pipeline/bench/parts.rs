@@ -50,8 +50,8 @@ pub struct TopkFigures {
     pub rows: usize,
     pub dim: usize,
     pub k: usize,
-    /// `f16` or `f32`: the storage of the memory's embeddings.
-    pub storage: &'static str,
+    /// `f16` or `f32`: the format of the memory's embeddings.
+    pub format: &'static str,
     pub queries_per_s: Rate,
     /// Bytes of embeddings scanned per second at the median, in GB/s.
     pub gb_per_s: f64,
@@ -62,7 +62,7 @@ pub const TOPK_DIM: usize = 1024;
 /// Neighbours per query (RAG-Driver retrieves two examples).
 pub const TOPK_K: usize = 2;
 
-/// Queries per second of top-2 over `rows` random unit rows of 1024 values (f16 storage
+/// Queries per second of top-2 over `rows` random unit rows of 1024 values (f16 format
 /// where the adapter can unpack it), one query per call, as a query runs.
 pub fn topk_memory(ctx: &GpuContext, rows: usize, reps: usize) -> Result<TopkFigures> {
     if rows < TOPK_K {
@@ -78,8 +78,8 @@ pub fn topk_memory(ctx: &GpuContext, rows: usize, reps: usize) -> Result<TopkFig
         }
         v
     };
-    let storage = if ctx.adapter.f16_weights { WeightFormat::F16 } else { WeightFormat::F32 };
-    let db = Matrix::upload(ctx, &unit_rows(rows), rows, TOPK_DIM, storage)?;
+    let format = if ctx.adapter.f16_weights { WeightFormat::F16 } else { WeightFormat::F32 };
+    let db = Matrix::upload(ctx, &unit_rows(rows), rows, TOPK_DIM, format)?;
     let queries: Vec<Vec<f32>> = (0..reps + 1).map(|_| unit_rows(1)).collect();
     let mut next = queries.iter().cycle();
     let seconds = time_runs(reps, || {
@@ -91,7 +91,7 @@ pub fn topk_memory(ctx: &GpuContext, rows: usize, reps: usize) -> Result<TopkFig
         rows,
         dim: TOPK_DIM,
         k: TOPK_K,
-        storage: storage.variant_name(),
+        format: format.variant_name(),
         gb_per_s: db.bytes() as f64 * queries_per_s.median / 1e9,
         queries_per_s,
     })
