@@ -230,8 +230,6 @@ fn fma_peak_matches_cpu_chains() {
 fn read_peak_sums_every_texel_once_in_both_storages() {
     let ctx = ctx();
     let mut rng = Rng::new(31);
-    let storages: &[WeightStorage] =
-        if ctx.max_texture_words() == 0 { &[WeightStorage::Buffer] } else { WeightStorage::ALL };
     // (rows, cols, texels per invocation); columns a multiple of 4, so texture rows hold the
     // words unpadded, as buffers do.
     for (rows, cols, per) in [(1, 4, 1), (1, 64, 4), (1, 84, 7), (2, 40, 3), (3, 20, 2), (5, 36, 6), (37, 4096, 1000)] {
@@ -242,7 +240,7 @@ fn read_peak_sums_every_texel_once_in_both_storages() {
         let want: Vec<u32> = (0..n)
             .map(|i| (i..texels).step_by(n).flat_map(|t| &bits[4 * t..4 * t + 4]).fold(0u32, |a, &w| a.wrapping_add(w)))
             .collect();
-        for &storage in storages {
+        for storage in ctx.weight_storages() {
             let max = ctx.max_binding_bytes();
             let m = Matrix::upload_split(ctx, &data, rows, cols, WeightFormat::F32, storage, max).unwrap();
             assert_eq!(m.chunks.len(), 1);

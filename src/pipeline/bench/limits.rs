@@ -45,6 +45,25 @@ fn best_seconds<'a>(ctx: &'a GpuContext, reps: usize, mut record: impl FnMut() -
     Ok(best)
 }
 
+/// Runs `record(n)` ([`best_seconds`]) for n = `start`, doubled until one run takes at least
+/// 50 ms or n reaches `max`: the last n and its best seconds.
+fn doubled_until_timed<'a>(
+    ctx: &'a GpuContext,
+    reps: usize,
+    start: usize,
+    max: usize,
+    mut record: impl FnMut(usize) -> Result<Recorder<'a>>,
+) -> Result<(usize, f64)> {
+    let mut n = start;
+    loop {
+        let s = best_seconds(ctx, reps, || record(n))?;
+        if s >= 0.05 || n >= max {
+            return Ok((n, s));
+        }
+        n *= 2;
+    }
+}
+
 /// Copy bandwidth over two buffers of up to 256 MiB (the binding limit permitting).
 fn copy_gb_per_s(ctx: &GpuContext, reps: usize) -> Result<f64> {
     let n = ((256u64 << 20).min(ctx.max_binding_bytes()) / 4) as usize;
@@ -75,22 +94,16 @@ fn weight_read_gb_per_s(ctx: &GpuContext, reps: usize) -> Result<f64> {
     })?;
     let widest = matrix.chunks.iter().map(|c| c.rows * matrix.stride / 4).max().unwrap_or(0);
     let out = ctx.scratch(invocations(widest, TEXELS_PER_INVOCATION))?;
-    let mut passes = 1;
-    loop {
-        let s = best_seconds(ctx, reps, || {
-            let mut rec = Recorder::new(ctx);
-            for _ in 0..passes {
-                for chunk in 0..matrix.chunks.len() {
-                    read_peak(&mut rec, &matrix, chunk, TEXELS_PER_INVOCATION, &out)?;
-                }
+    let (passes, s) = doubled_until_timed(ctx, reps, 1, 1 << 10, |passes| {
+        let mut rec = Recorder::new(ctx);
+        for _ in 0..passes {
+            for chunk in 0..matrix.chunks.len() {
+                read_peak(&mut rec, &matrix, chunk, TEXELS_PER_INVOCATION, &out)?;
             }
-            Ok(rec)
-        })?;
-        if s >= 0.05 || passes >= 1 << 10 {
-            return Ok(passes as f64 * (rows * matrix.stride * 4) as f64 / s / 1e9);
         }
-        passes *= 2;
-    }
+        Ok(rec)
+    })?;
+    Ok(passes as f64 * (rows * matrix.stride * 4) as f64 / s / 1e9)
 }
 
 /// FMA peak over 2^18 invocations (1024 workgroups), with iterations doubled until one run
@@ -98,18 +111,13 @@ fn weight_read_gb_per_s(ctx: &GpuContext, reps: usize) -> Result<f64> {
 fn fma_gflops(ctx: &GpuContext, reps: usize) -> Result<f64> {
     let invocations = 1 << 18;
     let out = ctx.scratch(invocations)?;
-    let mut run = FmaPeak { invocations, iterations: 16, mul: 0.999, add: 0.001 };
-    loop {
-        let s = best_seconds(ctx, reps, || {
-            let mut rec = Recorder::new(ctx);
-            fma_peak(&mut rec, &run, &out)?;
-            Ok(rec)
-        })?;
-        if s >= 0.05 || run.iterations >= 1 << 20 {
-            return Ok(run.flops() / s / 1e9);
-        }
-        run.iterations *= 2;
-    }
+    let run = |iterations| FmaPeak { invocations, iterations, mul: 0.999, add: 0.001 };
+    let (iterations, s) = doubled_until_timed(ctx, reps, 16, 1 << 20, |iterations| {
+        let mut rec = Recorder::new(ctx);
+        fma_peak(&mut rec, &run(iterations), &out)?;
+        Ok(rec)
+    })?;
+    Ok(run(iterations).flops() / s / 1e9)
 }
 
 pub fn measure(ctx: &GpuContext, reps: usize) -> Result<Limits> {
