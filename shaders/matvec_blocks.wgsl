@@ -1,8 +1,8 @@
 // The matrix-vector step for K of at least one 32-value block per invocation (composed
 // after matvec.wgsl; smaller K would leave invocations idle and runs matvec_span.wgsl): each
 // step of the workgroup covers MV_LANES * 32 consecutive values of K, invocation t reading
-// block t of the step through w_block in each of its rows, so each q8_0 / q4_0 scale is
-// loaded once per block instead of once per 4 values (docs/kernels.md).
+// block t of the step through w_block_dot in each of its rows, so each q8_0 / q4_0 scale is
+// loaded and applied once per block instead of once per 4 values (docs/kernels.md).
 const MV_BLOCK: u32 = 32u;
 
 // Invocation `tid`'s partial dot products of rows row0 .. row0 + MV_ROWS with x.
@@ -16,10 +16,7 @@ fn mv_partial(row0: u32, tid: u32) -> array<f32, MV_ROWS> {
             a[g] = x4(0u, k + 4u * g);
         }
         for (var r = 0u; r < MV_ROWS; r++) {
-            let b = w_block(rows[r], p.w_stride, k);
-            for (var g = 0u; g < 8u; g++) {
-                acc[r] += dot(a[g], b[g]);
-            }
+            acc[r] += w_block_dot(rows[r], p.w_stride, k, a);
         }
     }
     // Fewer than 32 values remain: at most 7 groups of 4 (invocations 0..6), then the K % 4

@@ -1,6 +1,6 @@
 // Weight loader for f32 storage: rows of `stride` f32 values, read as words from the word
 // source composed in front (words_buffer.wgsl or words_texture.wgsl). Composed in front of
-// a kernel that reads weights through w1 / w4 / w8 / w_block (`WEIGHT_VARIANTS` in
+// a kernel that reads weights through w1 / w4 / w8 / w_block_dot (`WEIGHT_VARIANTS` in
 // src/gpu/shaders.rs; such a kernel declares the binding `w` at slot 1, which the word
 // source binds).
 

@@ -4,7 +4,7 @@
 // ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for even b), so
 // `stride` = 4 nb + ceil(nb / 2), padded by at most 3 words (texture rows,
 // src/kernels/matrix.rs), and nb = floor(2 stride / 9) either way. A value is (q - 8) * d.
-// Composed in front of a kernel that reads weights through w1 / w4 / w8 / w_block
+// Composed in front of a kernel that reads weights through w1 / w4 / w8 / w_block_dot
 // (`WEIGHT_VARIANTS` in src/gpu/shaders.rs; such a kernel declares the binding `w` at
 // slot 1, which the word source composed in front binds: words_buffer.wgsl or
 // words_texture.wgsl).
@@ -53,19 +53,22 @@ fn w8(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 2> {
     return out;
 }
 
-// The 32 values k .. k + 31 of a row (k a multiple of 32: one block), as 8 groups of 4,
-// with the block's scale loaded once: word i of the block holds values 4i .. 4i + 3 in its
-// low nibbles and 16 + 4i .. 16 + 4i + 3 in its high ones.
-fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
+// The dot product of the 32 values k .. k + 31 of a row (k a multiple of 32: one block) with
+// `a`, 8 groups of 4 in the same order; word i of the block holds values 4i .. 4i + 3 in its
+// low nibbles and 16 + 4i .. 16 + 4i + 3 in its high ones. Flipping the top bit of every
+// nibble (xor 0x88888888) makes each nibble the 4-bit two's complement of q - 8, which a left
+// shift to the top of the word and an arithmetic right shift by 28 sign-extend: two integer
+// operations per value instead of shift, mask, subtract, and the scale multiplies the block's
+// sum once instead of every value.
+fn w_block_dot(row: u32, stride: u32, k: u32, a: array<vec4<f32>, 8>) -> f32 {
     let base = row * stride;
-    let d = q4_scale(base, stride, k);
-    let words = w_words4(base + (k >> 5u) * 4u);
-    var out: array<vec4<f32>, 8>;
+    let words = bitcast<vec4<i32>>(w_words4(base + (k >> 5u) * 4u) ^ vec4<u32>(0x88888888u));
+    var sum = 0.0;
     for (var i = 0u; i < 4u; i++) {
         let v = words[i];
-        let bytes = vec4<u32>(v, v >> 8u, v >> 16u, v >> 24u);
-        out[i] = (vec4<f32>(bytes & vec4<u32>(15u)) - vec4<f32>(8.0)) * d;
-        out[i + 4u] = (vec4<f32>((bytes >> vec4<u32>(4u)) & vec4<u32>(15u)) - vec4<f32>(8.0)) * d;
+        let lo = vec4<i32>(v << 28u, v << 20u, v << 12u, v << 4u) >> vec4<u32>(28u);
+        let hi = vec4<i32>(v << 24u, v << 16u, v << 8u, v) >> vec4<u32>(28u);
+        sum += dot(a[i], vec4<f32>(lo)) + dot(a[i + 4u], vec4<f32>(hi));
     }
-    return out;
+    return sum * q4_scale(base, stride, k);
 }

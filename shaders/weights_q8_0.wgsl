@@ -3,7 +3,7 @@
 // word k / 4), then ceil(nb / 2) words of f16 scales (block b in word b / 2, low half for
 // even b), so `stride` = 8 nb + ceil(nb / 2), padded by at most 3 words (texture rows,
 // src/kernels/matrix.rs), and nb = floor(2 stride / 17) either way. A value is q * d.
-// Composed in front of a kernel that reads weights through w1 / w4 / w8 / w_block
+// Composed in front of a kernel that reads weights through w1 / w4 / w8 / w_block_dot
 // (`WEIGHT_VARIANTS` in src/gpu/shaders.rs; such a kernel declares the binding `w` at
 // slot 1, which the word source composed in front binds: words_buffer.wgsl or
 // words_texture.wgsl).
@@ -42,20 +42,20 @@ fn w8(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 2> {
     return array<vec4<f32>, 2>(vec4<f32>(lo) * d, vec4<f32>(hi) * d);
 }
 
-// The 32 values k .. k + 31 of a row (k a multiple of 32: one block), as 8 groups of 4,
-// with the block's scale loaded once.
-fn w_block(row: u32, stride: u32, k: u32) -> array<vec4<f32>, 8> {
+// The dot product of the 32 values k .. k + 31 of a row (k a multiple of 32: one block) with
+// `a`, 8 groups of 4 in the same order; the scale multiplies the block's sum once instead of
+// every value.
+fn w_block_dot(row: u32, stride: u32, k: u32, a: array<vec4<f32>, 8>) -> f32 {
     let base = row * stride;
-    let d = q8_scale(base, stride, k);
-    var out: array<vec4<f32>, 8>;
+    var sum = 0.0;
     // The block's 8 quant words, 4 at a time (k / 4 is a multiple of 8).
     for (var h = 0u; h < 2u; h++) {
         let words = bitcast<vec4<i32>>(w_words4(base + k / 4u + 4u * h));
         for (var j = 0u; j < 4u; j++) {
             let q = words[j];
             let v = vec4<i32>(q << 24u, q << 16u, q << 8u, q) >> vec4<u32>(24u);
-            out[4u * h + j] = vec4<f32>(v) * d;
+            sum += dot(a[4u * h + j], vec4<f32>(v));
         }
     }
-    return out;
+    return sum * q8_scale(base, stride, k);
 }
