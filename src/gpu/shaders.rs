@@ -206,9 +206,9 @@ impl WeightFormat {
     }
 }
 
-/// A format's loaders (`w1` / `w4` / `w8` / `w_block_dot`, the format's files) behind each word source
-/// (`w_word` / `w_words2` / `w_words4` over the binding `w` at slot 1): the variants
-/// [buffer, texture] composed in front of a kernel that reads weights.
+/// A format's loaders (`w1` / `w4` / `w8` / `w_block_dot`, the format's files) behind each
+/// word source (`w_word` / `w_words2` / `w_words4` over the binding `w` at slot 1): the
+/// variants [buffer, texture] composed in front of a kernel that reads weights.
 macro_rules! loaders {
     ($format:expr, $($file:literal),+) => {
         [
